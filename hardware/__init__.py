@@ -1,0 +1,1 @@
+"""hardware: filled in by its own issue (see ../shared/DESIGN.md section 5)."""

@@ -1,0 +1,10 @@
+"""wristsim: a MuJoCo testbed for passivity-bounded tuning of a wrist robot's admittance.
+
+The analytic side lives in :mod:`wristsim.passivity`; configuration in
+:mod:`wristsim.config`.
+"""
+
+from wristsim.config import Config, ConfigError, load_config
+
+__all__ = ["Config", "ConfigError", "load_config"]
+__version__ = "0.1.0"

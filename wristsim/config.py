@@ -1,0 +1,344 @@
+"""Validated configuration: TOML parameter files under ``models/`` plus overrides.
+
+Every quantity is SI at the handler axis unless its description says "motor side".
+The default values live in ``models/params/*.toml`` (their provenance in
+``models/README.md``); this module holds only the schema: type, unit, allowed range.
+
+Where the torque sensor sits
+----------------------------
+The torque sensor is at the motor flange, between the handler and the gearbox output.
+``rig.handler_inertia`` is in front of it (between the human and the sensor; the sensor
+does not see it). Everything behind it is on the motor side: the reflected rotor
+inertia ``rig.gear_ratio**2 * rig.rotor_inertia``, the physical damping ``rig.damping``
+and the Coulomb friction ``rig.coulomb_friction``. The sensor reads the torque the handler
+transmits to the motor. With ``rig.handler_inertia = 0`` all inertia is behind the sensor,
+as in the paper's eq. 2. The analytic model (:mod:`wristsim.passivity`) and the MJCF model
+(``models/wrist_rig``) follow this layout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "MODELS_DIR",
+    "Config",
+    "ConfigError",
+    "ControlConfig",
+    "OptimConfig",
+    "PassivityConfig",
+    "RigConfig",
+    "SensorConfig",
+    "SimConfig",
+    "TaskConfig",
+    "load_config",
+    "parse_set_options",
+]
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
+
+
+class ConfigError(ValueError):
+    """A configuration key, type or value is not allowed."""
+
+
+def _p(unit: str, lo: float | None = None, hi: float | None = None, *, doc: str,
+       choices: tuple[str, ...] | None = None, lo_open: bool = False) -> Any:
+    """A dataclass field carrying its unit, allowed range and description."""
+    return field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
+                           "choices": choices, "lo_open": lo_open})
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The robot: handler, gearbox, motor, drive and encoder."""
+
+    gear_ratio: float = _p("-", 1.0, 1000.0, doc="k_r, handler turns per motor turn inverse")
+    rotor_inertia: float = _p("kg m^2", 0.0, 1.0, doc="rotor inertia, motor side")
+    handler_inertia: float = _p("kg m^2", 0.0, 1.0, doc="handler inertia, in front of the sensor")
+    damping: float = _p("Nms/rad", 0.0, 10.0, doc="viscous damping behind the sensor")
+    coulomb_friction: float = _p("Nm", 0.0, 5.0, doc="Coulomb friction behind the sensor")
+    torque_constant: float = _p("Nm/A", 0.0, 10.0, doc="motor torque constant k_t",
+                                lo_open=True)
+    current_limit: float = _p("A", 0.0, 100.0, doc="drive current clamp", lo_open=True)
+    encoder_counts_per_rev: int = _p("counts/rev", 0, 10**9,
+                                     doc="quadrature counts per motor revolution, 0 = ideal")
+    range_of_motion: float = _p("rad", 0.1, 3.14, doc="mechanical stops at +-range_of_motion")
+
+    @property
+    def reflected_rotor_inertia(self) -> float:
+        """Rotor inertia seen at the handler, k_r^2 J_rotor [kg m^2] (behind the sensor)."""
+        return self.gear_ratio**2 * self.rotor_inertia
+
+    @property
+    def total_inertia(self) -> float:
+        """Handler plus reflected rotor inertia [kg m^2]."""
+        return self.handler_inertia + self.reflected_rotor_inertia
+
+    @property
+    def max_motor_torque(self) -> float:
+        """Largest motor-side torque the drive delivers, k_t I_max [Nm]."""
+        return self.torque_constant * self.current_limit
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The discrete-time admittance and PD position loop."""
+
+    kp: float = _p("Nm/rad", 0.0, 100.0, doc="P of C(s) = (D s + P) k_r, motor side",
+                   lo_open=True)
+    kd: float = _p("Nms/rad", 0.0, 10.0, doc="D of C(s) = (D s + P) k_r, motor side")
+    rate_hz: float = _p("Hz", 1.0, 1.0e5, doc="controller rate 1/T")
+    delay_samples: int = _p("samples", 0, 20, doc="computation delay in controller periods")
+    admittance_form: str = _p("-", doc="q_Y = tau/(B s + K) or the paper's s/(B s + K)",
+                              choices=("spring_damper", "paper"))
+    derivative_on: str = _p("-", doc="D acts on the error e_q or on the measured angle only",
+                            choices=("error", "measurement"))
+
+    @property
+    def period(self) -> float:
+        """Controller period T [s]."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The flange torque sensor as the controller sees it."""
+
+    cutoff_hz: float = _p("Hz", 0.0, 1.0e5, doc="first-order low-pass cutoff, 0 = none")
+    noise_std: float = _p("Nm", 0.0, 10.0, doc="white noise std on each sample")
+    resolution: float = _p("Nm", 0.0, 10.0, doc="quantization step, 0 = none")
+
+
+@dataclass(frozen=True)
+class PassivityConfig:
+    """Which passivity boundary the optimizer and the CLI use by default."""
+
+    criterion: str = _p("-", doc="passivity criterion", choices=("paper", "exact", "sampled"))
+    n_frequencies: int = _p("-", 16, 100000, doc="frequency grid size of the sampled criterion")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The flexion/extension movement of the paper's protocol."""
+
+    target_flexion: float = _p("rad", 0.0, 3.0, doc="flexion target angle", lo_open=True)
+    target_extension: float = _p("rad", -3.0, 0.0, doc="extension target angle")
+    tolerance: float = _p("rad", 0.0, 1.0, doc="half-width of the target band", lo_open=True)
+    hold_time: float = _p("s", 0.0, 60.0, doc="dwell in the band to complete a target")
+    timeout: float = _p("s", 0.0, 600.0, doc="longest movement before it is ended",
+                        lo_open=True)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics integration."""
+
+    timestep: float = _p("s", 1.0e-6, 0.01, doc="MuJoCo time step")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """NSGA-II over Z = [B_y, K_y]."""
+
+    pop_size: int = _p("-", 1, 10000, doc="individuals per generation")
+    generations: int = _p("-", 1, 100000, doc="generations")
+    mode: str = _p("-", doc="optimizer mode",
+                   choices=("fixed", "unconstrained", "constrained", "penalty"))
+    repair: str = _p("-", doc="Algorithm 1 repair strategy", choices=("resample", "project"))
+    B_min: float = _p("Nms/rad", 0.0, 1.0e6, doc="lower bound of B_y", lo_open=True)
+    B_max: float = _p("Nms/rad", 0.0, 1.0e6, doc="upper bound of B_y", lo_open=True)
+    K_min: float = _p("Nm/rad", 0.0, 1.0e6, doc="lower bound of K_y", lo_open=True)
+    K_max: float = _p("Nm/rad", 0.0, 1.0e6, doc="upper bound of K_y", lo_open=True)
+    log_scale: bool = _p("-", doc="search log10 of the gains")
+    fixed_B: float = _p("Nms/rad", 0.0, 1.0e6, doc="benchmark B_y", lo_open=True)
+    fixed_K: float = _p("Nm/rad", 0.0, 1.0e6, doc="benchmark K_y", lo_open=True)
+    fixed_movements: int = _p("-", 1, 10000, doc="movements of the fixed benchmark")
+    seed: int = _p("-", 0, 2**32 - 1, doc="optimizer seed")
+
+
+_SECTIONS: dict[str, type] = {
+    "rig": RigConfig,
+    "control": ControlConfig,
+    "sensor": SensorConfig,
+    "passivity": PassivityConfig,
+    "task": TaskConfig,
+    "sim": SimConfig,
+    "optim": OptimConfig,
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole validated configuration; build it with :func:`load_config`."""
+
+    rig: RigConfig
+    control: ControlConfig
+    sensor: SensorConfig
+    passivity: PassivityConfig
+    task: TaskConfig
+    sim: SimConfig
+    optim: OptimConfig
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict, the form a snapshot stores."""
+        return {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical JSON of :meth:`to_dict` (identifies a config)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Config:
+        """A new validated config with dotted-key overrides applied."""
+        raw = self.to_dict()
+        _apply_overrides(raw, overrides)
+        return _build(raw, source="overrides")
+
+
+def _check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
+    key = f"{section}.{f.name}"
+    meta = f.metadata
+    want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
+                                                      "bool": bool}[f.type]
+    if want is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected a number [{meta['unit']}]")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} = {value!r} ({source}): must be finite")
+    elif want is int:
+        if isinstance(value, bool) or not (isinstance(value, int)
+                                           or (isinstance(value, float) and value.is_integer())):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected an integer")
+        value = int(value)
+    elif want is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected true or false")
+    elif want is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected a string")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ConfigError(f"{key} = {value!r} ({source}): allowed values are "
+                              + ", ".join(repr(c) for c in meta["choices"]))
+    lo, hi = meta["lo"], meta["hi"]
+    if lo is not None:
+        lo_bad = value <= lo if meta["lo_open"] else value < lo
+        if lo_bad or value > hi:
+            bracket = "(" if meta["lo_open"] else "["
+            raise ConfigError(f"{key} = {value!r} ({source}): allowed range is "
+                              f"{bracket}{lo:g}, {hi:g}] {meta['unit']}")
+    return value
+
+
+def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
+    sections = {}
+    for name, cls in _SECTIONS.items():
+        values = dict(raw.get(name, {}))
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        kwargs = {}
+        for fname, f in fields.items():
+            if fname not in values:
+                raise ConfigError(f"{name}.{fname} is missing ({source})")
+            kwargs[fname] = _check_value(name, f, values[fname], source)
+        sections[name] = cls(**kwargs)
+    cfg = Config(**sections)
+    o = cfg.optim
+    if o.B_min >= o.B_max or o.K_min >= o.K_max:
+        raise ConfigError(f"optim box is empty: B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, "
+                          f"K in [{o.K_min:g}, {o.K_max:g}] Nm/rad ({source})")
+    return cfg
+
+
+def _merge(base: dict[str, dict[str, Any]], extra: Mapping[str, Any], source: str) -> None:
+    for name, values in extra.items():
+        if name not in _SECTIONS:
+            raise ConfigError(f"unknown section [{name}] ({source}); known: "
+                              + ", ".join(_SECTIONS))
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"[{name}] ({source}) must be a table of keys")
+        known = {f.name for f in dataclasses.fields(_SECTIONS[name])}
+        for key, value in values.items():
+            if key not in known:
+                raise ConfigError(f"unknown key {name}.{key} ({source}); known in [{name}]: "
+                                  + ", ".join(sorted(known)))
+            base.setdefault(name, {})[key] = value
+
+
+def _apply_overrides(raw: dict[str, dict[str, Any]], overrides: Mapping[str, Any]) -> None:
+    nested: dict[str, dict[str, Any]] = {}
+    for dotted, value in overrides.items():
+        section, _, key = dotted.partition(".")
+        if not key or "." in key:
+            raise ConfigError(f"override key {dotted!r} must look like 'section.key'")
+        nested.setdefault(section, {})[key] = value
+    _merge(raw, nested, "overrides")
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+
+
+def load_config(path: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> Config:
+    """Load the defaults, then a user TOML file, then dotted-key overrides; validate all.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file with any subset of the sections ``[rig]``, ``[control]``, ``[sensor]``,
+        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``.
+    overrides : mapping, optional
+        Dotted keys, e.g. ``{"control.kp": 0.02}``; applied last.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        Unknown section or key, wrong type, non-finite or out-of-range value; the message
+        names the key, the value and the allowed range.
+    """
+    raw: dict[str, dict[str, Any]] = {}
+    for rel in DEFAULT_FILES:
+        _merge(raw, _read_toml(MODELS_DIR / rel), rel)
+    source = "defaults"
+    if path is not None:
+        _merge(raw, _read_toml(Path(path)), str(path))
+        source = str(path)
+    if overrides:
+        _apply_overrides(raw, overrides)
+        source = "overrides"
+    return _build(raw, source=source)
+
+
+def parse_set_options(items: list[str] | None) -> dict[str, Any]:
+    """Parse CLI ``--set KEY=VALUE`` items; VALUE is read as a TOML value, else a string."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. control.kp=0.02")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key.strip()] = value
+    return out
