@@ -137,6 +137,18 @@ class TaskConfig:
     hold_time: float = _p("s", 0.0, 60.0, doc="dwell in the band to complete a target")
     timeout: float = _p("s", 0.0, 600.0, doc="longest movement before it is ended",
                         lo_open=True)
+    velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="|qdot| above this is unstable",
+                               lo_open=True)
+    rom_margin: float = _p("rad", 0.0, 1.0, doc="unstable within this of the stops")
+    energy_bound: float = _p("J", 0.0, 100.0, doc="passivity observer: energy the robot may "
+                             "return beyond what it absorbed", lo_open=True)
+    oscillation_velocity: float = _p("rad/s", 0.0, 1000.0, doc="a velocity reversal counts "
+                                     "for oscillation if |qdot| peaked above this",
+                                     lo_open=True)
+    oscillation_reversals: int = _p("-", 2, 1000, doc="reversals within the window that "
+                                    "make a sustained oscillation")
+    oscillation_window: float = _p("s", 0.0, 60.0, doc="window of the oscillation count",
+                                   lo_open=True)
 
 
 @dataclass(frozen=True)

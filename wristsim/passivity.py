@@ -220,7 +220,7 @@ def _paper_margin(cfg: Config, B: FloatArray, K: FloatArray) -> FloatArray:
 def _polymul(p: FloatArray, q: FloatArray) -> FloatArray:
     """Product of polynomials in ``z^-1`` stored as (..., deg+1) coefficient arrays."""
     n = p.shape[-1] + q.shape[-1] - 1
-    out = np.zeros(np.broadcast_shapes(p.shape[:-1], q.shape[:-1]) + (n,))
+    out = np.zeros((*np.broadcast_shapes(p.shape[:-1], q.shape[:-1]), n))
     for i in range(p.shape[-1]):
         out[..., i:i + q.shape[-1]] += p[..., i:i + 1] * q
     return out
@@ -228,7 +228,7 @@ def _polymul(p: FloatArray, q: FloatArray) -> FloatArray:
 
 def _polyadd(p: FloatArray, q: FloatArray) -> FloatArray:
     n = max(p.shape[-1], q.shape[-1])
-    shape = np.broadcast_shapes(p.shape[:-1], q.shape[:-1]) + (n,)
+    shape = (*np.broadcast_shapes(p.shape[:-1], q.shape[:-1]), n)
     out = np.zeros(shape)
     out[..., :p.shape[-1]] += p
     out[..., :q.shape[-1]] += q
@@ -255,12 +255,12 @@ def _loop_polynomials(cfg: Config, B: FloatArray, K: FloatArray):
 def _loop_stable(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> NDArray[np.bool_]:
     """All roots of ``den + k_r z^{-1-d} num`` (in ``z``) strictly inside the unit circle."""
     kr, d = cfg.rig.gear_ratio, cfg.control.delay_samples
-    shifted = np.concatenate([np.zeros(tau_num.shape[:-1] + (1 + d,)), kr * tau_num], axis=-1)
+    shifted = np.concatenate([np.zeros((*tau_num.shape[:-1], 1 + d)), kr * tau_num], axis=-1)
     char = _polyadd(tau_den, shifted)          # coefficients of z^0, z^-1, ... ; poly in z
     lead = char[..., :1]
     monic = char[..., 1:] / lead
     n = monic.shape[-1]
-    comp = np.zeros(monic.shape[:-1] + (n, n))
+    comp = np.zeros((*monic.shape[:-1], n, n))
     comp[..., 0, :] = -monic
     if n > 1:
         idx = np.arange(n - 1)

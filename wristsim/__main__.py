@@ -1,0 +1,7 @@
+"""``python -m wristsim``: the same as the ``wristsim`` console script."""
+
+import sys
+
+from wristsim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,164 @@
+"""Command-line interface: ``wristsim <command>`` (also ``python -m wristsim``).
+
+Every command accepts ``--config FILE`` and repeated ``--set KEY=VALUE`` (dotted config
+keys, e.g. ``--set control.kp=0.02``). Bad input prints one ``error:`` line to stderr and
+exits with status 2 before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from wristsim.config import Config, ConfigError, load_config, parse_set_options
+
+__all__ = ["main"]
+
+
+class UsageError(ValueError):
+    """Bad command-line input (reported as ``error: ...``, exit status 2)."""
+
+
+def _load(args: argparse.Namespace) -> Config:
+    return load_config(args.config, parse_set_options(args.set))
+
+
+def _criterion(args: argparse.Namespace, cfg: Config) -> str:
+    return args.criterion or cfg.passivity.criterion
+
+
+def _check_out(path: str | None, suffixes: Sequence[str]) -> Path | None:
+    """Validate an output path before any work: parent folder exists, suffix allowed."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise UsageError(f"{path}: expected a file ending in {' or '.join(suffixes)}")
+    if not p.parent.exists():
+        raise UsageError(f"{path}: folder {p.parent} does not exist")
+    return p
+
+
+def _gain_pairs(gains: list[list[str]] | None) -> list[tuple[float, float]]:
+    if not gains:
+        raise UsageError("give at least one --gains B K pair (B in Nms/rad, K in Nm/rad)")
+    out = []
+    for b_text, k_text in gains:
+        try:
+            B, K = float(b_text), float(k_text)
+        except ValueError:
+            raise UsageError(f"--gains {b_text} {k_text}: B and K must be numbers") from None
+        if not (math.isfinite(B) and math.isfinite(K) and B > 0 and K > 0):
+            raise UsageError(f"--gains {b_text} {k_text}: B [Nms/rad] and K [Nm/rad] must be "
+                             "finite and > 0")
+        out.append((B, K))
+    return out
+
+
+def _json_number(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def cmd_passivity(args: argparse.Namespace) -> int:
+    """Verdict and margin for each ``--gains B K`` pair."""
+    from wristsim.passivity import margin
+
+    cfg = _load(args)
+    pairs = _gain_pairs(args.gains)
+    crit = _criterion(args, cfg)
+    B, K = (np.array(v) for v in zip(*pairs, strict=True))
+    m = margin(cfg, B, K, crit)
+    rows = [{"B": float(b), "K": float(k), "criterion": crit, "passive": bool(mi >= 0),
+             "margin": _json_number(mi)} for b, k, mi in zip(B, K, m, strict=True)]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    unit = "(eq. 4 left side)" if crit == "paper" else "Nms/rad"
+    print(f"criterion: {crit}   margin unit: {unit}")
+    print(f"{'B [Nms/rad]':>12} {'K [Nm/rad]':>12} {'passive':>8} {'margin':>12}")
+    for r in rows:
+        mtxt = "unstable" if r["margin"] is None else f"{r['margin']:.4g}"
+        print(f"{r['B']:>12.4g} {r['K']:>12.4g} {'yes' if r['passive'] else 'NO':>8} "
+              f"{mtxt:>12}")
+    return 0
+
+
+def cmd_zwidth(args: argparse.Namespace) -> int:
+    """The Z-width figure (paper's Fig. 3 plus criteria comparison) and its CSV."""
+    from wristsim.figures import write_curves_csv, zwidth_figure
+    from wristsim.passivity import CRITERIA
+
+    cfg = _load(args)
+    crit = args.criterion or "paper"
+    if crit not in CRITERIA:
+        raise UsageError(f"unknown criterion {crit!r}; known: {', '.join(CRITERIA)}")
+    out = _check_out(args.out, (".png",))
+    overlay = None
+    if args.empirical:
+        from wristsim.probe import probe_grid  # issue 3: the simulator's energy probe
+
+        overlay = probe_grid(cfg, progress=not args.quiet)
+    panels = zwidth_figure(cfg, out, crit, overlay=overlay)
+    csv_path = out.with_suffix(".csv")
+    write_curves_csv(csv_path, panels)
+    print(f"wrote {out} and {csv_path}")
+    for curve in panels[1]:
+        z = curve.region
+        finite = z.B_min[np.isfinite(z.B_min)]
+        span = (f"B_min from {finite.min():.3g} to {finite.max():.3g} Nms/rad"
+                if finite.size else "no passive gains on the grid")
+        print(f"  {z.criterion:>8}: {span} over K in [{z.K[0]:.3g}, {z.K[-1]:.3g}] Nm/rad")
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML file overriding the defaults")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override one config key, e.g. control.kp=0.02 (repeatable)")
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Namespace], int]]]:
+    parser = argparse.ArgumentParser(prog="wristsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    handlers: dict[str, Callable[[argparse.Namespace], int]] = {}
+
+    p = sub.add_parser("passivity", help="passivity verdict and margin of admittance gains")
+    _common(p)
+    p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
+                   help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
+    p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
+                   help="default: passivity.criterion of the config")
+    p.add_argument("--json", action="store_true", help="print a JSON list")
+    handlers["passivity"] = cmd_passivity
+
+    p = sub.add_parser("zwidth", help="Z-width figure (PNG) and curves (CSV)")
+    _common(p)
+    p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
+                   help="criterion of the first panel (default: paper, eq. 4)")
+    p.add_argument("--out", default="zwidth.png", help="PNG path; the CSV goes beside it")
+    p.add_argument("--empirical", action="store_true",
+                   help="overlay the simulator's energy probe on a gain grid")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    handlers["zwidth"] = cmd_zwidth
+    return parser, handlers
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``wristsim`` console script; returns the exit status."""
+    parser, handlers = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return handlers[args.command](args)
+    except (ConfigError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
