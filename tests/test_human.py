@@ -1,0 +1,221 @@
+"""The human motor model: minimum-jerk plans, reaching, fighting a stiff robot, determinism."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from scipy import optimize
+
+from wristsim.config import load_config
+from wristsim.human import REFERENCE_AMPLITUDE, HumanModel, HumanOptions, minimum_jerk
+from wristsim.model import WristModel, build_model, set_subject_parameters
+from wristsim.subjects import Subjects, load_population, nominal_subjects, sample_subjects
+
+CFG = load_config()
+TARGET = CFG.task.target_flexion          # 0.8 rad
+TOL = CFG.task.tolerance                  # 0.08 rad half-band
+TICK = 1.0 / CFG.control.rate_hz          # the human is evaluated once per controller tick
+DT = 1.0e-3                               # plant integration step of the numpy tests
+
+
+def _with(subjects: Subjects, **fields: float) -> Subjects:
+    values = subjects.to_dict()
+    for name, value in fields.items():
+        values[name] = np.full(len(subjects), value)
+    return Subjects(**values)
+
+
+def _s_at(fraction: float) -> float:
+    """Normalized time at which the rest-to-rest minimum-jerk profile reaches ``fraction``."""
+    return optimize.brentq(lambda s: 10 * s**3 - 15 * s**4 + 6 * s**5 - fraction, 0.0, 1.0,
+                           xtol=1e-14)
+
+
+def _simulate(subjects, *, j_robot=CFG.rig.handler_inertia, k_env=0.0, options=None, seed=0,
+              t_end=4.0, target=TARGET):
+    """Rigid hand + robot inertia, passive wrist, an environment spring; human at TICK (ZOH).
+
+    ``J q'' = tau - (k_w + k_env) q - b_w q'``, semi-implicit Euler at DT.
+    Returns the first time each world is inside the band, the angles and the torques.
+    """
+    n = len(subjects)
+    human = HumanModel(subjects, np.random.default_rng(seed), options)
+    j = subjects.hand_inertia + j_robot
+    q, qd, tau = np.zeros(n), np.zeros(n), np.zeros(n)
+    every = round(TICK / DT)
+    steps = round(t_end / DT)
+    reach = np.full(n, np.nan)
+    qs, taus = np.empty((steps, n)), np.empty((steps, n))
+    for k in range(steps):
+        if k % every == 0:
+            tau = human(k * DT, q, qd, target, np.abs(q - target) <= TOL)
+        acc = (tau - (subjects.wrist_stiffness + k_env) * q - subjects.wrist_damping * qd) / j
+        qd = qd + DT * acc
+        q = q + DT * qd
+        inside = (np.abs(q - target) <= TOL) & np.isnan(reach)
+        reach[inside] = (k + 1) * DT
+        qs[k], taus[k] = q, tau
+    return reach, qs, taus, human
+
+
+# -- minimum jerk ----------------------------------------------------------------------------
+
+def test_minimum_jerk_rest_to_rest_is_flash_hogan():
+    s = np.linspace(0.0, 1.0, 101)
+    x = minimum_jerk(s * 0.5, 0.0, 0.5, 0.2, 0.0, 0.0, 1.0)[0]
+    np.testing.assert_allclose(x, 0.2 + 0.8 * (10 * s**3 - 15 * s**4 + 6 * s**5),
+                               rtol=0, atol=8 * np.finfo(float).eps)
+
+
+def test_minimum_jerk_boundary_conditions_and_derivatives():
+    x0, v0, a0, xe, t0, T = 0.3, -1.2, 4.0, -0.7, 1.0, 0.4
+    x, xd, xdd = minimum_jerk(np.array([t0, t0 + T, t0 + 2 * T]), t0, T, x0, v0, a0, xe)
+    np.testing.assert_allclose([x[0], xd[0], xdd[0]], [x0, v0, a0], rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose([x[1], xd[1], xdd[1]], [xe, 0, 0], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal([x[2], xd[2], xdd[2]], [xe, 0.0, 0.0])
+    # central differences: truncation h^2/6 max|f'''| plus round-off eps max|f| / h
+    h = 1e-5
+    t = np.linspace(t0 + 0.01, t0 + T - 0.01, 50)
+    xp, xdp, _ = minimum_jerk(t + h, t0, T, x0, v0, a0, xe)
+    xm, xdm, _ = minimum_jerk(t - h, t0, T, x0, v0, a0, xe)
+    _, xd_, xdd_ = minimum_jerk(t, t0, T, x0, v0, a0, xe)
+    tt = np.linspace(t0, t0 + T, 2001)
+    jerk = np.gradient(minimum_jerk(tt, t0, T, x0, v0, a0, xe)[2], tt)
+    snap = np.gradient(jerk, tt)
+    eps = np.finfo(float).eps
+    np.testing.assert_allclose((xp - xm) / (2 * h), xd_, rtol=0,
+                               atol=2 * (h**2 / 6 * np.abs(jerk).max() + eps * 2 / h))
+    np.testing.assert_allclose((xdp - xdm) / (2 * h), xdd_, rtol=0,
+                               atol=2 * (h**2 / 6 * np.abs(snap).max() + eps * 50 / h))
+
+
+# -- reaching with a transparent robot -------------------------------------------------------
+
+def test_adapted_noise_free_subject_follows_its_plan():
+    # With the exact internal model (J_load = the robot's inertia) and no noise, feedforward
+    # cancels the plant in continuous time: q = x. Sampling at TICK with a zero-order hold delays
+    # the torque by TICK/2 on average; integration adds DT. The band is entered when the plan
+    # reaches (A - tol)/A of the amplitude: t = RT + s* T(A), to within TICK + DT.
+    subjects = _with(nominal_subjects("healthy"), noise_coefficient=0.0)
+    j_robot = CFG.rig.total_inertia
+    reach, qs, _, _ = _simulate(subjects, j_robot=j_robot,
+                                options=HumanOptions(load_inertia=j_robot))
+    t_ideal = subjects.reaction_time[0] + _s_at((TARGET - TOL) / TARGET) * \
+        subjects.movement_duration[0] * (TARGET / REFERENCE_AMPLITUDE) ** 0.5
+    assert abs(reach[0] - t_ideal) <= TICK + DT
+    assert qs[-1, 0] == pytest.approx(TARGET, abs=TOL / 10)
+
+
+def test_healthy_subjects_reach_within_a_second():
+    # Relaxed (naive: J_load = 0), noisy subjects with the handler's inertia only. The plan
+    # ends at RT + T(A); the ideal entry is at RT + s* T with s* = 0.69, so the unmodelled
+    # inertia may cost up to (1 - s*) T of lag; RT + T <= 0.3 + 0.8 s for this population.
+    subjects = sample_subjects(np.random.default_rng(1), 200, "healthy")
+    reach, qs, _, human = _simulate(subjects, t_end=2.0)
+    assert not np.isnan(reach).any()
+    plan_end = subjects.reaction_time + subjects.movement_duration
+    assert np.all(reach <= plan_end)
+    assert reach.max() < 1.0
+    assert np.median(reach) < 0.7
+    # they stay on target: within the band at the end, no worse than one band of overshoot
+    assert np.all(np.abs(qs[-1] - TARGET) <= TOL)
+    assert qs.max() < TARGET + 2 * TOL
+    assert human.corrections.max() <= 1
+
+
+def test_nothing_happens_before_the_reaction_time():
+    subjects = nominal_subjects("healthy")
+    human = HumanModel(subjects, np.random.default_rng(0))
+    rt = subjects.reaction_time[0]
+    for t in np.arange(0.0, rt, TICK):
+        assert human(t, 0.0, 0.0, TARGET, False)[0] == 0.0   # resting at 0: zero torque
+    assert human(rt + 0.05, 0.0, 0.0, TARGET, False)[0] > 0.0
+
+
+# -- fighting the robot ----------------------------------------------------------------------
+
+def test_a_stiff_environment_slows_but_does_not_stop_the_subject():
+    subjects = nominal_subjects("healthy")
+    free, _, _, _ = _simulate(subjects)
+    k_env = 5.0
+    stiff, _, taus, human = _simulate(subjects, k_env=k_env, t_end=10.0)
+    assert np.isfinite(stiff[0]) and stiff[0] > free[0] + subjects.visual_delay[0]
+    assert human.corrections[0] >= 1                          # it re-planned to get there
+    # static torque needed at the band's near edge: (k_w + k_env) (target - tol)
+    need = (subjects.wrist_stiffness[0] + k_env) * (TARGET - TOL)
+    assert np.abs(taus).max() >= need
+    assert np.abs(taus).max() <= subjects.max_torque[0]
+
+
+def test_saturation_at_max_voluntary_torque():
+    subjects = _with(nominal_subjects("healthy"), max_torque=0.5)
+    reach, _, taus, _ = _simulate(subjects, k_env=5.0, t_end=4.0)
+    assert np.abs(taus).max() == pytest.approx(0.5)
+    # 0.5 Nm cannot hold (k_w + k_env)(target - tol) = 4.5 Nm: the band is never reached
+    assert np.isnan(reach[0])
+
+
+# -- determinism -----------------------------------------------------------------------------
+
+def test_same_generator_same_torques():
+    subjects = sample_subjects(np.random.default_rng(2), 8, "impaired")
+    a = _simulate(subjects, seed=5, t_end=1.5)[2]
+    b = _simulate(subjects, seed=5, t_end=1.5)[2]
+    c = _simulate(subjects, seed=6, t_end=1.5)[2]
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_rejects_a_legacy_random_state():
+    with pytest.raises(TypeError):
+        HumanModel(nominal_subjects(), np.random.RandomState(0))  # type: ignore[arg-type]
+
+
+# -- in the MuJoCo scene ---------------------------------------------------------------------
+
+def _scene_run(subjects, t_end=2.0):
+    model = build_model(CFG, "scene")
+    set_subject_parameters(model, subjects)
+    idx = WristModel(model)
+    data = mujoco.MjData(model)
+    human = HumanModel(subjects, np.random.default_rng(0))
+    dt = model.opt.timestep
+    every = round(TICK / dt)
+    reach, qmax = np.nan, 0.0
+    for k in range(round(t_end / dt)):
+        if k % every == 0:   # motor at zero torque; the marker shows the handler angle
+            q_marker = idx.handler_angle(data.qpos)
+            tau = human(data.time, idx.wrist_angle(data.qpos), idx.wrist_velocity(data.qvel),
+                        TARGET, abs(q_marker - TARGET) <= TOL)
+            idx.set_muscle_torque(data.ctrl, tau[0])
+        mujoco.mj_step(model, data)
+        q = idx.handler_angle(data.qpos)
+        qmax = max(qmax, abs(q))
+        if np.isnan(reach) and abs(q - TARGET) <= TOL:
+            reach = data.time
+    warnings = [data.warning[i].number for i in range(mujoco.mjtWarning.mjNWARNING.value)]
+    return reach, qmax, idx.handler_angle(data.qpos), warnings
+
+
+def test_scene_subject_reaches_with_the_motor_off():
+    subjects = nominal_subjects("healthy")
+    reach, _, q_end, warnings = _scene_run(subjects)
+    # robot inertia here: handler + reflected rotor (1.7e-3 kg m^2), plus the rig's damping
+    assert reach < subjects.reaction_time[0] + subjects.movement_duration[0] < 1.0
+    assert abs(q_end - TARGET) <= TOL
+    assert not any(warnings)
+
+
+def test_extreme_impaired_subject_is_stable_at_the_tick_rate():
+    # The sampled impedance loop's worst case: lightest hand, highest co-contraction and grip.
+    pop = load_population("impaired").parameters
+    worst = {name: pop[name].hi for name in
+             ("cocontraction_stiffness", "cocontraction_damping", "grip_stiffness",
+              "noise_coefficient")}
+    worst["hand_inertia"] = pop["hand_inertia"].lo
+    subjects = _with(nominal_subjects("impaired"), **worst)
+    reach, qmax, _, warnings = _scene_run(subjects, t_end=3.0)
+    assert not any(warnings)
+    assert qmax < CFG.rig.range_of_motion
+    assert np.isfinite(reach)

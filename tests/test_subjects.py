@@ -1,0 +1,153 @@
+"""Subject populations: files, sampling determinism, truncation, documented directions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import special
+
+from wristsim.subjects import (
+    PopulationError,
+    Subjects,
+    known_populations,
+    load_population,
+    main_subjects,
+    nominal_subjects,
+    sample_subjects,
+    subjects_table,
+)
+
+
+def test_known_populations():
+    assert {"healthy", "impaired"} <= set(known_populations())
+    for name in known_populations():
+        pop = load_population(name)
+        assert set(pop.parameters) == set(Subjects.field_names())
+
+
+def test_unknown_population_lists_known():
+    with pytest.raises(PopulationError, match="known populations: healthy, impaired"):
+        load_population("athletes")
+
+
+def test_same_seed_same_subjects():
+    a = sample_subjects(np.random.default_rng(7), 50, "impaired")
+    b = sample_subjects(np.random.default_rng(7), 50, "impaired")
+    c = sample_subjects(np.random.default_rng(8), 50, "impaired")
+    for name in Subjects.field_names():
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert not np.array_equal(getattr(a, name), getattr(c, name))
+
+
+def test_only_a_generator_is_accepted():
+    with pytest.raises(TypeError):
+        sample_subjects(np.random.RandomState(0), 5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError):
+        sample_subjects(np.random.default_rng(0), 0)
+
+
+@pytest.mark.parametrize("population", ["healthy", "impaired"])
+def test_samples_respect_bounds_and_medians(population):
+    n = 20000
+    pop = load_population(population)
+    s = sample_subjects(np.random.default_rng(11), n, population)
+    assert len(s) == n
+    # The fraction of draws below the truncated median is Binomial(n, 1/2)/n: its standard
+    # deviation is 0.5/sqrt(n); 5 sigma gives a false-alarm rate below 1e-6 per parameter.
+    tol = 5 * 0.5 / np.sqrt(n)
+    for name, dist in pop.parameters.items():
+        values = getattr(s, name)
+        assert values.shape == (n,)
+        assert np.all((values >= dist.lo) & (values <= dist.hi)), name
+        assert abs(np.mean(values < dist.nominal()) - 0.5) < tol, name
+
+
+def test_nominal_is_median_of_truncated_lognormal():
+    dist = load_population("healthy").parameters["grip_stiffness"]
+    z = lambda x: (np.log(x) - np.log(dist.loc)) / np.log(dist.scale)  # noqa: E731
+    p_lo, p_hi, p_mid = special.ndtr([z(dist.lo), z(dist.hi), z(dist.nominal())])
+    assert (p_mid - p_lo) == pytest.approx(p_hi - p_mid, rel=1e-12)
+
+
+# Documented directions (models/README.md): impaired is stiffer, slower, weaker, noisier, with
+# a smaller active range, a softer (weaker) grip, and the same hand inertia.
+HIGHER = ["wrist_stiffness", "wrist_damping", "cocontraction_stiffness", "reaction_time",
+          "movement_duration", "visual_delay", "noise_coefficient", "target_extension"]
+LOWER = ["max_torque", "target_flexion", "grip_stiffness"]
+
+
+def test_populations_differ_in_documented_direction():
+    h, i = nominal_subjects("healthy"), nominal_subjects("impaired")
+    hs = sample_subjects(np.random.default_rng(1), 4000, "healthy")
+    is_ = sample_subjects(np.random.default_rng(1), 4000, "impaired")
+    for name in HIGHER:
+        assert getattr(i, name)[0] > getattr(h, name)[0], name
+        assert getattr(is_, name).mean() > getattr(hs, name).mean(), name
+    for name in LOWER:
+        assert getattr(i, name)[0] < getattr(h, name)[0], name
+        assert getattr(is_, name).mean() < getattr(hs, name).mean(), name
+    assert i.hand_inertia[0] == h.hand_inertia[0]
+    # target_extension is negative: "higher" means a smaller extension
+    assert abs(i.target_extension[0]) < abs(h.target_extension[0])
+
+
+def test_ranges_match_design():
+    # DESIGN.md section 4 ranges for the healthy population
+    p = load_population("healthy").parameters
+    assert (p["hand_inertia"].lo, p["hand_inertia"].hi) == (2e-3, 5e-3)
+    assert (p["wrist_stiffness"].lo, p["wrist_stiffness"].hi) == (0.5, 3.0)
+    assert (p["wrist_damping"].lo, p["wrist_damping"].hi) == (0.01, 0.1)
+    assert (p["grip_stiffness"].lo, p["grip_stiffness"].hi) == (10.0, 100.0)
+    assert (p["reaction_time"].lo, p["reaction_time"].hi) == (0.15, 0.3)
+    assert (p["movement_duration"].lo, p["movement_duration"].hi) == (0.3, 0.8)
+    assert (p["target_flexion"].lo, p["target_flexion"].hi) == (0.6, 1.0)
+    assert (p["target_extension"].lo, p["target_extension"].hi) == (-1.0, -0.6)
+    assert load_population("impaired").parameters["cocontraction_stiffness"].hi == 20.0
+
+
+def test_subjects_validation():
+    good = nominal_subjects(n=2).to_dict()
+    with pytest.raises(PopulationError, match="entries"):
+        Subjects(**{**good, "hand_inertia": np.ones(3) * 3e-3})
+    with pytest.raises(PopulationError, match="hand_inertia"):
+        Subjects(**{**good, "hand_inertia": np.array([3e-3, -1.0])})
+    s = Subjects(**good)
+    with pytest.raises(ValueError):
+        s.hand_inertia[0] = 1.0  # read-only
+    assert len(s.take(1)) == 1 and len(s.take([0, 1])) == 2
+
+
+def test_bad_population_files(tmp_path):
+    text = (tmp_path / "p.toml")
+    text.write_text('name = "x"\n[parameters.hand_inertia]\ndistribution = "gamma"\n')
+    with pytest.raises(PopulationError, match="missing parameters"):
+        load_population(text)
+    healthy = load_population("healthy").path.read_text()
+    text.write_text(healthy.replace('distribution = "uniform"\nbounds = [0.10, 0.20]',
+                                    'distribution = "gamma"\nbounds = [0.10, 0.20]'))
+    with pytest.raises(PopulationError, match=r"visual_delay.*allowed: lognormal"):
+        load_population(text)
+    text.write_text(healthy.replace("bounds = [2.0e-3, 5.0e-3]", "bounds = [2.0e-3, 5.0]"))
+    with pytest.raises(PopulationError, match="admissible range"):
+        load_population(text)
+    text.write_text("not toml [")
+    with pytest.raises(PopulationError, match="not valid TOML"):
+        load_population(text)
+
+
+def test_table_and_cli_text():
+    out = main_subjects(10, 1, "healthy")
+    lines = out.splitlines()
+    assert lines[0].startswith("population 'healthy'") and "seed = 1" in lines[0]
+    assert len(lines) == 1 + 2 + 10        # header, names, units, one row per subject
+    assert "[Nm/rad]" in lines[2]
+    assert main_subjects(10, 1, "healthy") == out
+    assert subjects_table(nominal_subjects()).count("\n") == 2
+    with pytest.raises(PopulationError, match="known populations"):
+        main_subjects(3, 1, "nobody")
+
+
+def test_reachable_angle():
+    s = nominal_subjects("healthy")
+    assert s.reachable_angle()[0] == pytest.approx(s.max_torque[0] / s.wrist_stiffness[0])
+    assert s.reachable_angle()[0] > s.target_flexion[0]
