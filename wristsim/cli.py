@@ -117,6 +117,89 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _population(name: str) -> str:
+    from wristsim.subjects import known_populations
+
+    if name not in known_populations():
+        raise UsageError(f"unknown population {name!r}; known: {', '.join(known_populations())}")
+    return name
+
+
+def cmd_subjects(args: argparse.Namespace) -> int:
+    """Print N sampled subjects of a population as a table."""
+    from wristsim.subjects import sample_subjects, subjects_table
+
+    _load(args)
+    if args.n < 1:
+        raise UsageError("--n must be >= 1")
+    subjects = sample_subjects(np.random.default_rng(args.seed), args.n,
+                               _population(args.population))
+    print(subjects_table(subjects))
+    return 0
+
+
+def cmd_trial(args: argparse.Namespace) -> int:
+    """Simulate one movement per world with the given gains and print its metrics."""
+    from wristsim.passivity import is_passive
+    from wristsim.sim import run_movements
+    from wristsim.subjects import sample_subjects
+
+    cfg = _load(args)
+    ((B, K),) = _gain_pairs([args.gains])
+    if args.n < 1:
+        raise UsageError("--n must be >= 1")
+    subjects = sample_subjects(np.random.default_rng(args.subject_seed), args.n,
+                               _population(args.population))
+    result = run_movements(cfg, B, K, subjects, np.random.default_rng(args.seed),
+                           record=False)
+    passive = bool(is_passive(cfg, B, K))
+    rows = result.metrics.as_records()
+    for i, r in enumerate(rows):
+        r.update({"world": i, "B": B, "K": K, "passive": passive})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"B = {B:g} Nms/rad, K = {K:g} Nm/rad: {'passive' if passive else 'NOT passive'} "
+          f"under the '{cfg.passivity.criterion}' criterion; population {args.population}")
+    print(f"{'world':>5} {'tau_rms [Nm]':>13} {'T_total [s]':>12} {'unstable':>9}  reason")
+    for r in rows:
+        print(f"{r['world']:>5} {r['tau_rms']:>13.4f} {r['T_total']:>12.2f} "
+              f"{'yes' if r['unstable'] else 'no':>9}  {r['reason'] or '-'}")
+    return 0
+
+
+def cmd_probe(args: argparse.Namespace) -> int:
+    """Energy absorbed by the simulated robot under imposed sinusoidal port motion."""
+    from wristsim.probe import probe
+
+    cfg = _load(args)
+    pairs = _gain_pairs(args.gains)
+    B, K = (np.array(v) for v in zip(*pairs, strict=True))
+    res = probe(cfg, B, K, progress=not args.json)
+    rows = []
+    for i in range(B.size):
+        rows.append({"B": float(B[i]), "K": float(K[i]),
+                     "min_mean_power": float(res.min_mean_power[i]),
+                     "passive": bool(res.passive[i]),
+                     "frequencies_rad_s": [float(x) for x in res.w[i]],
+                     "re_z_measured": [float(x) for x in res.re_z[i]],
+                     "re_z_predicted": [float(x) for x in res.re_z_predicted[i]],
+                     "saturated": bool(res.saturated[i].any())})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        print(f"B = {r['B']:g} Nms/rad, K = {r['K']:g} Nm/rad: "
+              f"{'absorbs energy at every probe frequency' if r['passive'] else 'GENERATES energy'}"
+              f" (min mean power {r['min_mean_power']:.3g} W"
+              f"{', drive saturated' if r['saturated'] else ''})")
+        print(f"  {'w [rad/s]':>10} {'Re Z sim':>10} {'Re Z_T':>10}   [Nms/rad]")
+        for w, zs, zp in zip(r["frequencies_rad_s"], r["re_z_measured"], r["re_z_predicted"],
+                             strict=True):
+            print(f"  {w:>10.3g} {zs:>10.4f} {zp:>10.4f}")
+    return 0
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML file overriding the defaults")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -146,6 +229,32 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
                    help="overlay the simulator's energy probe on a gain grid")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     handlers["zwidth"] = cmd_zwidth
+
+    p = sub.add_parser("subjects", help="sample subjects of a population and print them")
+    _common(p)
+    p.add_argument("--n", type=int, default=10, help="number of subjects")
+    p.add_argument("--seed", type=int, default=1, help="seed of the subject generator")
+    p.add_argument("--population", default="healthy", help="population name (models/populations)")
+    handlers["subjects"] = cmd_subjects
+
+    p = sub.add_parser("trial", help="simulate movements with fixed admittance gains")
+    _common(p)
+    p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
+                   help="B_y [Nms/rad] and K_y [Nm/rad]")
+    p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
+    p.add_argument("--population", default="healthy")
+    p.add_argument("--n", type=int, default=1, help="worlds (subjects), run as one batch")
+    p.add_argument("--seed", type=int, default=0, help="seed of sensor and motor noise")
+    p.add_argument("--json", action="store_true", help="print a JSON list, one object per world")
+    handlers["trial"] = cmd_trial
+
+    p = sub.add_parser("probe", help="empirical passivity: energy under imposed port motion")
+    _common(p)
+    p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
+                   help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON list with keys B, K, min_mean_power, passive, ...")
+    handlers["probe"] = cmd_probe
     return parser, handlers
 
 

@@ -108,6 +108,7 @@ __all__ = [
     "CRITERIA",
     "ZWidth",
     "impedance",
+    "imposed_motion_poles",
     "is_passive",
     "margin",
     "realpart_numerator",
@@ -252,21 +253,36 @@ def _loop_polynomials(cfg: Config, B: FloatArray, K: FloatArray):
     return tau_num, tau_den, Cp
 
 
-def _loop_stable(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> NDArray[np.bool_]:
-    """All roots of ``den + k_r z^{-1-d} num`` (in ``z``) strictly inside the unit circle."""
+def _loop_roots(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> np.ndarray:
+    """Roots in ``z`` of ``den + k_r z^{-1-d} num``: the imposed-motion loop's poles."""
     kr, d = cfg.rig.gear_ratio, cfg.control.delay_samples
     shifted = np.concatenate([np.zeros((*tau_num.shape[:-1], 1 + d)), kr * tau_num], axis=-1)
     char = _polyadd(tau_den, shifted)          # coefficients of z^0, z^-1, ... ; poly in z
-    lead = char[..., :1]
-    monic = char[..., 1:] / lead
+    monic = char[..., 1:] / char[..., :1]
     n = monic.shape[-1]
     comp = np.zeros((*monic.shape[:-1], n, n))
     comp[..., 0, :] = -monic
     if n > 1:
         idx = np.arange(n - 1)
         comp[..., idx + 1, idx] = 1.0
-    roots = np.linalg.eigvals(comp)
-    return np.all(np.abs(roots) < 1.0 - 1e-12, axis=-1)
+    return np.linalg.eigvals(comp)
+
+
+def _loop_stable(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> NDArray[np.bool_]:
+    """All imposed-motion poles strictly inside the unit circle."""
+    return np.all(np.abs(_loop_roots(cfg, tau_num, tau_den)) < 1.0 - 1e-12, axis=-1)
+
+
+def imposed_motion_poles(cfg: Config, B: ArrayLike, K: ArrayLike) -> np.ndarray:
+    """Poles in ``z`` of the sampled loop under imposed port motion, shape (..., n).
+
+    They are the poles of eq. (S1): the filter, the admittance and the force feedback of the
+    sensor through the delay. Stable iff all ``|z| < 1``; the slowest sets how long a probe
+    must settle (time constant ``-T / ln max|z|``).
+    """
+    B, K = np.broadcast_arrays(np.asarray(B, dtype=float), np.asarray(K, dtype=float))
+    tau_num, tau_den, _ = _loop_polynomials(cfg, B, K)
+    return _loop_roots(cfg, tau_num, tau_den)
 
 
 def _eval_poly(p: FloatArray, zinv: np.ndarray) -> np.ndarray:

@@ -1,0 +1,88 @@
+"""Closed-loop simulator throughput against bare ``mujoco.batch`` stepping, in one run.
+
+Run: ``python scripts/bench_sim.py [--n 1 5 64 256] [--nthread 1]``. For each batch size N
+it times (a) :func:`wristsim.sim.run_movements` (controller, sensor model, human model,
+task, every tick) on N default-population subjects with passive gains, and (b) bare
+``Batch.step`` of the same scene, ``T / sim.timestep`` substeps per call, replaying the
+commands (a) recorded so that the physics is identical and only the closed loop's Python work
+is missing; it prints physics steps per second of both, their ratio, and movements per second
+of the closed loop (wall time including model building).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from wristsim.config import load_config
+from wristsim.model import WristModel, build_model, set_subject_parameters
+from wristsim.sim import run_movements, substeps_per_tick
+from wristsim.subjects import sample_subjects
+
+
+def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:
+    """Bare stepping of the same movements: the recorded commands written, nothing computed.
+
+    The physics (solver iterations depend on the motion) is the closed loop's own; the only
+    Python work per tick is one ``ctrl`` write and the ``step`` call.
+    """
+    model = build_model(cfg, "scene")
+    idx = WristModel(model)
+    n = len(subjects)
+    batch = mjbatch.Batch(model, n, nthread)
+    set_subject_parameters(batch, subjects)
+    batch.reset(keyframe=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    ctrl = batch.bind("ctrl")
+    n_sub = substeps_per_tick(cfg)
+    tr = result.trace
+    commands = np.zeros((tr.t.size, n, model.nu))
+    commands[:, :, idx.motor_ctrl] = (tr.tau_motor / cfg.rig.gear_ratio).T
+    commands[:, :, idx.muscle_ctrl] = tr.tau_human.T
+    active_ids = [np.flatnonzero(a) for a in tr.active.T]
+    stage = mujoco.mjtStage.mjSTAGE_ACC.value
+    t0 = time.perf_counter()
+    for k, ids in enumerate(active_ids):
+        if ids.size == 0:
+            break
+        ctrl[:] = commands[k]
+        batch.step(ids=ids, nstep=n_sub, stage=stage)
+    wall = time.perf_counter() - t0
+    return int(tr.active.sum()) * n_sub / wall
+
+
+def closed_loop(cfg, subjects, nthread: int, B: float, K: float):
+    """(physics steps per second, movements per second, result) of the full closed loop."""
+    n_sub = substeps_per_tick(cfg)
+    t0 = time.perf_counter()
+    result = run_movements(cfg, B, K, subjects, np.random.default_rng(0), record=True,
+                           nthread=nthread)
+    wall = time.perf_counter() - t0
+    steps = int(result.trace.active.sum()) * n_sub
+    return steps / wall, len(subjects) / wall, result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[1, 5, 64, 256])
+    ap.add_argument("--nthread", type=int, default=1)
+    ap.add_argument("--gains", type=float, nargs=2, default=[0.05, 0.05], metavar=("B", "K"))
+    args = ap.parse_args()
+    cfg = load_config()
+    print(f"scene model, dt = {cfg.sim.timestep * 1e3:g} ms, controller {cfg.control.rate_hz:g} "
+          f"Hz ({substeps_per_tick(cfg)} substeps/tick), nthread = {args.nthread}, "
+          f"gains B = {args.gains[0]:g} Nms/rad, K = {args.gains[1]:g} Nm/rad")
+    print(f"{'N':>5} {'bare steps/s':>14} {'closed-loop steps/s':>20} {'ratio':>7} "
+          f"{'movements/s':>12}")
+    for n in args.n:
+        subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
+        loop, mps, result = closed_loop(cfg, subjects, args.nthread, *args.gains)
+        bare = replay_steps_per_second(cfg, subjects, result, args.nthread)
+        print(f"{n:>5} {bare:>14.4g} {loop:>20.4g} {loop / bare:>7.2f} {mps:>12.3g}")
+
+
+if __name__ == "__main__":
+    main()
