@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import Config
+from wristsim.noise import WorldNoise
 
 __all__ = [
     "AdmittanceController",
@@ -94,12 +95,13 @@ class SensorModel:
     Used by the simulator only (on the rig the hardware provides them). The encoder
     quantizes the motor angle to ``rig.encoder_counts_per_rev`` counts per motor revolution
     (``2 pi / (cpr k_r)`` rad at the handler); the torque sample gets white noise of
-    ``sensor.noise_std`` [Nm] from the injected generator and is quantized to
+    ``sensor.noise_std`` [Nm] from the injected generator (or per-world
+    :class:`~wristsim.noise.WorldNoise`) and is quantized to
     ``sensor.resolution`` [Nm].
     """
 
     cfg: Config
-    rng: np.random.Generator
+    rng: np.random.Generator | WorldNoise
 
     def __post_init__(self) -> None:
         cpr = self.cfg.rig.encoder_counts_per_rev
@@ -112,7 +114,7 @@ class SensorModel:
         theta = np.round(q / self.angle_step) * self.angle_step if self.angle_step else q
         s = self.cfg.sensor
         if s.noise_std > 0.0:
-            tau = tau + self.rng.normal(0.0, s.noise_std, size=tau.shape)
+            tau = tau + s.noise_std * self.rng.standard_normal(tau.shape)
         if s.resolution > 0.0:
             tau = np.round(tau / s.resolution) * s.resolution
         return theta, tau

@@ -60,6 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wristsim.noise import WorldNoise
 from wristsim.subjects import Subjects
 
 __all__ = [
@@ -151,8 +152,9 @@ class HumanModel:
     ----------
     subjects : Subjects
         One entry per world.
-    rng : numpy.random.Generator
-        The only source of randomness (motor noise).
+    rng : numpy.random.Generator or wristsim.noise.WorldNoise
+        The only source of randomness (motor noise); a :class:`~wristsim.noise.WorldNoise`
+        gives each world its own stream.
     options : HumanOptions, optional
 
     Notes
@@ -166,8 +168,9 @@ class HumanModel:
 
     def __init__(self, subjects: Subjects, rng: np.random.Generator,
                  options: HumanOptions | None = None) -> None:
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if not isinstance(rng, np.random.Generator | WorldNoise):
+            raise TypeError("rng must be a numpy.random.Generator or a WorldNoise, got "
+                            f"{type(rng).__name__}")
         self.subjects = subjects
         self.rng = rng
         self.options = options or HumanOptions()

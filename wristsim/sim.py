@@ -27,6 +27,7 @@ joint damping.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -38,6 +39,7 @@ from wristsim.config import Config, ConfigError
 from wristsim.control import AdmittanceController, SensorModel
 from wristsim.human import HumanModel, HumanOptions
 from wristsim.model import WristModel, build_model, set_subject_parameters
+from wristsim.noise import SeedLike, world_streams
 from wristsim.subjects import Subjects
 from wristsim.task import MovementMetrics, Task
 
@@ -94,7 +96,8 @@ def substeps_per_tick(cfg: Config) -> int:
 
 
 def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
-                  rng: np.random.Generator, *, record: bool = True, nthread: int = 1,
+                  rng: np.random.Generator | Sequence[SeedLike], *, record: bool = True,
+                  nthread: int = 1,
                   human_options: HumanOptions | None = None) -> TrialResult:
     """Simulate one movement per world (subject ``i`` with gains ``B[i], K[i]``).
 
@@ -105,8 +108,10 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
         Admittance damping [Nms/rad] and stiffness [Nm/rad].
     subjects : Subjects
         N subjects (or 1, broadcast to every world).
-    rng : numpy.random.Generator
-        The only randomness (sensor noise, motor noise); same seed, same result.
+    rng : numpy.random.Generator or sequence of seeds
+        The only randomness (sensor noise, motor noise), split into independent per-world
+        streams (:func:`wristsim.noise.world_streams`): with one seed per world, a world's
+        movement does not depend on the batch it runs in. Same seeds, same result.
     record : bool
         Keep the per-tick :class:`Trace`.
     nthread : int
@@ -138,7 +143,7 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     ctrl, sens = batch.bind("ctrl"), batch.bind("sensordata")
 
-    rng_sensor, rng_human = rng.spawn(2)
+    rng_sensor, rng_human = world_streams(rng, n, 2)
     controller = AdmittanceController(cfg, B, K)
     sensors = SensorModel(cfg, rng_sensor)
     human = HumanModel(subjects, rng_human, human_options)
