@@ -220,18 +220,22 @@ class Config:
 def _check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
     key = f"{section}.{f.name}"
     meta = f.metadata
+    allowed = ""
+    if meta["lo"] is not None:
+        allowed = (f"; allowed range is {'(' if meta['lo_open'] else '['}{meta['lo']:g}, "
+                   f"{meta['hi']:g}] {meta['unit']}")
     want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
                                                       "bool": bool}[f.type]
     if want is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected a number [{meta['unit']}]")
+            raise ConfigError(f"{key} = {value!r} ({source}): expected a number{allowed}")
         value = float(value)
         if not math.isfinite(value):
-            raise ConfigError(f"{key} = {value!r} ({source}): must be finite")
+            raise ConfigError(f"{key} = {value!r} ({source}): must be finite{allowed}")
     elif want is int:
         if isinstance(value, bool) or not (isinstance(value, int)
                                            or (isinstance(value, float) and value.is_integer())):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected an integer")
+            raise ConfigError(f"{key} = {value!r} ({source}): expected an integer{allowed}")
         value = int(value)
     elif want is bool:
         if not isinstance(value, bool):
@@ -290,7 +294,7 @@ def _apply_overrides(raw: dict[str, dict[str, Any]], overrides: Mapping[str, Any
     nested: dict[str, dict[str, Any]] = {}
     for dotted, value in overrides.items():
         section, _, key = dotted.partition(".")
-        if not key or "." in key:
+        if not section or not key or "." in key:
             raise ConfigError(f"override key {dotted!r} must look like 'section.key'")
         nested.setdefault(section, {})[key] = value
     _merge(raw, nested, "overrides")

@@ -75,12 +75,24 @@ other components lie at ``w + 2 pi m / T`` and carry no mean power against a sin
              \frac{U}{Q}.
 
 The criterion is: the imposed-motion loop ``1 + k_r z^{-1-d} C_tau`` (with ``A`` and ``F``)
-is stable, and ``min_w Re Z_T(w) >= 0`` on ``n_frequencies`` log-spaced points in
-``(0, pi/T)``. ``margin`` is that minimum [Nms/rad]: a negative margin is the extra
-physical damping at the handler that would make the controller passive (``-inf`` when the
-imposed-motion loop is unstable). It is a necessary condition for sampled-data passivity
-under single-sinusoid motion, the test the simulator's probe performs; it is not Colgate &
-Schenkel's worst case over aliased multi-sine motions, which is stricter near Nyquist.
+is stable, and ``min_w Re Z_T(w) >= 0`` on ``n_frequencies`` points in ``(0, pi/T)``
+(:func:`sampled_frequencies`) and in the limit ``w -> 0``, where ``Z_T -> Z``. ``margin``
+is that minimum [Nms/rad]: a negative margin is the extra physical damping at the handler
+that would make the controller absorb energy at every frequency (``-inf`` when the
+imposed-motion loop is unstable).
+
+Why single sinusoids (a design decision). This is exactly what the simulator's probe
+measures (:mod:`wristsim.probe`) and what the issue asks for. It is a *necessary* condition
+for sampled-data passivity, not a sufficient one: a motion made of several tones that alias
+onto the same sampled frequency (``w`` and ``2 pi/T - w``) can extract energy where every
+single tone is absorbed. For the position path alone the worst case is Colgate &
+Schenkel's condition, whose kernel ``T / (2 (1 - cos wT))`` replaces this criterion's
+``1 / (w^2 T)``; for a PD wall it needs ``b > k_r P T/2 + k_r D`` where this criterion needs
+about ``(4/pi^2) k_r D`` (``tests/test_passivity.py`` shows the two-tone energy leak in that
+band). With the torque sensor sampled ideally the multi-tone worst case has no finite bound
+at all (motion between samples can make the sampled inertial torque arbitrarily large), so a
+rigorous worst-case boundary needs the sensor's continuous-time anti-alias dynamics, which
+are not modelled.
 
 How ``sampled`` relates to ``exact``: as ``T -> 0`` the delay and the hold vanish and
 ``Z_T -> Z`` at every fixed ``w``, but not uniformly up to Nyquist: (i) the backward-
@@ -143,12 +155,14 @@ def impedance(cfg: Config, B: float, K: float) -> tuple[ct.TransferFunction, np.
     poles : ndarray of complex
     """
     J, Jh, b, kr, P, D = _plant(cfg)
-    s = ct.tf("s")
-    h = 1 if cfg.control.admittance_form == "spring_damper" else s
-    c_tau = kr * (D * s + P) if cfg.control.derivative_on == "error" else kr * P
-    delta = B * s + K + c_tau * h
-    Z = Jh * s + (J * s**2 + (b + kr * D) * s + kr * P) * (B * s + K) / (s * delta)
-    Z = ct.minreal(Z, verbose=False)
+    # polynomials in s, highest power first; Z = (Jh s * s Delta + N) / (s Delta)
+    h = [1.0] if cfg.control.admittance_form == "spring_damper" else [1.0, 0.0]
+    c_tau = [kr * D, kr * P] if cfg.control.derivative_on == "error" else [kr * P]
+    delta = np.polyadd([B, K], np.polymul(c_tau, h))
+    num = np.polymul([J, b + kr * D, kr * P], [B, K])
+    den = np.polymul([1.0, 0.0], delta)
+    num = np.polyadd(np.polymul([Jh, 0.0], den), num)
+    Z = ct.tf(np.trim_zeros(num, "f"), np.trim_zeros(den, "f"))
     return Z, Z.poles()
 
 
@@ -191,13 +205,19 @@ def _delta_abs2(cfg: Config, B: FloatArray, K: FloatArray, x: FloatArray) -> Flo
     return np.abs(1j * w * B + K + c_tau * h) ** 2
 
 
-def _exact_margin(cfg: Config, B: FloatArray, K: FloatArray) -> FloatArray:
-    """``Re Z(j w*)`` [Nms/rad] at ``w*^2 = argmin_{x >= 0} R(x)``: sign-exact margin."""
+def _exact_dip(cfg: Config, B: FloatArray, K: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(x*, Re Z(j sqrt(x*)))`` with ``x* = argmin_{x >= 0} R(x)`` of a quadratic ``R``."""
     a, b1, c = realpart_numerator(cfg, B, K)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_star = np.where((a > 0) & (b1 < 0), -b1 / (2 * a), 0.0)
     r_min = c + b1 * x_star + a * x_star**2
-    out = r_min / _delta_abs2(cfg, B, K, x_star)
+    return x_star, r_min / _delta_abs2(cfg, B, K, x_star)
+
+
+def _exact_margin(cfg: Config, B: FloatArray, K: FloatArray) -> FloatArray:
+    """``Re Z(j w*)`` [Nms/rad] at ``w*^2 = argmin_{x >= 0} R(x)``: sign-exact margin."""
+    a, b1, _ = realpart_numerator(cfg, B, K)
+    _, out = _exact_dip(cfg, B, K)
     # linear R with a negative slope: Re Z decreases monotonically to b1 / d2, where
     # |Delta(jw)|^2 = d2 w^2 + ...; that limit is the infimum (and is < 0)
     lin_neg = (a <= 0) & (b1 < 0)
@@ -270,7 +290,7 @@ def _loop_roots(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> np.nda
 
 def _loop_stable(cfg: Config, tau_num: FloatArray, tau_den: FloatArray) -> NDArray[np.bool_]:
     """All imposed-motion poles strictly inside the unit circle."""
-    return np.all(np.abs(_loop_roots(cfg, tau_num, tau_den)) < 1.0 - 1e-12, axis=-1)
+    return np.all(np.abs(_loop_roots(cfg, tau_num, tau_den)) < 1.0, axis=-1)
 
 
 def imposed_motion_poles(cfg: Config, B: ArrayLike, K: ArrayLike) -> np.ndarray:
@@ -292,11 +312,12 @@ def _eval_poly(p: FloatArray, zinv: np.ndarray) -> np.ndarray:
 
 
 def sampled_frequencies(cfg: Config, n: int | None = None) -> FloatArray:
-    """The sampled criterion's frequency grid [rad/s]: log-spaced in (0, pi/T)."""
+    """The sampled criterion's frequency grid [rad/s]: log-spaced from 1e-6 to 0.1 of the
+    Nyquist frequency, then linear up to just below it (the D term's activity peaks there)."""
     n = cfg.passivity.n_frequencies if n is None else n
     w_nyq = np.pi * cfg.control.rate_hz
     n_log = n // 2
-    low = np.logspace(-4, -1, n_log, endpoint=False)
+    low = np.logspace(-6, -1, n_log, endpoint=False)
     high = np.linspace(0.1, 1.0, n - n_log, endpoint=False) + 0.9 / (2 * (n - n_log))
     return w_nyq * np.concatenate([low, high])
 
@@ -330,6 +351,14 @@ def _sampled_margin(cfg: Config, B: FloatArray, K: FloatArray) -> FloatArray:
     for i in range(0, flat_B.size, chunk):
         sl = slice(i, i + chunk)
         re = sampled_impedance(cfg, flat_B[sl], flat_K[sl], w).real.min(axis=-1)
+        # w -> 0: the delays and the hold vanish and Z_T -> Z; include the continuous limit
+        # Re Z(0+) = R(0) / |Delta(0)|^2 so that slow non-passivity below the grid counts
+        _, _, c = realpart_numerator(cfg, flat_B[sl], flat_K[sl])
+        zero = np.zeros_like(c)
+        re = np.minimum(re, c / _delta_abs2(cfg, flat_B[sl], flat_K[sl], zero))
+        # and the continuous dip of R (paper form, D on the error) if it lies below the grid
+        x_star, dip = _exact_dip(cfg, flat_B[sl], flat_K[sl])
+        re = np.where(np.sqrt(x_star) < w[0], np.minimum(re, dip), re)
         tau_num, tau_den, _ = _loop_polynomials(cfg, flat_B[sl], flat_K[sl])
         out[sl] = np.where(_loop_stable(cfg, tau_num, tau_den), re, -np.inf)
     return out.reshape(B.shape)
