@@ -12,20 +12,27 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
 from pathlib import Path
 
 import numpy as np
 
 from wristsim.config import Config, ConfigError, load_config, parse_set_options
 
-__all__ = ["main"]
+__all__ = ["UsageError", "add_common_options", "check_out_file", "check_population",
+           "config_from_args", "gain_pairs", "main"]
+
+#: Entry-point group through which other packages (``optim``) add commands without
+#: ``wristsim`` importing them: each entry is ``register(subparsers, handlers)``.
+PLUGIN_GROUP = "wristsim.commands"
 
 
 class UsageError(ValueError):
     """Bad command-line input (reported as ``error: ...``, exit status 2)."""
 
 
-def _load(args: argparse.Namespace) -> Config:
+def config_from_args(args: argparse.Namespace) -> Config:
+    """The config of ``--config FILE`` and ``--set KEY=VALUE`` options."""
     return load_config(args.config, parse_set_options(args.set))
 
 
@@ -33,7 +40,7 @@ def _criterion(args: argparse.Namespace, cfg: Config) -> str:
     return args.criterion or cfg.passivity.criterion
 
 
-def _check_out(path: str | None, suffixes: Sequence[str]) -> Path | None:
+def check_out_file(path: str | None, suffixes: Sequence[str]) -> Path | None:
     """Validate an output path before any work: parent folder exists, suffix allowed."""
     if path is None:
         return None
@@ -45,7 +52,7 @@ def _check_out(path: str | None, suffixes: Sequence[str]) -> Path | None:
     return p
 
 
-def _gain_pairs(gains: list[list[str]] | None) -> list[tuple[float, float]]:
+def gain_pairs(gains: list[list[str]] | None) -> list[tuple[float, float]]:
     if not gains:
         raise UsageError("give at least one --gains B K pair (B in Nms/rad, K in Nm/rad)")
     out = []
@@ -69,8 +76,8 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     """Verdict and margin for each ``--gains B K`` pair."""
     from wristsim.passivity import margin
 
-    cfg = _load(args)
-    pairs = _gain_pairs(args.gains)
+    cfg = config_from_args(args)
+    pairs = gain_pairs(args.gains)
     crit = _criterion(args, cfg)
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
     m = margin(cfg, B, K, crit)
@@ -94,11 +101,11 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     from wristsim.figures import write_curves_csv, zwidth_figure
     from wristsim.passivity import CRITERIA
 
-    cfg = _load(args)
+    cfg = config_from_args(args)
     crit = args.criterion or "paper"
     if crit not in CRITERIA:
         raise UsageError(f"unknown criterion {crit!r}; known: {', '.join(CRITERIA)}")
-    out = _check_out(args.out, (".png",))
+    out = check_out_file(args.out, (".png",))
     overlay = None
     if args.empirical:
         from wristsim.probe import probe_grid  # issue 3: the simulator's energy probe
@@ -117,7 +124,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     return 0
 
 
-def _population(name: str) -> str:
+def check_population(name: str) -> str:
     from wristsim.subjects import known_populations
 
     if name not in known_populations():
@@ -129,11 +136,11 @@ def cmd_subjects(args: argparse.Namespace) -> int:
     """Print N sampled subjects of a population as a table."""
     from wristsim.subjects import sample_subjects, subjects_table
 
-    _load(args)
+    config_from_args(args)
     if args.n < 1:
         raise UsageError("--n must be >= 1")
     subjects = sample_subjects(np.random.default_rng(args.seed), args.n,
-                               _population(args.population))
+                               check_population(args.population))
     print(subjects_table(subjects))
     return 0
 
@@ -144,12 +151,12 @@ def cmd_trial(args: argparse.Namespace) -> int:
     from wristsim.sim import run_movements
     from wristsim.subjects import sample_subjects
 
-    cfg = _load(args)
-    ((B, K),) = _gain_pairs([args.gains])
+    cfg = config_from_args(args)
+    ((B, K),) = gain_pairs([args.gains])
     if args.n < 1:
         raise UsageError("--n must be >= 1")
     subjects = sample_subjects(np.random.default_rng(args.subject_seed), args.n,
-                               _population(args.population))
+                               check_population(args.population))
     result = run_movements(cfg, B, K, subjects, np.random.default_rng(args.seed),
                            record=False)
     passive = bool(is_passive(cfg, B, K))
@@ -172,8 +179,8 @@ def cmd_probe(args: argparse.Namespace) -> int:
     """Energy absorbed by the simulated robot under imposed sinusoidal port motion."""
     from wristsim.probe import probe
 
-    cfg = _load(args)
-    pairs = _gain_pairs(args.gains)
+    cfg = config_from_args(args)
+    pairs = gain_pairs(args.gains)
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
     res = probe(cfg, B, K, progress=not args.json)
     rows = []
@@ -200,7 +207,8 @@ def cmd_probe(args: argparse.Namespace) -> int:
     return 0
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def add_common_options(p: argparse.ArgumentParser) -> None:
+    """``--config FILE`` and repeated ``--set KEY=VALUE``."""
     p.add_argument("--config", metavar="FILE", help="TOML file overriding the defaults")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override one config key, e.g. control.kp=0.02 (repeatable)")
@@ -212,7 +220,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     handlers: dict[str, Callable[[argparse.Namespace], int]] = {}
 
     p = sub.add_parser("passivity", help="passivity verdict and margin of admittance gains")
-    _common(p)
+    add_common_options(p)
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
     p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
@@ -221,7 +229,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     handlers["passivity"] = cmd_passivity
 
     p = sub.add_parser("zwidth", help="Z-width figure (PNG) and curves (CSV)")
-    _common(p)
+    add_common_options(p)
     p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
                    help="criterion of the first panel (default: paper, eq. 4)")
     p.add_argument("--out", default="zwidth.png", help="PNG path; the CSV goes beside it")
@@ -231,14 +239,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     handlers["zwidth"] = cmd_zwidth
 
     p = sub.add_parser("subjects", help="sample subjects of a population and print them")
-    _common(p)
+    add_common_options(p)
     p.add_argument("--n", type=int, default=10, help="number of subjects")
     p.add_argument("--seed", type=int, default=1, help="seed of the subject generator")
     p.add_argument("--population", default="healthy", help="population name (models/populations)")
     handlers["subjects"] = cmd_subjects
 
     p = sub.add_parser("trial", help="simulate movements with fixed admittance gains")
-    _common(p)
+    add_common_options(p)
     p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad]")
     p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
@@ -249,12 +257,15 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     handlers["trial"] = cmd_trial
 
     p = sub.add_parser("probe", help="empirical passivity: energy under imposed port motion")
-    _common(p)
+    add_common_options(p)
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list with keys B, K, min_mean_power, passive, ...")
     handlers["probe"] = cmd_probe
+
+    for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):
+        ep.load()(sub, handlers)
     return parser, handlers
 
 

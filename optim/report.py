@@ -1,0 +1,188 @@
+"""Tables and figures of optimization runs, read from the ledger.
+
+- :func:`generation_stats`: mean and sd of gains and metrics per generation (Fig. 6 left and
+  centre; the per-generation progress line).
+- :func:`pareto_rows`: the non-dominated (tau_rms, T_total) set of a run's completed movements.
+- :func:`generation_figure`: the paper's Fig. 6 for one or more modes (gains per generation,
+  metrics per generation, last generation on the Z-width plot).
+- :func:`torque_figure`: the paper's Fig. 5 (mean and sd of the measured torque profiles).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from optim.ledger import Ledger
+from wristsim.config import Config
+from wristsim.passivity import CRITERIA, zwidth
+
+__all__ = ["generation_figure", "generation_stats", "pareto_mask", "pareto_rows",
+           "progress_line", "torque_figure"]
+
+_COLORS = {"paper": "tab:blue", "exact": "tab:green", "sampled": "tab:red"}
+
+
+def pareto_mask(F: np.ndarray) -> np.ndarray:
+    """Non-dominated rows of ``F`` (n, 2) for minimization."""
+    F = np.asarray(F, dtype=float)
+    le = (F[:, None, :] <= F[None, :, :]).all(-1)
+    lt = (F[:, None, :] < F[None, :, :]).any(-1)
+    dominated = (le & lt).any(axis=0)
+    return ~dominated
+
+
+def pareto_rows(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The completed movements no other completed movement dominates, by ``tau_rms``."""
+    done = [r for r in rows if r["completed"]]
+    if not done:
+        return []
+    mask = pareto_mask(np.array([[r["tau_rms"], r["T_total"]] for r in done]))
+    return sorted((r for r, m in zip(done, mask, strict=True) if m), key=lambda r: r["tau_rms"])
+
+
+def generation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
+    """Per generation: mean/sd of B, K, tau_rms, T_total; counts of non-passive, unstable."""
+    gens = np.array(sorted({r["generation"] for r in rows}))
+    out: dict[str, list] = {k: [] for k in ("generation", "n", "non_passive", "unstable")}
+    for key in ("B", "K", "tau_rms", "T_total"):
+        out[f"{key}_mean"], out[f"{key}_sd"] = [], []
+    for g in gens:
+        sel = [r for r in rows if r["generation"] == g]
+        out["generation"].append(g)
+        out["n"].append(len(sel))
+        out["non_passive"].append(sum(not r["passive"] for r in sel))
+        out["unstable"].append(sum(r["unstable"] for r in sel))
+        for key in ("B", "K", "tau_rms", "T_total"):
+            v = np.array([r[key] for r in sel], dtype=float)
+            out[f"{key}_mean"].append(v.mean())
+            out[f"{key}_sd"].append(v.std(ddof=1) if v.size > 1 else 0.0)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def progress_line(rows: Sequence[Mapping[str, Any]], generation: int, generations: int,
+                  label: str = "") -> str:
+    """One line per generation: mean +- sd of gains and metrics, non-passive and unstable."""
+    s = generation_stats([r for r in rows if r["generation"] == generation])
+    width = 20
+    filled = round(width * generation / max(generations, 1))
+    bar = "#" * filled + "-" * (width - filled)
+    return (f"[{bar}] {label}gen {generation:>3}/{generations}  "
+            f"B {s['B_mean'][0]:.3g}+-{s['B_sd'][0]:.2g} Nms/rad  "
+            f"K {s['K_mean'][0]:.3g}+-{s['K_sd'][0]:.2g} Nm/rad  "
+            f"tau_rms {s['tau_rms_mean'][0]:.4f}+-{s['tau_rms_sd'][0]:.4f} Nm  "
+            f"T_total {s['T_total_mean'][0]:.2f}+-{s['T_total_sd'][0]:.2f} s  "
+            f"non-passive {s['non_passive'][0]}  unstable {s['unstable'][0]}")
+
+
+def _boundaries(ax: plt.Axes, cfg: Config) -> None:
+    o = cfg.optim
+    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), 40)
+    for crit in CRITERIA:
+        z = zwidth(cfg, crit, K_values=K, B_range=(o.B_min / 10, o.B_max * 10), n_B=200)
+        ax.plot(z.K, z.B_min, color=_COLORS[crit], lw=1.5, label=f"{crit} boundary")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(o.K_min, o.K_max)
+    ax.set_ylim(o.B_min / 2, o.B_max * 2)
+    ax.set_xlabel("$K_y$ [Nm/rad]")
+    ax.set_ylabel("$B_y$ [Nms/rad]")
+
+
+def generation_figure(cfg: Config, modes: Mapping[str, Sequence[Sequence[Mapping[str, Any]]]],
+                      path: str | Path) -> None:
+    """The paper's Fig. 6: one row per mode; each mode a list of runs' evaluation rows.
+
+    Left: B and K per generation (mean +- sd over the population, one line per run); centre:
+    tau_rms and T_total per generation; right: the last generation of every run on the
+    Z-width plane with the paper, exact and sampled boundaries (crosses: unstable).
+    """
+    fig, axes = plt.subplots(len(modes), 3, figsize=(15, 4.2 * len(modes)), squeeze=False,
+                             constrained_layout=True)
+    for row, (mode, runs) in zip(axes, modes.items(), strict=True):
+        a_gain, a_met, a_z = row
+        a_t = a_met.twinx()
+        for i, rows in enumerate(runs):
+            if not rows:
+                continue
+            s = generation_stats(rows)
+            g = s["generation"]
+            c = f"C{i}"
+            a_gain.errorbar(g, s["B_mean"], s["B_sd"], color=c, marker="o", ms=3, capsize=2,
+                            label=f"run {rows[0]['run_id']}: B_y")
+            a_gain.errorbar(g, s["K_mean"], s["K_sd"], color=c, marker="s", ms=3, capsize=2,
+                            ls="--", label=f"run {rows[0]['run_id']}: K_y")
+            a_met.errorbar(g, s["tau_rms_mean"], s["tau_rms_sd"], color=c, marker="o", ms=3,
+                           capsize=2)
+            a_t.errorbar(g, s["T_total_mean"], s["T_total_sd"], color=c, marker="s", ms=3,
+                         capsize=2, ls="--")
+            last = [r for r in rows if r["generation"] == g.max()]
+            ok = [r for r in last if not r["unstable"]]
+            bad = [r for r in last if r["unstable"]]
+            a_z.scatter([r["K"] for r in ok], [r["B"] for r in ok], color=c, s=25)
+            a_z.scatter([r["K"] for r in bad], [r["B"] for r in bad], color=c, marker="x",
+                        s=40)
+        a_gain.set_yscale("log")
+        a_gain.set_xlabel("generation")
+        a_gain.set_ylabel("$B_y$ [Nms/rad] (o), $K_y$ [Nm/rad] (s)")
+        a_gain.set_title(f"{mode}: gains per generation", fontsize=10)
+        a_gain.legend(fontsize=6, ncol=2)
+        a_met.set_xlabel("generation")
+        a_met.set_ylabel(r"$\tau_{rms}$ [Nm] (o, solid)")
+        a_t.set_ylabel("$T_{total}$ [s] (s, dashed)")
+        a_met.set_title(f"{mode}: metrics per generation", fontsize=10)
+        _boundaries(a_z, cfg)
+        a_z.set_title(f"{mode}: last generation on the Z-width plane", fontsize=10)
+        a_z.legend(fontsize=7, loc="lower right")
+        for a in (a_gain, a_met, a_z):
+            a.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def torque_figure(ledger: Ledger, stages: Mapping[str, Sequence[tuple[int, int]]],
+                  path: str | Path, horizon_s: float = 8.0) -> None:
+    """The paper's Fig. 5: mean and sd of measured torque over time per stage.
+
+    ``stages`` maps a label to ``(run_id, generation)`` pairs whose movements are pooled;
+    each movement's trace is held at its last value up to ``horizon_s`` [s].
+    """
+    fig, axes = plt.subplots(1, len(stages), figsize=(3.6 * len(stages), 3.4), sharey=True,
+                             squeeze=False, constrained_layout=True)
+    for ax, (label, pairs) in zip(axes[0], stages.items(), strict=True):
+        series = []
+        t_grid = None
+        for run_id, gen in pairs:
+            for r in ledger.evaluations(run_id, gen):
+                tr = ledger.trace(run_id, gen, r["individual"])
+                T = float(tr["t"][1] - tr["t"][0]) if tr["t"].size > 1 else 0.01
+                t_grid = np.arange(0.0, horizon_s, T) if t_grid is None else t_grid
+                y = np.interp(t_grid, tr["t"], tr["tau_meas"], right=np.nan)
+                series.append(y)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+        if not series:
+            continue
+        Y = np.array(series)
+        finite = np.isfinite(Y)
+        n = finite.sum(axis=0)
+        keep = n >= max(2, (Y.shape[0] + 1) // 2)    # at least half the movements running
+        Y0 = np.where(finite, Y, 0.0)
+        mean = np.where(keep, Y0.sum(axis=0) / np.maximum(n, 1), np.nan)
+        var = np.where(finite, (Y0 - mean) ** 2, 0.0).sum(axis=0) / np.maximum(n - 1, 1)
+        sd = np.where(keep, np.sqrt(var), np.nan)
+        ax.plot(t_grid, mean, color="k", lw=1.2)
+        ax.fill_between(t_grid, mean - sd, mean + sd, color="tab:blue", alpha=0.3)
+        ax.text(0.02, 0.95, f"{Y.shape[0]} movements", transform=ax.transAxes, fontsize=7,
+                va="top")
+    axes[0][0].set_ylabel("measured torque [Nm]")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,278 @@
+"""The ask-and-tell runner: optimizations driven generation by generation through the ledger.
+
+Durability: every movement's outcome is committed to the ledger (:mod:`optim.ledger`) as the
+evaluator yields it, before the next batch runs; after a generation is told to NSGA-II the
+algorithm is pickled into the ledger (checkpoint ``g`` = the state after generation ``g``;
+checkpoint 0 = freshly set up). A run killed at any moment resumes from its last checkpoint:
+``ask()`` regenerates the same generation (the pickle holds the seeded generator), the
+movements of it already in the ledger are reused (their gains must match, else the ledger
+and the optimizer disagree and the run stops), the missing ones are evaluated with the same
+per-movement seeds ``(run seed, generation, individual)``. So a resumed simulated run ends
+with exactly the evaluations of an uninterrupted one.
+
+Safety: a run in ``constrained`` mode never sends a controller its criterion calls
+non-passive to the evaluator (checked here again, after the repair).
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymoo.core.population import Population
+
+from optim.algorithm import MODES, constraint_values, make_algorithm
+from optim.evaluator import EvalOutcome, EvalRequest, Evaluator
+from optim.ledger import Ledger, LedgerError
+from optim.repair import check_box_has_passive
+from optim.space import GainSpace
+from wristsim.config import Config, load_config
+from wristsim.passivity import CRITERIA, margin
+from wristsim.subjects import Subjects
+
+__all__ = ["ConfigMismatch", "Run", "UnsafeController", "drive", "subject_record"]
+
+
+class ConfigMismatch(ValueError):
+    """Resume with a config that differs from the run's snapshot."""
+
+
+class UnsafeController(RuntimeError):
+    """A constrained run was about to evaluate a controller its criterion calls non-passive."""
+
+
+def subject_record(subjects: Subjects, population: str, subject_seed: int, index: int
+                   ) -> dict[str, Any]:
+    """JSON-ready description of one subject (its parameters and where it was drawn)."""
+    one = subjects.take([index])
+    return {"population": population, "subject_seed": int(subject_seed), "index": int(index),
+            "parameters": {k: float(v[0]) for k, v in one.to_dict().items()}}
+
+
+def _subject_from_record(rec: dict[str, Any]) -> Subjects:
+    return Subjects(**{k: [v] for k, v in rec["parameters"].items()})
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """Config snapshot without the keys a resume may change (the generation count)."""
+    out = {k: dict(v) for k, v in config.items()}
+    out["optim"].pop("generations", None)
+    return out
+
+
+def _config_diff(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    diffs = []
+    for section in sorted(set(a) | set(b)):
+        for key in sorted(set(a.get(section, {})) | set(b.get(section, {}))):
+            va, vb = a.get(section, {}).get(key), b.get(section, {}).get(key)
+            if va != vb:
+                diffs.append(f"{section}.{key}: {va!r} -> {vb!r}")
+    return diffs
+
+
+@dataclass
+class _Pending:
+    generation: int
+    pop: Population | None
+    B: np.ndarray
+    K: np.ndarray
+
+
+class Run:
+    """One optimization (or the fixed benchmark) recorded in a ledger.
+
+    Build with :meth:`create` or :meth:`resume`; :func:`drive` advances runs in lock-step.
+    """
+
+    def __init__(self, ledger: Ledger, run_id: int, cfg: Config) -> None:
+        row = ledger.run(run_id)
+        self.ledger, self.run_id, self.cfg = ledger, run_id, cfg
+        self.mode, self.criterion, self.seed = row["mode"], row["criterion"], row["seed"]
+        self.generations = int(row["generations"])
+        self.pop_size = int(row["pop_size"])
+        self.subject_info = row["subject"]
+        self.subject = _subject_from_record(row["subject"])
+        self.space = GainSpace.from_config(cfg)
+        self._pending: _Pending | None = None
+        self.algorithm = self.problem = None
+        self.done_generations = 0
+        if self.mode != "fixed":
+            self.algorithm, self.problem = make_algorithm(cfg, self.mode, self.criterion,
+                                                          self.seed)
+            ckpt = ledger.latest_checkpoint(run_id)
+            if ckpt is None:
+                ledger.save_checkpoint(run_id, 0, pickle.dumps(self.algorithm))
+            else:
+                self.done_generations, blob = ckpt
+                self.algorithm = pickle.loads(blob)
+                self.problem = self.algorithm.problem
+        else:
+            self.done_generations = 1 if self._fixed_complete() else 0
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def create(cls, ledger: Ledger, cfg: Config, mode: str, criterion: str, seed: int,
+               subject: dict[str, Any]) -> Run:
+        """Validate the mode, criterion and box, then insert a new run."""
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+        if criterion not in CRITERIA:
+            raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
+        if mode == "constrained":
+            check_box_has_passive(cfg, criterion)
+        o = cfg.optim
+        generations, pop = (1, o.fixed_movements) if mode == "fixed" else (o.generations,
+                                                                          o.pop_size)
+        run_id = ledger.create_run(mode, criterion, seed, subject, cfg.to_dict(),
+                                   cfg.digest(), generations, pop)
+        return cls(ledger, run_id, cfg)
+
+    @classmethod
+    def resume(cls, ledger: Ledger, run_id: int, cfg: Config | None = None,
+               generations: int | None = None, force: bool = False) -> Run:
+        """Reopen a run; refuse a config that differs from its snapshot unless ``force``.
+
+        ``generations`` may raise the run's generation count (continue a finished run).
+        """
+        row = ledger.run(run_id)
+        snapshot = row["config"]
+        if cfg is None:
+            cfg = load_config(overrides={f"{s}.{k}": v for s, d in snapshot.items()
+                                         for k, v in d.items()})
+        diff = _config_diff(_comparable(snapshot), _comparable(cfg.to_dict()))
+        if diff and not force:
+            raise ConfigMismatch(f"run {run_id} was made with another config: "
+                                 + "; ".join(diff) + " (use --force to resume anyway)")
+        if diff:
+            ledger.event(run_id, "forced resume with config changes: " + "; ".join(diff))
+            ledger.update_run(run_id, config=cfg.to_dict(), config_digest=cfg.digest())
+        if generations is not None:
+            if row["mode"] == "fixed":
+                raise ValueError("a fixed-gain benchmark has no generations to add")
+            if generations < row["generations"]:
+                raise ValueError(f"run {run_id} already has {row['generations']} generations;"
+                                 " --generations can only raise it")
+            if generations != row["generations"]:
+                ledger.event(run_id, f"generations {row['generations']} -> {generations}")
+                ledger.update_run(run_id, generations=generations, status="running")
+        ledger.event(run_id, "resumed")
+        return cls(ledger, run_id, cfg)
+
+    # -- state --------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.done_generations >= self.generations
+
+    def _fixed_complete(self) -> bool:
+        return len(self.ledger.evaluations(self.run_id, 1)) >= self.pop_size
+
+    def _margin(self, B: np.ndarray, K: np.ndarray) -> np.ndarray:
+        return margin(self.cfg, B, K, self.criterion)
+
+    def requests(self) -> list[EvalRequest]:
+        """The movements of the next generation that the ledger does not hold yet."""
+        if self.finished:
+            return []
+        gen = self.done_generations + 1
+        if self._pending is None or self._pending.generation != gen:
+            if self.mode == "fixed":
+                n = self.pop_size
+                pop = None
+                B = np.full(n, self.cfg.optim.fixed_B)
+                K = np.full(n, self.cfg.optim.fixed_K)
+            else:
+                pop = self.algorithm.ask()
+                if len(pop) < self.pop_size:
+                    # duplicate elimination can leave a tiny population short: top it up
+                    # with samples from the algorithm's own seeded generator
+                    extra = self.space.sample(self.algorithm.random_state,
+                                              self.pop_size - len(pop))
+                    repair = getattr(self.algorithm, "repair", None)
+                    extra_pop = Population.new("X", extra)
+                    if repair is not None:
+                        extra_pop = repair(self.problem, extra_pop,
+                                           random_state=self.algorithm.random_state)
+                    pop = Population.merge(pop, extra_pop)
+                B, K = self.space.decode(pop.get("X"))
+            self._pending = _Pending(gen, pop, B, K)
+        p = self._pending
+        done = {r["individual"]: r for r in self.ledger.evaluations(self.run_id, gen)}
+        out = []
+        for i, (b, k) in enumerate(zip(p.B, p.K, strict=True)):
+            if i in done:
+                r = done[i]
+                if not (np.isclose(r["B"], b, rtol=1e-12) and np.isclose(r["K"], k, rtol=1e-12)):
+                    raise LedgerError(f"run {self.run_id} generation {gen} individual {i}: the "
+                                      f"ledger holds B={r['B']:g}, K={r['K']:g} but the "
+                                      f"optimizer state asks for B={b:g}, K={k:g}")
+                continue
+            out.append(EvalRequest(self.run_id, gen, i, float(b), float(k),
+                                   (int(self.seed), gen, i), self.subject))
+        if self.mode == "constrained" and out:
+            m = self._margin(np.array([r.B for r in out]), np.array([r.K for r in out]))
+            if np.any(m < 0):
+                raise UnsafeController(f"run {self.run_id}: the repair let a non-passive "
+                                       f"controller through (margins {m})")
+        return out
+
+    def record(self, outcome: EvalOutcome) -> None:
+        """Commit one outcome to the ledger (with its passivity verdict and trace)."""
+        r = outcome.request
+        m = float(self._margin(np.array([r.B]), np.array([r.K]))[0])
+        self.ledger.add_evaluation({
+            "run_id": self.run_id, "generation": r.generation, "individual": r.individual,
+            "B": r.B, "K": r.K, "passive": m >= 0, "margin": m, "tau_rms": outcome.tau_rms,
+            "T_total": outcome.T_total, "unstable": outcome.unstable, "reason": outcome.reason,
+            "completed": outcome.completed, "seed": r.seed}, outcome.trace)
+
+    def close_generation(self) -> list[dict[str, Any]]:
+        """Tell the finished generation to NSGA-II, checkpoint it, return its rows."""
+        gen = self.done_generations + 1
+        rows = self.ledger.evaluations(self.run_id, gen)
+        if len(rows) < self.pop_size:
+            raise LedgerError(f"run {self.run_id} generation {gen}: {len(rows)} of "
+                              f"{self.pop_size} evaluations in the ledger")
+        if self.mode != "fixed":
+            pop = self._pending.pop
+            F = np.array([[r["tau_rms"], r["T_total"]] for r in rows])
+            G = None
+            if self.mode == "penalty":
+                m = np.array([-np.inf if r["margin"] is None else r["margin"] for r in rows])
+                G = constraint_values(self.cfg, m)[:, None]
+            self.algorithm.evaluator.eval(self.problem, pop, results=(F, G))
+            self.algorithm.tell(infills=pop)
+            self.ledger.save_checkpoint(self.run_id, gen, pickle.dumps(self.algorithm))
+        self.done_generations = gen
+        self._pending = None
+        if self.finished:
+            self.ledger.update_run(self.run_id, status="finished")
+        return rows
+
+
+def drive(runs: Sequence[Run], evaluator: Evaluator,
+          on_generation: Callable[[Run, list[dict[str, Any]]], None] | None = None,
+          on_outcome: Callable[[Run, EvalOutcome], None] | None = None) -> None:
+    """Advance all runs to their last generation in lock-step, one batch per step.
+
+    Each step gathers every unfinished run's missing movements of its next generation,
+    evaluates them in one call to the evaluator (one MuJoCo batch in sim), commits each
+    outcome as it arrives, then closes each run's generation.
+    """
+    by_id = {r.run_id: r for r in runs}
+    while True:
+        active = [r for r in runs if not r.finished]
+        if not active:
+            return
+        requests = [q for r in active for q in r.requests()]
+        for outcome in evaluator.evaluate(requests):
+            run = by_id[outcome.request.run_id]
+            run.record(outcome)
+            if on_outcome is not None:
+                on_outcome(run, outcome)
+        for r in active:
+            rows = r.close_generation()
+            if on_generation is not None:
+                on_generation(r, rows)

@@ -1,0 +1,298 @@
+"""The optimizer: passive boundaries, determinism, durable resume, the CLI's main jobs."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
+from optim.ledger import Ledger, LedgerError
+from optim.repair import NoPassivePoint
+from optim.runner import ConfigMismatch, Run, drive, subject_record
+from wristsim.config import load_config
+from wristsim.passivity import margin
+from wristsim.subjects import sample_subjects
+
+SMALL = {"optim.generations": 3, "optim.pop_size": 4}
+
+
+class AnalyticEvaluator:
+    """A deterministic, instant evaluator for properties of the optimizer itself.
+
+    It is not the simulator: it maps gains to smooth, conflicting objectives (low gains lower
+    the torque but lengthen the movement) so that NSGA-II has something to optimize, and it
+    lets the passivity properties be checked over many seeds in seconds. The same properties
+    are checked with the real simulator on fewer seeds below.
+    """
+
+    def evaluate(self, requests: Sequence[EvalRequest]) -> Iterator[EvalOutcome]:
+        for r in requests:
+            x, y = np.log10(r.B), np.log10(r.K)
+            yield EvalOutcome(r, float(1.0 + x + y + 10), float(5.0 + 1.0 / (1.0 + (x + 5)**2)
+                                                               + 0.1 * (y + 4)**2),
+                              False, "", True)
+
+
+def _subject(seed: int = 1) -> dict:
+    return subject_record(sample_subjects(np.random.default_rng(seed), 1, "healthy"),
+                          "healthy", seed, 0)
+
+
+def _evals(ledger: Ledger, run_id: int) -> list[tuple]:
+    return [(r["generation"], r["individual"], r["B"], r["K"], r["tau_rms"], r["T_total"],
+             r["reason"]) for r in ledger.evaluations(run_id)]
+
+
+@pytest.mark.parametrize("repair", ["resample", "project"])
+def test_constrained_never_evaluates_a_non_passive_controller(tmp_path, repair):
+    cfg = load_config(overrides={**SMALL, "optim.generations": 6, "optim.repair": repair})
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    for criterion in ("paper", "exact", "sampled"):
+        runs = [Run.create(ledger, cfg, "constrained", criterion, seed, _subject())
+                for seed in range(12)]
+        drive(runs, AnalyticEvaluator())
+        rows = [e for r in runs for e in ledger.evaluations(r.run_id)]
+        assert len(rows) == 12 * 6 * 4
+        B, K = (np.array([e[k] for e in rows]) for k in ("B", "K"))
+        # recomputed here, not read from the ledger's own verdict
+        assert np.all(margin(cfg, B, K, criterion) >= 0), criterion
+        assert all(e["passive"] for e in rows)
+
+
+def test_unconstrained_evaluates_non_passive_controllers_when_the_box_allows(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    o = cfg.optim
+    Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), 30),
+                         np.logspace(np.log10(o.K_min), np.log10(o.K_max), 30))
+    frac = np.mean(margin(cfg, Bg, Kg) < 0)
+    assert 0.05 < frac < 0.95, "the default box must hold passive and non-passive gains"
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    runs = [Run.create(ledger, cfg, "unconstrained", "sampled", s, _subject()) for s in range(8)]
+    drive(runs, AnalyticEvaluator())
+    rows = [e for r in runs for e in ledger.evaluations(r.run_id)]
+    assert any(not e["passive"] for e in rows)
+
+
+def test_constrained_in_the_simulator_for_both_repairs(tmp_path):
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    runs = []
+    for repair in ("resample", "project"):
+        cfg = load_config(overrides={**SMALL, "optim.repair": repair})
+        runs += [Run.create(ledger, cfg, "constrained", "sampled", s, _subject(s))
+                 for s in (3, 4)]
+    drive(runs, SimEvaluator(load_config(overrides=SMALL), keep_traces=False))
+    rows = [e for r in runs for e in ledger.evaluations(r.run_id)]
+    assert len(rows) == 4 * 3 * 4
+    cfg = load_config()
+    B, K = (np.array([e[k] for e in rows]) for k in ("B", "K"))
+    assert np.all(margin(cfg, B, K, "sampled") >= 0)
+    assert not any(e["unstable"] for e in rows)
+
+
+def test_same_seed_same_evaluations(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    out = []
+    for name in ("a", "b"):
+        ledger = Ledger(tmp_path / f"{name}.sqlite")
+        run = Run.create(ledger, cfg, "constrained", "sampled", 5, _subject())
+        drive([run], SimEvaluator(cfg, keep_traces=False))
+        out.append(_evals(ledger, run.run_id))
+    assert out[0] == out[1]
+    ledger = Ledger(tmp_path / "c.sqlite")
+    run = Run.create(ledger, cfg, "constrained", "sampled", 6, _subject())
+    drive([run], SimEvaluator(cfg, keep_traces=False))
+    assert _evals(ledger, run.run_id) != out[0]
+
+
+def test_penalty_mode_uses_pymoo_constraints(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    run = Run.create(ledger, cfg, "penalty", "sampled", 2, _subject())
+    drive([run], AnalyticEvaluator())
+    assert run.problem.n_ieq_constr == 1
+    G = run.algorithm.pop.get("G")
+    m = margin(cfg, *run.space.decode(run.algorithm.pop.get("X")), "sampled")
+    np.testing.assert_array_equal(G[:, 0] <= 0, m >= 0)
+
+
+def test_resume_refusals(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    run = Run.create(ledger, cfg, "constrained", "sampled", 1, _subject())
+    drive([run], AnalyticEvaluator())
+    with pytest.raises(LedgerError, match=r"run 99 is not in"):
+        Run.resume(ledger, 99)
+    other = load_config(overrides={**SMALL, "control.kp": 0.03})
+    with pytest.raises(ConfigMismatch, match=r"control\.kp"):
+        Run.resume(ledger, run.run_id, other)
+    forced = Run.resume(ledger, run.run_id, other, force=True)
+    assert any("control.kp" in e for e in ledger.events(run.run_id))
+    assert forced.finished
+    with pytest.raises(ValueError, match="can only raise"):
+        Run.resume(ledger, run.run_id, generations=2)
+
+
+def test_generations_raised_on_resume_continue_a_finished_run(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    la, lb = Ledger(tmp_path / "a.sqlite"), Ledger(tmp_path / "b.sqlite")
+    ra = Run.create(la, cfg, "constrained", "sampled", 7, _subject())
+    drive([ra], AnalyticEvaluator())
+    assert ra.finished and la.run(ra.run_id)["status"] == "finished"
+    drive([Run.resume(la, ra.run_id, generations=5)], AnalyticEvaluator())
+    rb = Run.create(lb, load_config(overrides={**SMALL, "optim.generations": 5}),
+                    "constrained", "sampled", 7, _subject())
+    drive([rb], AnalyticEvaluator())
+    assert _evals(la, ra.run_id) == _evals(lb, rb.run_id)
+
+
+def test_box_without_passive_point_is_refused(tmp_path):
+    cfg = load_config(overrides={**SMALL, "rig.damping": 0.0})
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    with pytest.raises(NoPassivePoint, match="no gains in the box"):
+        Run.create(ledger, cfg, "constrained", "sampled", 1, _subject())
+
+
+# -- the command line: real processes ----------------------------------------------------
+
+def _wristsim(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wristsim", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--mode", "sideways"], "invalid choice"),
+    (["--criterion", "vibes"], "invalid choice"),
+    (["--pop", "0"], "optim.pop_size"),
+    (["--generations", "-1"], "optim.generations"),
+    (["--set", "rig.damping=0"], "no gains in the box"),
+    (["--population", "martians"], "unknown population"),
+])
+def test_bad_input_errors_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "out"
+    proc = _wristsim("optimize", "--out", str(out), *args)
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert not out.exists()
+
+
+def test_resume_of_unknown_run_is_refused(tmp_path):
+    proc = _wristsim("optimize", "--out", str(tmp_path / "none"), "--resume", "3")
+    assert proc.returncode == 2 and "no ledger.sqlite" in proc.stderr
+
+
+def _kill_and_resume(out: Path, args: list[str], kill_after: Sequence[float]) -> None:
+    """Start the run, SIGKILL it after each delay (resuming in between), then finish it."""
+    cmd = [sys.executable, "-m", "wristsim", "optimize", "--out", str(out), *args]
+    for i, delay in enumerate(kill_after):
+        extra = ["--resume", "1"] if i > 0 else []
+        proc = subprocess.Popen(cmd + extra, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        if i == 0 and not (out / "ledger.sqlite").exists():
+            # killed before the ledger existed: start again
+            return _kill_and_resume(out, args, kill_after[1:])
+    done = _wristsim("optimize", "--out", str(out), *args, "--resume", "1")
+    assert done.returncode == 0, done.stderr
+
+
+def _ledger_rows(path: Path) -> list[tuple]:
+    with sqlite3.connect(path) as db:
+        return db.execute("SELECT generation, individual, B, K, tau_rms, T_total, reason "
+                          "FROM evaluations ORDER BY generation, individual").fetchall()
+
+
+def test_sigkill_at_random_points_resumes_to_the_uninterrupted_result(tmp_path):
+    args = ["--generations", "4", "--pop", "4", "--seed", "11"]
+    ref = _wristsim("optimize", "--out", str(tmp_path / "ref"), *args)
+    assert ref.returncode == 0, ref.stderr
+    expected = _ledger_rows(tmp_path / "ref" / "ledger.sqlite")
+    assert len(expected) == 16
+    rng = np.random.default_rng(2024)
+    # the process imports for ~2-3 s, then evaluates a generation every ~0.5 s
+    delays = list(rng.uniform(2.5, 5.0, size=3))
+    out = tmp_path / "killed"
+    _kill_and_resume(out, args, delays)
+    got = _ledger_rows(out / "ledger.sqlite")
+    assert got == expected
+    with sqlite3.connect(out / "ledger.sqlite") as db:
+        (n_resumed,) = db.execute("SELECT COUNT(*) FROM events WHERE text='resumed'").fetchone()
+    assert n_resumed >= 1
+
+
+def test_optimize_writes_ledger_figures_and_recording(tmp_path):
+    out = tmp_path / "opt"
+    proc = _wristsim("optimize", "--out", str(out), "--generations", "2", "--pop", "3")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("ledger.sqlite", "run1.rrd", "run1_fig6.png", "run1_fig5.png"):
+        assert (out / name).stat().st_size > 0, name
+    lines = [ln for ln in proc.stderr.splitlines() if "gen" in ln and "non-passive" in ln]
+    assert len(lines) == 2
+    assert "| generation | individual |" in proc.stdout
+
+
+def test_compare_end_to_end_table(tmp_path):
+    out = tmp_path / "cmp"
+    proc = _wristsim("compare", "--out", str(out), "--subjects", "2", "--generations", "2",
+                     "--pop", "3")
+    assert proc.returncode == 0, proc.stderr
+    with (out / "table1.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    stages = [r["stage"] for r in rows]
+    assert stages == ["No optimization", "1st gen. unconstrained", "last gen. unconstrained",
+                      "1st gen. constrained", "last gen. constrained"]
+    cfg = load_config()
+    movements = {r["stage"]: int(r["movements"]) for r in rows}
+    assert movements["No optimization"] == 2 * cfg.optim.fixed_movements
+    assert all(movements[s] == 2 * 3 for s in stages[1:])
+    for r in rows:
+        assert 0 < float(r["tau_rms_mean"]) and 0 < float(r["T_total_mean"])
+    constrained = [r for r in rows if "constrained" in r["stage"] and "un" not in r["stage"]]
+    assert all(int(r["mode_non_passive"]) == 0 for r in constrained)
+    md = (out / "table1.md").read_text()
+    assert md.count("\n| ") >= 6 and "tau_rms [Nm]" in md
+    for name in ("fig5.png", "fig6.png", "recording.rrd", "ledger.sqlite"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_optimize_recording_holds_every_movement_of_the_ledger(tmp_path):
+    """The run's .rrd, read back, has one movement row per ledger trace sample, the three
+    boundary curves, and every evaluated individual in the Z-width view."""
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "opt"
+    proc = _wristsim("optimize", "--out", str(out), "--generations", "2", "--pop", "3")
+    assert proc.returncode == 0, proc.stderr
+    ledger = Ledger(out / "ledger.sqlite")
+    rows = ledger.evaluations(1)
+    samples = sum(ledger.trace(1, r["generation"], r["individual"])["t"].size for r in rows)
+    n_rows: dict[str, int] = {}
+    points_last_gen = []
+    for chunk in RrdReader(out / "run1.rrd").stream():
+        if chunk.is_static:
+            n_rows.setdefault(chunk.entity_path, 0)
+            continue
+        rb = chunk.to_record_batch()
+        n_rows[chunk.entity_path] = n_rows.get(chunk.entity_path, 0) + rb.num_rows
+        if chunk.entity_path == "/zwidth/run1/evaluated" and "Points2D:positions" in \
+                rb.schema.names:
+            for g, pts in zip(rb.column("generation").to_pylist(),
+                              rb.column("Points2D:positions").to_pylist(), strict=True):
+                points_last_gen.append((g, len(pts)))
+    assert n_rows["/movement/run1"] == samples
+    for crit in ("paper", "exact", "sampled"):
+        assert f"/zwidth/run1/boundary/{crit}" in n_rows
+    assert "/objectives/run1/pareto" in n_rows
+    assert max(points_last_gen)[1] == len(rows) == 6

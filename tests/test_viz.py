@@ -1,0 +1,308 @@
+"""Rerun logging (wristsim.viz): a recording written, finalized and read back.
+
+Uses ``rerun.chunk.RrdReader`` (rerun-sdk 0.41): ``recordings()`` / ``blueprints()`` list
+the stores, ``stream()`` yields ``Chunk`` objects (``entity_path``, ``is_static``,
+``timeline_names``, ``to_record_batch()`` with one Arrow column per timeline and per
+component, e.g. ``"Scalars:scalars"``, ``"Points2D:positions"``).
+"""
+
+from __future__ import annotations
+
+import socket
+import urllib.request
+from collections import defaultdict
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from rerun.chunk import Chunk, RrdReader
+
+from wristsim.viz import MOVEMENT_SERIES, RerunLogger, pareto_mask
+
+RUN = "runA"
+LENGTHS = [[50, 73, 61], [88, 40, 57]]          # samples per movement, 2 generations x 3
+UNSTABLE = [[False, True, False], [False, False, True]]
+PASSIVE = [[True, True, False], [True, True, True]]
+
+
+# -- pareto_mask -------------------------------------------------------------------------------
+def _pareto_brute(F: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(F), dtype=bool)
+    for i, fi in enumerate(F):
+        if np.isnan(fi).any():
+            continue
+        others = F[~np.isnan(F).any(axis=1)]
+        dominated = np.any(np.all(others <= fi, axis=1) & np.any(others < fi, axis=1))
+        out[i] = not dominated
+    return out
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_pareto_mask_matches_definition(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 40))
+    F = rng.integers(0, 6, size=(n, 2)).astype(float)      # many ties and duplicates
+    F[rng.random(n) < 0.1] = np.nan
+    if seed % 4 == 0:
+        F[rng.random(n) < 0.2, 1] = np.inf
+    np.testing.assert_array_equal(pareto_mask(F), _pareto_brute(F))
+
+
+def test_pareto_mask_edge_cases():
+    assert pareto_mask(np.empty((0, 2))).shape == (0,)
+    np.testing.assert_array_equal(pareto_mask([[1.0, 2.0], [1.0, 2.0], [2.0, 1.0], [2.0, 2.0]]),
+                                  [True, True, True, False])
+    with pytest.raises(ValueError):
+        pareto_mask(np.zeros((3, 3)))
+
+
+# -- a synthetic run ---------------------------------------------------------------------------
+def _trace(n: int, seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    tr = {"t": np.arange(n) * 2e-3}
+    tr.update({k: rng.normal(size=n) for k in MOVEMENT_SERIES})
+    tr["extra"] = np.zeros(3)                   # ignored
+    return tr
+
+
+def _gen_arrays(g: int) -> tuple[np.ndarray, ...]:
+    B = np.array([0.05, 0.2, 0.8]) * (g + 1)
+    K = np.array([2.0, 10.0, 50.0]) / (g + 1)
+    tau = np.array([0.3, 0.1, 0.2]) + 0.01 * g
+    T = np.array([4.0, 6.0, 5.0]) - 0.5 * g
+    return B, K, tau, T, np.array(UNSTABLE[g]), np.array(PASSIVE[g], dtype=int)
+
+
+def _write_run(viz: RerunLogger) -> dict[int, dict[str, np.ndarray]]:
+    viz.log_blueprint()
+    K = np.logspace(0, 2, 12)
+    B = 0.1 * K**0.5
+    B_gap = B.copy()
+    B_gap[5] = np.nan                           # splits the "paper" boundary in two
+    viz.log_boundaries(RUN, {"paper": (K, B_gap), "exact": (K, 2 * B), "sampled": (K, 3 * B)})
+    traces = {}
+    for g, lengths in enumerate(LENGTHS):
+        for i, n in enumerate(lengths):
+            tr = _trace(n, 10 * g + i)
+            traces[viz.log_movement(RUN, g, i, tr)] = tr
+        viz.log_generation(RUN, g, *_gen_arrays(g))
+    return traces
+
+
+def _chunks(path: Path) -> dict[str, list[Chunk]]:
+    out: dict[str, list[Chunk]] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        out[chunk.entity_path].append(chunk)
+    return out
+
+
+def _latest(chunks: list[Chunk], column: str, timeline: str = "generation") -> list:
+    """The value of ``column`` in the row with the largest ``timeline`` value."""
+    rows = []
+    for c in chunks:
+        rb = c.to_record_batch()
+        if column in rb.schema.names:
+            rows += zip(rb.column(timeline).to_pylist(), rb.column(column).to_pylist(),
+                        strict=True)
+    return max(rows, key=lambda r: r[0])[1]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("viz") / "run.rrd"
+    with RerunLogger(path, recording_id="test-recording") as viz:
+        traces = _write_run(viz)
+    assert viz.url is None
+    return path, traces
+
+
+def test_stores(recording):
+    path, _ = recording
+    reader = RrdReader(path)
+    (rec,) = reader.recordings()
+    assert (rec.application_id, rec.recording_id) == ("wristsim", "test-recording")
+    (bp,) = reader.blueprints()
+    views, defaults = {}, {}
+    for c in reader.stream(store=bp):
+        rb = c.to_record_batch()
+        if "ViewBlueprint:display_name" in rb.schema.names:
+            (name,) = rb.column("ViewBlueprint:display_name").to_pylist()[-1]
+            (cls,) = rb.column("ViewBlueprint:class_identifier").to_pylist()[-1]
+            (origin,) = rb.column("ViewBlueprint:space_origin").to_pylist()[-1]
+            views[c.entity_path] = (name, cls, origin)
+        if "SeriesLines:visible_series" in rb.schema.names:
+            defaults[c.entity_path.removesuffix("/defaults")] = tuple(
+                rb.column("SeriesLines:visible_series").to_pylist()[-1])
+    assert sorted(views.values()) == [
+        ("Z-width", "2D", "/zwidth"), ("angle [rad]", "TimeSeries", "/movement"),
+        ("objectives", "2D", "/objectives"), ("torque [Nm]", "TimeSeries", "/movement")]
+    shown = {views[p][0]: [s for s, v in zip(MOVEMENT_SERIES, vis, strict=True) if v]
+             for p, vis in defaults.items()}
+    assert shown == {"angle [rad]": ["q", "target"],
+                     "torque [Nm]": ["tau_meas", "tau_motor", "tau_human"]}
+
+
+def test_entities_exist(recording):
+    chunks = _chunks(recording[0])
+    expected = {f"/movement/{RUN}"}
+    expected |= {f"/zwidth/{RUN}/boundary/{c}" for c in ("paper", "exact", "sampled")}
+    expected |= {f"/{v}/{RUN}/{e}" for v in ("zwidth", "objectives")
+                 for e in ("evaluated", "unstable", "current")}
+    expected |= {f"/objectives/{RUN}/pareto"}
+    assert expected <= set(chunks)
+
+
+def test_movement_samples(recording):
+    path, traces = recording
+    chunks = _chunks(path)[f"/movement/{RUN}"]
+    static = [c for c in chunks if c.is_static]
+    assert len(static) == 1
+    assert static[0].to_record_batch().column("SeriesLines:names").to_pylist() == [
+        list(MOVEMENT_SERIES)]
+    rows: dict[int, list] = defaultdict(list)
+    gens: dict[int, set[int]] = defaultdict(set)
+    n_rows = 0
+    for c in chunks:
+        if c.is_static:
+            continue
+        assert set(c.timeline_names) == {"sim_time", "evaluation", "generation"}
+        rb = c.to_record_batch()
+        n_rows += rb.num_rows
+        t_ns = rb.column("sim_time").cast(pa.int64()).to_pylist()
+        for ev, g, t, v in zip(rb.column("evaluation").to_pylist(),
+                               rb.column("generation").to_pylist(), t_ns,
+                               rb.column("Scalars:scalars").to_pylist(), strict=True):
+            rows[ev].append((t, v))
+            gens[ev].add(g)
+    assert n_rows == sum(map(sum, LENGTHS))                    # one row per sample
+    assert sorted(rows) == list(range(6))
+    for ev, tr in traces.items():
+        assert gens[ev] == {ev // 3}
+        got = sorted(rows[ev])
+        np.testing.assert_array_equal([t for t, _ in got], np.round(tr["t"] * 1e9))
+        np.testing.assert_allclose(np.array([v for _, v in got]),   # 5 components per row
+                                   np.column_stack([tr[k] for k in MOVEMENT_SERIES]))
+
+
+def test_boundaries(recording):
+    chunks = _chunks(recording[0])
+    for name, n_strips in (("paper", 2), ("exact", 1), ("sampled", 1)):
+        (c,) = chunks[f"/zwidth/{RUN}/boundary/{name}"]
+        assert c.is_static
+        (strips,) = c.to_record_batch().column("LineStrips2D:strips").to_pylist()
+        assert len(strips) == n_strips
+        pts = np.concatenate([np.array(s) for s in strips])
+        assert len(pts) == (11 if name == "paper" else 12)
+        assert np.isfinite(pts).all()
+        np.testing.assert_allclose(pts[0], [0.0, np.log10(0.1 * (1 if name == "paper" else
+                                                                    2 if name == "exact" else 3))],
+                                   atol=1e-6)
+
+
+def test_zwidth_and_objectives(recording):
+    chunks = _chunks(recording[0])
+    zw = f"/zwidth/{RUN}"
+    evaluated = _latest(chunks[f"{zw}/evaluated"], "Points2D:positions")
+    assert len(evaluated) == 6
+    B = np.concatenate([_gen_arrays(g)[0] for g in range(2)])
+    K = np.concatenate([_gen_arrays(g)[1] for g in range(2)])
+    np.testing.assert_allclose(np.array(evaluated), np.column_stack([np.log10(K), np.log10(B)]),
+                               rtol=1e-6)
+    # at generation 0 the history holds the first generation only
+    rows = [(g, p) for c in chunks[f"{zw}/evaluated"]
+            for g, p in zip(c.to_record_batch().column("generation").to_pylist(),
+                            c.to_record_batch().column("Points2D:positions").to_pylist(),
+                            strict=True)]
+    assert sorted((g, len(p)) for g, p in rows) == [(0, 3), (1, 6)]
+    assert len(_latest(chunks[f"{zw}/unstable"], "Points2D:positions")) == 2
+    assert len(_latest(chunks[f"{zw}/current"], "Points2D:positions")) == 3
+    colors = _latest(chunks[f"{zw}/evaluated"], "Points2D:colors")
+    assert len(set(colors[:3])) == 1 and colors[0] != colors[3]   # coloured by generation
+
+    obj = f"/objectives/{RUN}"
+    assert len(_latest(chunks[f"{obj}/evaluated"], "Points2D:positions")) == 6
+    F = np.column_stack([np.concatenate([_gen_arrays(g)[k] for g in range(2)]) for k in (2, 3)])
+    feasible = ~np.array(UNSTABLE).ravel() & np.array(PASSIVE).ravel()
+    front = F[feasible][_pareto_brute(F[feasible])]
+    front = front[np.argsort(front[:, 0])]
+    got = np.array(_latest(chunks[f"{obj}/pareto"], "Points2D:positions"))
+    np.testing.assert_allclose(got, front, rtol=1e-6)
+    (strip,) = _latest(chunks[f"{obj}/pareto"], "LineStrips2D:strips")
+    np.testing.assert_allclose(np.array(strip), front, rtol=1e-6)
+
+
+# -- sinks -------------------------------------------------------------------------------------
+def _port(url: str) -> int:
+    return int(urlsplit(url).port)
+
+
+def _listening(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def test_serve_headless_tee_and_connect(tmp_path):
+    path = tmp_path / "served.rrd"
+    viz = RerunLogger(path, serve=True, recording_id="served")
+    try:
+        assert viz.url is not None and viz.grpc_url is not None
+        web = urlsplit(viz.url)
+        assert (web.scheme, web.hostname) == ("http", "127.0.0.1")
+        assert parse_qs(web.query)["url"] == [viz.grpc_url]
+        assert viz.grpc_url.startswith("rerun+http://127.0.0.1:")
+        assert viz.grpc_url.endswith("/proxy")
+        with urllib.request.urlopen(viz.url, timeout=10) as resp:
+            assert resp.status == 200
+        traces = _write_run(viz)
+        viz.recording.flush(timeout_sec=10)     # raises if the gRPC sink is not connected
+
+        # a second logger streaming to the first one's viewer (``connect``)
+        other = RerunLogger(connect=viz.grpc_url, recording_id="connected")
+        other.log_movement("runB", 0, 0, _trace(20, 1))
+        other.recording.flush(timeout_sec=10)
+        other.close()
+    finally:
+        viz.close()
+    assert viz._server is not None and viz._server.returncode is not None
+    assert not _listening(_port(viz.url)) and not _listening(_port(viz.grpc_url))
+    chunks = _chunks(path)                      # the tee'd file is complete
+    n = sum(c.num_rows for c in chunks[f"/movement/{RUN}"] if not c.is_static)
+    assert n == sum(len(tr["t"]) for tr in traces.values())
+    viz.close()                                 # idempotent
+
+
+def test_disabled_logger_is_noop():
+    viz = RerunLogger()
+    assert viz.url is None and viz.rrd is None
+    viz.log_blueprint()
+    assert viz.log_movement(RUN, 0, 0, _trace(5, 0)) == 0
+    viz.log_generation(RUN, 0, *_gen_arrays(0))
+    viz.close()
+
+
+def test_bad_inputs():
+    viz = RerunLogger()
+    tr = _trace(5, 0)
+    del tr["tau_human"]
+    with pytest.raises(KeyError):
+        viz.log_movement(RUN, 0, 0, tr)
+    tr = _trace(5, 0)
+    tr["q"] = tr["q"][:4]
+    with pytest.raises(ValueError):
+        viz.log_movement(RUN, 0, 0, tr)
+    with pytest.raises(ValueError):
+        viz.log_generation(RUN, 0, [1.0], [1.0, 2.0], [1.0], [1.0], [False], [True])
+    viz.close()
+
+
+def test_serve_reports_a_busy_port():
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        with pytest.raises(RuntimeError, match="Address already in use"):
+            RerunLogger(serve=True, web_port=busy.getsockname()[1])
