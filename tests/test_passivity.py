@@ -856,7 +856,7 @@ def _flip_and_zwidth(cfg, criterion, K, lo, hi):
     if not np.any(verdicts):
         # nothing passive at this K: the paper form's low-frequency condition (E3, E4)
         # K >= P^2 k_r^2 / beta fails, whatever B; sampled inherits it as w -> 0
-        J, _, b, kr, P, D = rig_params(cfg)
+        _, _, b, kr, P, D = rig_params(cfg)
         assert cfg.control.admittance_form == "paper" and K < P**2 * kr**2 / (b + kr * D)
         assert not zw.passive.any() and np.isnan(zw.B_min[0])
         return None, zw

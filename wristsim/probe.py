@@ -6,11 +6,12 @@ controller. The controller runs exactly as in the simulator (same class, same se
 sampling, zero-order hold); after the transient, the work the flange torque does on the
 robot is summed over whole periods, eq. (P1),
 
-    P = (1 / (M P_w)) sum_n tau_n v_{n+1} dt,
+    P = (1 / (M P_w)) sum_n tau_n (v_n + v_{n+1}) / 2 dt,
 
-(``tau_n`` the flange torque during physics step ``n``, ``v_{n+1}`` the handler velocity it
-produces: the exact work of a step of MuJoCo's semi-implicit Euler integrator), and divided by
-the power a unit damper would absorb at the same velocity amplitude, eq. (P2),
+(``tau_n`` the flange torque during physics step ``n``, ``v_n`` and ``v_{n+1}`` the handler
+velocity before and after it: the midpoint velocity, because with ``v_{n+1}`` alone the
+inertia behind the sensor adds ``J w^2 dt / 2`` of spurious damping), and divided by the
+power a unit damper would absorb at the same velocity amplitude, eq. (P2),
 
     Re Z_sim(w) = P / (|V|^2 / 2),   V = (2 / (M P_w)) sum_n v_n e^{-j w t_n} dt,
 
@@ -135,7 +136,10 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     if targeted:
         grid = sampled_frequencies(cfg)
         w_star = grid[np.argmin(sampled_impedance(cfg, B, K, grid).real, axis=-1)]
-        m_star = np.maximum(3, np.round(2.0 * np.pi / (w_star * T))).astype(int)
+        # no slower than the slowest fixed probe: a worst frequency near w -> 0 would
+        # otherwise ask for hours of simulated time
+        m_star = np.clip(np.round(2.0 * np.pi / (w_star * T)), 3,
+                         max(ticks_per_period)).astype(int)
         m_per = np.concatenate([m_per, m_star[:, None]], axis=1)
     w = 2.0 * np.pi / (m_per * T)
     n_pair, n_f = w.shape
@@ -162,6 +166,7 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     control = np.zeros((n, n_sub, nctrl))
     sub_t = np.arange(1, n_sub + 1) * dt            # substep start times within a tick, + dt
     work = np.zeros(n)
+    v_prev = np.zeros(n)                            # handler velocity at the step's start
     fourier = np.zeros(n, dtype=complex)
     saturated = np.zeros(n, dtype=bool)
     u_max = cfg.rig.max_motor_torque * (1.0 - 1e-9)
@@ -185,12 +190,14 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
         rec = batch.rollout(n_sub, control=control[ids], control_spec=spec,
                             record=("sensordata", "qvel"), ids=ids)
         tau_sub = -rec["sensordata"][:, :, idx.flange_adr]       # interaction torque
-        v_sub = rec["qvel"][:, :, idx.motor_dof]
+        v_new = rec["qvel"][:, :, idx.motor_dof]
+        v_mid = 0.5 * (np.concatenate([v_prev[ids, None], v_new[:, :-1]], axis=1) + v_new)
+        v_prev[ids] = v_new[:, -1]
         window = k >= settle_ticks[ids]
         sel = ids[window]
-        work[sel] += (tau_sub[window] * v_sub[window]).sum(axis=1) * dt              # (P1)
-        phase = np.exp(-1j * ww[sel, None] * (t_sub[None, :] + dt))
-        fourier[sel] += (v_sub[window] * phase).sum(axis=1) * dt                     # (P2)
+        work[sel] += (tau_sub[window] * v_mid[window]).sum(axis=1) * dt              # (P1)
+        phase = np.exp(-1j * ww[sel, None] * (t_sub[None, :] + 0.5 * dt))
+        fourier[sel] += (v_mid[window] * phase).sum(axis=1) * dt                     # (P2)
         if progress and k % max(1, n_ticks // 20) == 0:
             print(f"probe: {100 * k / n_ticks:5.1f} % of {n_ticks} ticks", file=sys.stderr)
     span = periods * mw * T

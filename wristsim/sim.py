@@ -77,12 +77,17 @@ class Trace:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """Metrics (and optionally traces) of N simulated movements."""
+    """Metrics (and optionally traces) of N simulated movements.
+
+    ``mujoco_warnings`` counts, per world, the warnings MuJoCo raised (all kinds); a
+    non-zero count means the physics of that world is not to be trusted.
+    """
 
     B: FloatArray
     K: FloatArray
     metrics: MovementMetrics
     trace: Trace | None
+    mujoco_warnings: NDArray[np.int64]
 
 
 def substeps_per_tick(cfg: Config) -> int:
@@ -185,4 +190,5 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
         m = k + 1
         trace = Trace(t=np.arange(m) * T, active=act_buf[:, :m],
                       **{key: val[:, :m] for key, val in buf.items()})
-    return TrialResult(B=B, K=K, metrics=task.metrics(), trace=trace)
+    warnings = np.asarray(batch.warning)[..., 1].sum(axis=-1).astype(np.int64)
+    return TrialResult(B=B, K=K, metrics=task.metrics(), trace=trace, mujoco_warnings=warnings)

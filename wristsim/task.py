@@ -2,11 +2,13 @@
 
 One movement (one evaluation of one individual, paper Sec. IV-A): the flexion target
 appears at ``t = 0``; the subject moves the handler into the band ``|q - target| <=
-task.tolerance`` and holds it there ``task.hold_time`` (leaving the band resets the dwell);
+task.tolerance`` and holds it there ``task.hold_time`` (the target is reached at the first
+tick at least ``hold_time`` after the first tick seen inside; leaving the band resets it);
 then the extension target appears, and the same again. Metrics:
 
-- ``tau_rms`` [Nm]: RMS of the measured interaction (flange) torque from start to end,
-  eq. (T1): ``sqrt(sum_k tau_k^2 T / T_end)``;
+- ``tau_rms`` [Nm]: RMS of the measured interaction (flange) torque over the movement,
+  each sample held for its period, eq. (T1): ``sqrt(sum_{k < k_end} tau_k^2 T / t_end)``
+  (the sample at the end tick starts a period after the movement);
 - ``T_total`` [s]: time at which the second hold completes.
 
 A movement also ends, flagged with its ``reason``, when (checked every tick, first wins):
@@ -105,6 +107,7 @@ class Task:
         self.reason_code = np.zeros(n, dtype=np.int64)
         self.t_end = np.full(n, np.nan)
         self.sum_tau2 = np.zeros(n)
+        self.n_samples = np.zeros(n, dtype=np.int64)     # torque samples summed so far
         self.energy = np.zeros(n)
         self.prev_sign = np.zeros(n)
         self.peak_speed = np.zeros(n)
@@ -136,11 +139,11 @@ class Task:
         c = self.cfg.task
         q, qdot, tau = (np.asarray(a, dtype=float) for a in (q, qdot, tau))
         act = self.active
-        self.sum_tau2 += np.where(act, tau * tau * self.T, 0.0)                   # (T1)
         self.energy += np.where(act, self.T * tau * qdot, 0.0)                    # (T2)
         self._in_band = np.abs(q - self.target) <= c.tolerance
         self.dwell_ticks = np.where(self._in_band & act, self.dwell_ticks + 1, 0)
-        reached = act & (self.dwell_ticks >= self.hold_ticks)
+        # the band was first seen (dwell_ticks - 1) periods ago: held long enough?
+        reached = act & (self.dwell_ticks - 1 >= self.hold_ticks)
         self.phase = np.where(reached, self.phase + 1, self.phase)
         self.dwell_ticks = np.where(reached, 0, self.dwell_ticks)
         self.onset = np.where(reached, t, self.onset)
@@ -167,6 +170,10 @@ class Task:
         stop = act & ~finished & (code > 0)
         self.reason_code = np.where(stop, code, self.reason_code)
         ended = finished | stop
+        # sample k stands for [kT, (k+1)T): it belongs to the movement unless it ended now
+        go_on = act & ~ended
+        self.sum_tau2 += np.where(go_on, tau * tau * self.T, 0.0)                 # (T1)
+        self.n_samples += go_on
         self.t_end = np.where(ended, t, self.t_end)
         self.active = act & ~ended
 
@@ -175,7 +182,7 @@ class Task:
         t_end = np.where(np.isnan(self.t_end), self.cfg.task.timeout, self.t_end)
         code = np.where(self.active, REASONS.index("timeout"), self.reason_code)
         completed = code == 0
-        rms = np.sqrt(self.sum_tau2 / np.maximum(t_end, self.T))
+        rms = np.sqrt(self.sum_tau2 / (np.maximum(self.n_samples, 1) * self.T))
         rig = self.cfg.rig
         cap = rig.gear_ratio * rig.max_motor_torque
         return MovementMetrics(

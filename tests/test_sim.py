@@ -1,0 +1,456 @@
+"""The simulator against analytic references: rig impedance, time-step convergence,
+determinism, per-world reproducibility, the passivity boundary and MuJoCo warnings.
+
+``python tests/test_sim.py`` prints the instability table (gains, passive?, unstable worlds
+of 20 default-population subjects, reasons) as Markdown, for the README.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import sys
+import types
+
+import mujoco
+import numpy as np
+import pytest
+from mujoco import batch as mjbatch
+
+import wristsim.probe
+import wristsim.sim
+from wristsim import passivity
+from wristsim.config import load_config
+from wristsim.control import AdmittanceController, SensorModel
+from wristsim.model import WristModel, build_model
+from wristsim.probe import probe
+from wristsim.sim import run_movements, substeps_per_tick
+from wristsim.subjects import Subjects, sample_subjects
+
+#: Seed of the default population used by the population tests and the table.
+SEED = 20240611
+LINEAR = {"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0}
+
+
+def _linear_cfg(**overrides):
+    return load_config(overrides={**LINEAR, **overrides})
+
+
+def _warning_counts(batch: mjbatch.Batch) -> np.ndarray:
+    """Per world, the number of MuJoCo warnings of each kind, (nsim, mjNWARNING)."""
+    return np.asarray(batch.warning)[..., 1]          # mjWarningStat = (lastinfo, number)
+
+
+# == a. rig-only frequency response ==========================================================
+#
+# The port torque tau_h acts on the handler body (xfrc_applied, so the flange sensor sees
+# it); the controller runs every tick exactly as in wristsim.sim (forward at the tick, sensor
+# model, controller.step, zero-order hold over the substeps). Z_sim(w) = tau_h / qdot at the
+# fundamental, over whole periods after the transient.
+#
+# Error bound. Model the digital loop as the continuous one (passivity module, eq. Z1) with
+# the motor torque delayed: the sample-and-hold delays it by T/2, the computation by d T,
+# and the backward difference of the D term by another T/2, so the P path is late by
+# (d + 1/2) T and the D path by (d + 1) T; Tustin's admittance adds no delay (its frequency
+# warping is O((w T)^2)). Write the continuous impedance with the two paths scaled by
+# E_P = e^{-s delta_P}, E_D = e^{-s delta_D}:
+#
+#     tau_s = (J s^2 + b s) q - k_r u,   u = E_P (P-part) + E_D (D-part)
+#     Z(E_P, E_D) = J_h s + (J s^2 + b s + k_r C_theta) / (s (1 + k_r C_tau))
+#
+# (C_theta = P E_P + D s E_D; C_tau = C_theta A for "error", P E_P A for "measurement";
+# A = 1/(B s + K) or s/(B s + K)). To first order,
+#
+#     |Z_sim - Z| <= w delta_P |dZ/dE_P| + w delta_D |dZ/dE_D|
+#                 <= w (d + 1) T (|dZ/dE_P| + |dZ/dE_D|) = w (d + 1) T S(w) |Z|,
+#
+# S the sensitivity computed below from the analytic model. The second-order remainder is
+# covered by a factor (1 + w (d + 1) T); the physics step (semi-implicit Euler: velocity and
+# position half a step apart, the port torque held over a step) adds O(w dt); the transient
+# left after 8 time constants of the slowest mode is e^-8 ~ 3e-4 of an O(1) ratio (1e-3).
+
+def _z_model(cfg, B, K, s, e_p=1.0, e_d=1.0):
+    rig, c = cfg.rig, cfg.control
+    J, J_h, b, kr = rig.reflected_rotor_inertia, rig.handler_inertia, rig.damping, rig.gear_ratio
+    P, D = c.kp, c.kd
+    A = 1 / (B * s + K) if c.admittance_form == "spring_damper" else s / (B * s + K)
+    c_theta = P * e_p + D * s * e_d
+    c_tau = c_theta * A if c.derivative_on == "error" else P * e_p * A
+    return J_h * s + (J * s**2 + b * s + kr * c_theta) / (s * (1 + kr * c_tau))
+
+
+def _sensitivity(cfg, B, K, w):
+    """S(w) = (|dZ/dE_P| + |dZ/dE_D|) / |Z| at E = 1 (Z is analytic in E: a difference)."""
+    s = 1j * w
+    z = _z_model(cfg, B, K, s)
+    h = 1e-7
+    d_p = (_z_model(cfg, B, K, s, 1 + h, 1) - z) / h
+    d_d = (_z_model(cfg, B, K, s, 1, 1 + h) - z) / h
+    return (np.abs(d_p) + np.abs(d_d)) / np.abs(z)
+
+
+def _rig_frequency_response(groups, w, amplitude=0.05, periods=2):
+    """Z_sim at frequencies ``w`` for each (cfg, B, K) group; one batch, one rate.
+
+    Returns Z_sim (G, F) and the largest |u| per group (to check the drive never clips).
+    """
+    cfg = groups[0][0]
+    model = build_model(cfg, "rig")
+    idx = WristModel(model)
+    nw, G = len(w), len(groups)
+    n = G * nw
+    T, dt, n_sub = cfg.control.period, cfg.sim.timestep, substeps_per_tick(cfg)
+    batch = mjbatch.Batch(model, n, 1)
+    batch.reset()
+    sens, xfrc, qpos = batch.bind("sensordata"), batch.bind("xfrc_applied"), batch.bind("qpos")
+    spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    col = model.nu + 6 * idx.handler_body + 5            # torque about z on the handler
+    control = np.zeros((n, n_sub, mujoco.mj_stateSize(model, spec)))
+    ctrls, sensors, settle = [], [], []
+    for c, B, K in groups:
+        assert c.rig == cfg.rig and c.sim == cfg.sim and c.control.rate_hz == cfg.control.rate_hz
+        ctrls.append(AdmittanceController(c, B, K, n=nw))
+        sensors.append(SensorModel(c, np.random.default_rng(0)))
+        Z, _ = passivity.impedance(c, B, K)
+        slowest = np.min(-Z.zeros().real)                # force-driven modes: zeros of Z
+        assert slowest > 0, "the continuous rig under a torque source is unstable"
+        settle.append(8.0 / slowest)
+    ww = np.tile(w, G)
+    period = 2 * np.pi / ww
+    t0 = np.ceil(np.repeat(settle, nw) / period) * period
+    t1 = t0 + periods * period
+    f_tau = np.zeros(n, complex)
+    f_vel = np.zeros(n, complex)
+    u_peak = np.zeros(G)
+    sub = np.arange(n_sub) * dt
+    for k in range(int(np.ceil(t1.max() / T)) + 1):
+        t = k * T
+        xfrc[:, idx.handler_body, 5] = amplitude * np.sin(ww * t)
+        batch.forward()                                  # sensor at the tick, held command
+        q, tau_s = idx.handler_angle(qpos), idx.interaction_torque(sens)
+        u = np.empty(n)
+        for g in range(G):
+            sl = slice(g * nw, (g + 1) * nw)
+            theta, tau_m = sensors[g].measure(q[sl], tau_s[sl])
+            u[sl] = ctrls[g].step(theta, tau_m)
+            u_peak[g] = max(u_peak[g], np.abs(u[sl]).max())
+        t_mid = t + sub + dt / 2                         # the torque of substep j is held
+        tau_h = amplitude * np.sin(ww[:, None] * t_mid)  # over it: sample at its midpoint
+        control[:, :, idx.motor_ctrl] = u[:, None]
+        control[:, :, col] = tau_h
+        rec = batch.rollout(n_sub, control=control, control_spec=spec, record=("qvel",))
+        v = rec["qvel"][:, :, idx.motor_dof]             # velocity at the end of substep j
+        t_sub = t + sub
+        window = (t_sub >= t0[:, None] - 1e-9) & (t_sub < t1[:, None] - 1e-9)
+        f_tau += np.sum(np.where(window, tau_h * np.exp(-1j * ww[:, None] * t_mid), 0), 1)
+        f_vel += np.sum(np.where(window, v * np.exp(-1j * ww[:, None] * (t_sub + dt)), 0), 1)
+    assert not _warning_counts(batch).any()
+    return (f_tau / f_vel).reshape(G, nw), u_peak
+
+
+# Gains per (form, derivative). The paper form with the derivative on the error needs a large
+# B: its sampled force loop (the sensor reads the handler inertia's share of the motor torque,
+# fed back through D (1 - z^-1)/T A(z), ~ (P + 2D/T)/B at Nyquist) makes the free rig unstable
+# at 100 Hz for the box's B <= 1 Nms/rad; the continuous model is fine, so it is no test of
+# the low-frequency agreement.
+_FR_CASES = [("spring_damper", "measurement", 0.5, 1.0), ("spring_damper", "error", 0.5, 1.0),
+             ("paper", "measurement", 0.5, 1.0), ("paper", "error", 5.0, 10.0)]
+
+
+def test_rig_frequency_response_matches_continuous_impedance():
+    base = _linear_cfg()
+    rate = base.control.rate_hz
+    w = np.array([2.0, 5.0, 15.0])
+    assert w.max() <= 0.05 * np.pi * rate
+    groups = []
+    for form, der, B, K in _FR_CASES:
+        for d in (0, 1, 2):
+            groups.append((base.with_overrides({"control.admittance_form": form,
+                                                "control.derivative_on": der,
+                                                "control.delay_samples": d}), B, K))
+    z_sim, u_peak = _rig_frequency_response(groups, w)
+    assert np.all(u_peak < base.rig.max_motor_torque)     # linear: the drive never clipped
+    for (c, B, K), zs in zip(groups, z_sim, strict=True):
+        Z, _ = passivity.impedance(c, B, K)
+        z_ref = np.array([complex(Z(1j * x)) for x in w])
+        np.testing.assert_allclose(_z_model(c, B, K, 1j * w), z_ref, rtol=1e-9)
+        x = w * (c.control.delay_samples + 1) * c.control.period
+        bound = x * _sensitivity(c, B, K, w) * (1 + x) + w * c.sim.timestep + 1e-3
+        err = np.abs(zs - z_ref) / np.abs(z_ref)
+        label = (c.control.admittance_form, c.control.derivative_on, c.control.delay_samples)
+        assert np.all(err <= bound), (label, err, bound)
+        # Sharper: the delayed continuous model itself (P path late by (d + 1/2) T, D path
+        # by (d + 1) T) explains the discrepancy. What remains is second order in w T (the
+        # hold's and the difference's sinc magnitudes, (w T)^2 / 24 each, and Tustin's
+        # warping, (w T)^2 / 12, times a sensitivity S: bounded by (w T)^2 S), the physics
+        # step (w dt) and the transient (1e-3).
+        T, d, s = c.control.period, c.control.delay_samples, 1j * w
+        z_delayed = _z_model(c, B, K, s, np.exp(-s * (d + 0.5) * T), np.exp(-s * (d + 1) * T))
+        rest = np.abs(zs - z_delayed) / np.abs(z_ref)
+        rest_bound = (w * T) ** 2 * _sensitivity(c, B, K, w) + w * c.sim.timestep + 1e-3
+        assert np.all(rest <= rest_bound), (label, rest, rest_bound)
+        assert np.all(rest < err), (label, rest, err)
+
+
+def test_rig_error_shrinks_linearly_with_the_sample_time():
+    # 100 Hz vs 1 kHz, delay 0, same physical frequencies; dt = 0.05 ms so that the physics
+    # step's O(w dt) share is <= dt / T_1kHz = 5 % of the 1 kHz error. The error is w T S
+    # (1 + O(w T)): the ratio is 10 within (w T_100Hz + dt / T_1kHz) ~ 0.1 relative; allow
+    # twice that.
+    w = np.array([3.0, 5.0])
+    errs = {}
+    for rate in (100.0, 1000.0):
+        c = _linear_cfg(**{"control.rate_hz": rate, "control.delay_samples": 0,
+                           "sim.timestep": 5e-5})
+        B, K = c.optim.fixed_B, c.optim.fixed_K
+        zs, u_peak = _rig_frequency_response([(c, B, K)], w)
+        assert u_peak[0] < c.rig.max_motor_torque
+        Z, _ = passivity.impedance(c, B, K)
+        z_ref = np.array([complex(Z(1j * x)) for x in w])
+        errs[rate] = np.abs(zs[0] - z_ref) / np.abs(z_ref)
+    slack = 2 * (w * 0.01 + 5e-5 / 1e-3)
+    ratio = errs[100.0] / errs[1000.0]
+    assert np.all(np.abs(ratio / 10.0 - 1.0) <= slack), ratio
+
+
+# == b. time-step convergence ================================================================
+
+def test_timestep_convergence():
+    # Halving sim.timestep (0.5 -> 0.25 ms; the 10 ms period stays a whole number of steps)
+    # changes tau_rms and T_total by under 1 % for 6 default-population subjects at passive
+    # gains (the benchmark and one near the boundary). T_total is a whole number of
+    # controller periods, so a threshold crossing that moves by a hair moves it by T: 1 % of
+    # the ~5 s movements is >= 5 periods, so the criterion tolerates that quantization.
+    cfg = load_config()
+    assert cfg.sim.timestep == 5e-4
+    subjects = sample_subjects(np.random.default_rng(SEED), 6, "healthy")
+    pairs = [(cfg.optim.fixed_B, cfg.optim.fixed_K), (3e-3, 1e-3)]
+    assert np.all(passivity.is_passive(cfg, *np.array(pairs).T))
+    B = np.repeat([p[0] for p in pairs], 6)
+    K = np.repeat([p[1] for p in pairs], 6)
+    subj = subjects.take(np.tile(np.arange(6), len(pairs)))
+    seeds = [(SEED, i) for i in range(len(B))]
+    out = []
+    for dt in (cfg.sim.timestep, cfg.sim.timestep / 2):
+        c = cfg.with_overrides({"sim.timestep": dt})
+        assert substeps_per_tick(c) * dt == pytest.approx(c.control.period)
+        out.append(run_movements(c, B, K, subj, seeds, record=False, nthread=2).metrics)
+    coarse, fine = out
+    assert coarse.completed.all() and fine.completed.all()
+    T = cfg.control.period
+    assert np.all(np.abs(coarse.tau_rms / fine.tau_rms - 1) < 0.01)
+    assert np.all(np.abs(coarse.T_total - fine.T_total) < 0.01 * fine.T_total)
+    assert np.all(fine.T_total / T > 100)        # so 1 % covers several periods
+
+
+# == c. determinism and per-world reproducibility ============================================
+
+def _metrics_equal(a, b, i=slice(None), j=slice(None)):
+    for f in dataclasses.fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name)[i], getattr(b, f.name)[j], f.name)
+
+
+def test_same_seed_same_metrics_and_traces():
+    cfg = load_config()
+    subjects = sample_subjects(np.random.default_rng(SEED), 4, "healthy")
+    B, K = [0.5, 3e-3, 1e-4, 0.05], [1.0, 1e-3, 1e-3, 0.3]   # incl. an unstable pair
+    runs = [run_movements(cfg, B, K, subjects, np.random.default_rng(5), nthread=nt)
+            for nt in (1, 1, 2)]
+    for r in runs[1:]:
+        _metrics_equal(runs[0].metrics, r.metrics)
+        for f in dataclasses.fields(r.trace):
+            np.testing.assert_array_equal(getattr(runs[0].trace, f.name),
+                                          getattr(r.trace, f.name), f.name)
+    other = run_movements(cfg, B, K, subjects, np.random.default_rng(6), record=False)
+    assert not np.array_equal(other.metrics.tau_rms, runs[0].metrics.tau_rms)
+
+
+def test_a_world_alone_equals_the_same_world_in_a_batch():
+    # With one seed per world, world i alone (N = 1, the same code path) reproduces world i of
+    # an N-world batch exactly: metrics and its trace while it runs. Noise on (sensor and
+    # motor), encoder on.
+    cfg = load_config()
+    assert cfg.sensor.noise_std > 0
+    subjects = sample_subjects(np.random.default_rng(SEED), 4, "healthy")
+    assert np.all(subjects.noise_coefficient > 0)
+    B, K = np.array([0.5, 3e-3, 1e-4, 0.05]), np.array([1.0, 1e-3, 1e-3, 0.3])
+    seeds = [(SEED, 7, i) for i in range(4)]
+    batch = run_movements(cfg, B, K, subjects, seeds)
+    for i in (0, 2, 3):
+        alone = run_movements(cfg, B[i], K[i], subjects.take([i]), [seeds[i]])
+        _metrics_equal(alone.metrics, batch.metrics, 0, slice(i, i + 1))
+        m = int(alone.trace.active[0].sum())
+        for f in ("q", "qdot", "tau_meas", "tau_motor", "tau_human", "energy"):
+            np.testing.assert_array_equal(getattr(alone.trace, f)[0, :m],
+                                          getattr(batch.trace, f)[i, :m], f)
+    # A Generator seeds world i with its i-th spawned child, whatever N is: world 0 alone
+    # and world 0 of the batch agree; the batch composition around it does not matter.
+    g_batch = run_movements(cfg, B, K, subjects, np.random.default_rng(3), record=False)
+    g_alone = run_movements(cfg, B[0], K[0], subjects.take([0]), np.random.default_rng(3),
+                            record=False)
+    _metrics_equal(g_alone.metrics, g_batch.metrics, 0, slice(0, 1))
+    swapped = subjects.take([0, 2, 1, 3])
+    g_swap = run_movements(cfg, B[[0, 2, 1, 3]], K[[0, 2, 1, 3]], swapped,
+                           np.random.default_rng(3), record=False)
+    _metrics_equal(g_swap.metrics, g_batch.metrics, [0, 3], [0, 3])
+    # the noise matters (else the equalities above would be vacuous)
+    quiet = run_movements(cfg.with_overrides({"sensor.noise_std": 0.0}), B[0], K[0],
+                          _without_motor_noise(subjects.take([0])), [seeds[0]],
+                          record=False)
+    assert quiet.metrics.tau_rms[0] != batch.metrics.tau_rms[0]
+
+
+def _without_motor_noise(subjects: Subjects) -> Subjects:
+    fields = subjects.to_dict()
+    fields["noise_coefficient"] = np.zeros(len(subjects))
+    return Subjects(**fields)
+
+
+# == d. the default box, the criterion, and instability ======================================
+
+#: Gain pairs of the instability table: (B [Nms/rad], K [Nm/rad], where in the box).
+PASSIVE_PAIRS = [
+    (1.0, 10.0, "corner B_max, K_max"),
+    (1.0, 1e-3, "corner B_max, K_min"),
+    (1e-4, 10.0, "corner B_min, K_max"),
+    (0.5, 1.0, "the fixed benchmark"),
+    (3e-3, 1e-3, "near the boundary, K_min (1.5x its B_min)"),
+    (1e-4, 1.0, "near the boundary, B_min"),
+]
+NON_PASSIVE_PAIRS = [
+    (1e-4, 1e-3, "corner B_min, K_min"),
+    (3e-4, 3e-2, "low B, low K"),
+    (1e-3, 1e-3, "low B, K_min"),
+    (1e-3, 0.1, "low B, mid K"),
+    (1e-4, 0.3, "B_min, mid K"),
+]
+#: More pairs for the full (slow) table.
+EXTRA_PAIRS = [
+    (0.1, 0.1, "passive, mid box"), (0.01, 0.01, "passive, low"),
+    (1e-3, 1.0, "passive, near boundary"), (1e-4, 1e-2, "non-passive"),
+    (1e-4, 0.1, "non-passive"), (1e-3, 0.3, "non-passive, near boundary"),
+]
+
+
+def instability_table(pairs=None, n_subjects: int = 20, seed: int = SEED,
+                      population: str = "healthy", nthread: int = 2) -> list[dict]:
+    """Run ``n_subjects`` subjects (``sample_subjects(default_rng(seed), n, population)``) at
+    each gain pair with the default config; one row per pair.
+
+    Each row: ``B``, ``K``, ``where``, ``margin`` (default criterion), ``passive``,
+    ``n_unstable``, ``reasons`` (Counter of end reasons; ``""`` = completed), ``n``.
+    """
+    cfg = load_config()
+    pairs = PASSIVE_PAIRS + NON_PASSIVE_PAIRS if pairs is None else pairs
+    subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
+    P = len(pairs)
+    B = np.repeat([p[0] for p in pairs], n_subjects)
+    K = np.repeat([p[1] for p in pairs], n_subjects)
+    subj = subjects.take(np.tile(np.arange(n_subjects), P))
+    seeds = [(seed, int(p), s) for p in range(P) for s in range(n_subjects)]
+    m = run_movements(cfg, B, K, subj, seeds, record=False, nthread=nthread).metrics
+    margins = passivity.margin(cfg, [p[0] for p in pairs], [p[1] for p in pairs])
+    rows = []
+    for p, pair in enumerate(pairs):
+        sl = slice(p * n_subjects, (p + 1) * n_subjects)
+        rows.append({"B": pair[0], "K": pair[1], "where": pair[2] if len(pair) > 2 else "",
+                     "margin": float(margins[p]), "passive": bool(margins[p] >= 0),
+                     "n_unstable": int(m.unstable[sl].sum()), "n": n_subjects,
+                     "reasons": collections.Counter(str(r) for r in m.reason[sl])})
+    return rows
+
+
+def instability_markdown(rows: list[dict]) -> str:
+    cfg = load_config()
+    lines = [f"Criterion `{cfg.passivity.criterion}`; {rows[0]['n']} subjects of the default "
+             f"population (seed {SEED}); margin in Nms/rad (-inf: the imposed-motion loop is "
+             "unstable).", "",
+             "| B_y [Nms/rad] | K_y [Nm/rad] | where | margin | passive? | unstable | "
+             "reasons |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        reasons = ", ".join(f"{(k or 'completed')}: {v}" for k, v in sorted(r["reasons"].items()))
+        lines.append(f"| {r['B']:g} | {r['K']:g} | {r['where']} | {r['margin']:.3g} | "
+                     f"{'yes' if r['passive'] else 'no'} | {r['n_unstable']} / {r['n']} | "
+                     f"{reasons} |")
+    return "\n".join(lines)
+
+
+def test_default_box_holds_passive_and_non_passive_gains():
+    cfg = load_config()
+    o = cfg.optim
+    Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), 25),
+                         np.logspace(np.log10(o.K_min), np.log10(o.K_max), 25))
+    passive = passivity.is_passive(cfg, Bg, Kg)              # default criterion
+    assert passive.any() and (~passive).any()
+    for B, K, _ in PASSIVE_PAIRS + NON_PASSIVE_PAIRS:
+        assert o.B_min <= B <= o.B_max and o.K_min <= K <= o.K_max
+
+
+def _check_table(rows):
+    # near-boundary passive pairs keep a margin: at least 5 % of the physical damping scale
+    cfg = load_config()
+    scale = cfg.rig.damping + cfg.rig.gear_ratio * cfg.control.kd
+    for r in rows:
+        if r["passive"]:
+            assert r["margin"] >= 0.05 * scale, r
+            assert r["n_unstable"] == 0, r
+    assert any(r["n_unstable"] > 0 for r in rows if not r["passive"])
+
+
+def test_no_passive_gains_go_unstable_and_some_non_passive_do():
+    rows = instability_table()
+    print("\n" + instability_markdown(rows))
+    assert {r["passive"] for r in rows} == {True, False}
+    assert [r["passive"] for r in rows] == [True] * len(PASSIVE_PAIRS) + [False] * len(
+        NON_PASSIVE_PAIRS)
+    _check_table(rows)
+
+
+@pytest.mark.slow
+def test_instability_table_full():
+    rows = instability_table(PASSIVE_PAIRS + NON_PASSIVE_PAIRS + EXTRA_PAIRS)
+    print("\n" + instability_markdown(rows))
+    _check_table(rows)
+
+
+# == e. no MuJoCo warnings in any scene ======================================================
+
+@pytest.fixture
+def batch_spy(monkeypatch):
+    """Real MuJoCo batches, recorded as wristsim.sim and wristsim.probe create them."""
+    made: list[mjbatch.Batch] = []
+
+    def make(*args, **kwargs):
+        b = mjbatch.Batch(*args, **kwargs)
+        made.append(b)
+        return b
+
+    spy = types.SimpleNamespace(Batch=make)
+    monkeypatch.setattr(wristsim.sim, "mjbatch", spy)
+    monkeypatch.setattr(wristsim.probe, "mjbatch", spy)
+    return made
+
+
+def test_no_mujoco_warnings_in_any_scene(batch_spy):
+    # "scene": movements of 6 subjects, passive and unstable gains (the unstable ones drive
+    # the handler hardest); "probe": imposed motion; "rig": checked inside the frequency
+    # response helper above.
+    cfg = load_config()
+    subjects = sample_subjects(np.random.default_rng(SEED), 6, "healthy")
+    B = [0.5, 3e-3, 1e-4, 3e-4, 1e-4, 1.0]
+    K = [1.0, 1e-3, 1e-3, 3e-2, 10.0, 1e-3]
+    r = run_movements(cfg, B, K, subjects, np.random.default_rng(1), record=False)
+    assert r.metrics.unstable.any()
+    probe(cfg, [0.05, 1e-3], [1.0, 0.1], ticks_per_period=(3, 10), targeted=False)
+    assert len(batch_spy) == 2
+    for b in batch_spy:
+        counts = _warning_counts(b)
+        assert counts.shape == (b.nsim, mujoco.mjtWarning.mjNWARNING.value)
+        assert not counts.any(), {mujoco.mjtWarning(i).name: int(counts[:, i].sum())
+                                  for i in range(counts.shape[1]) if counts[:, i].any()}
+
+
+if __name__ == "__main__":
+    full = "--full" in sys.argv
+    pairs = PASSIVE_PAIRS + NON_PASSIVE_PAIRS + (EXTRA_PAIRS if full else [])
+    print(instability_markdown(instability_table(pairs)))
