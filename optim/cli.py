@@ -11,11 +11,11 @@ import sys
 from pathlib import Path
 
 from optim.algorithm import MODES
-from optim.ledger import LEDGER_NAME, LedgerError
+from optim.ledger import LEDGER_NAME, Ledger, LedgerError
 from optim.repair import NoPassivePoint
-from optim.runner import ConfigMismatch
+from optim.runner import ConfigMismatch, ResumeError
 from wristsim.cli import UsageError, add_common_options, check_population, config_from_args
-from wristsim.config import Config, ConfigError
+from wristsim.config import Config, ConfigError, parse_set_options
 from wristsim.passivity import CRITERIA
 
 __all__ = ["register"]
@@ -55,8 +55,16 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         if args.resume is not None:
             out = _out_dir(args.out, must_exist=True)
             cfg = None
-            if args.config or args.set or _overrides(args).keys() - {"optim.generations"}:
-                cfg = _config(args)
+            changes = {k: v for k, v in _overrides(args).items() if k != "optim.generations"}
+            changes.update(parse_set_options(args.set))
+            if args.config or changes:
+                # the run's own snapshot, with what this command line changes on top
+                with Ledger(out / LEDGER_NAME) as ledger:
+                    cfg = Config.from_dict(ledger.run(args.resume)["config"])
+                if args.config:
+                    cfg = cfg.with_file(args.config)
+                if changes:
+                    cfg = cfg.with_overrides(changes)
             optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
                      force=args.force, rrd=args.rrd, serve=args.serve, connect=args.connect,
                      progress=sys.stderr)
@@ -66,7 +74,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         out = _out_dir(args.out)
         optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
                  rrd=args.rrd, serve=args.serve, connect=args.connect, progress=sys.stderr)
-    except (NoPassivePoint, ConfigMismatch, LedgerError, ConfigError) as exc:
+    except (NoPassivePoint, ConfigMismatch, ResumeError, LedgerError, ConfigError) as exc:
         raise UsageError(str(exc)) from None
     return 0
 

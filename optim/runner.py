@@ -27,17 +27,22 @@ from pymoo.core.population import Population
 from optim.algorithm import MODES, constraint_values, make_algorithm
 from optim.evaluator import EvalOutcome, EvalRequest, Evaluator
 from optim.ledger import Ledger, LedgerError
-from optim.repair import check_box_has_passive
+from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
-from wristsim.config import Config, load_config
+from wristsim.config import Config
 from wristsim.passivity import CRITERIA, margin
 from wristsim.subjects import Subjects
 
-__all__ = ["ConfigMismatch", "Run", "UnsafeController", "drive", "subject_record"]
+__all__ = ["ConfigMismatch", "ResumeError", "Run", "UnsafeController", "drive",
+           "subject_record"]
 
 
 class ConfigMismatch(ValueError):
     """Resume with a config that differs from the run's snapshot."""
+
+
+class ResumeError(ValueError):
+    """A resume request the run cannot honour (e.g. fewer generations than it has)."""
 
 
 class UnsafeController(RuntimeError):
@@ -109,8 +114,22 @@ class Run:
                 self.done_generations, blob = ckpt
                 self.algorithm = pickle.loads(blob)
                 self.problem = self.algorithm.problem
+                self._rebind(cfg)
         else:
             self.done_generations = 1 if self._fixed_complete() else 0
+
+    def _rebind(self, cfg: Config) -> None:
+        """Point the unpickled algorithm's problem and repair at ``cfg``.
+
+        After a forced resume with another config the checkpoint still holds the old one;
+        the passivity repair must use the boundary the run now runs under.
+        """
+        space = self.space
+        self.problem.space = space
+        self.problem.xl, self.problem.xu = space.xl, space.xu
+        repair = getattr(self.algorithm, "repair", None)
+        if isinstance(repair, PassiveRepair):
+            repair.cfg, repair.space = cfg, space
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -140,8 +159,7 @@ class Run:
         row = ledger.run(run_id)
         snapshot = row["config"]
         if cfg is None:
-            cfg = load_config(overrides={f"{s}.{k}": v for s, d in snapshot.items()
-                                         for k, v in d.items()})
+            cfg = Config.from_dict(snapshot)
         diff = _config_diff(_comparable(snapshot), _comparable(cfg.to_dict()))
         if diff and not force:
             raise ConfigMismatch(f"run {run_id} was made with another config: "
@@ -151,9 +169,9 @@ class Run:
             ledger.update_run(run_id, config=cfg.to_dict(), config_digest=cfg.digest())
         if generations is not None:
             if row["mode"] == "fixed":
-                raise ValueError("a fixed-gain benchmark has no generations to add")
+                raise ResumeError("a fixed-gain benchmark has no generations to add")
             if generations < row["generations"]:
-                raise ValueError(f"run {run_id} already has {row['generations']} generations;"
+                raise ResumeError(f"run {run_id} already has {row['generations']} generations;"
                                  " --generations can only raise it")
             if generations != row["generations"]:
                 ledger.event(run_id, f"generations {row['generations']} -> {generations}")

@@ -18,7 +18,7 @@ import pytest
 from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
 from optim.ledger import Ledger, LedgerError
 from optim.repair import NoPassivePoint
-from optim.runner import ConfigMismatch, Run, drive, subject_record
+from optim.runner import ConfigMismatch, ResumeError, Run, drive, subject_record
 from wristsim.config import load_config
 from wristsim.passivity import margin
 from wristsim.subjects import sample_subjects
@@ -138,7 +138,7 @@ def test_resume_refusals(tmp_path):
     forced = Run.resume(ledger, run.run_id, other, force=True)
     assert any("control.kp" in e for e in ledger.events(run.run_id))
     assert forced.finished
-    with pytest.raises(ValueError, match="can only raise"):
+    with pytest.raises(ResumeError, match="can only raise"):
         Run.resume(ledger, run.run_id, generations=2)
 
 
@@ -296,3 +296,22 @@ def test_optimize_recording_holds_every_movement_of_the_ledger(tmp_path):
         assert f"/zwidth/run1/boundary/{crit}" in n_rows
     assert "/objectives/run1/pareto" in n_rows
     assert max(points_last_gen)[1] == len(rows) == 6
+
+
+def test_cli_resume_applies_changes_to_the_snapshot_and_refuses_them_unless_forced(tmp_path):
+    out = tmp_path / "opt"
+    assert _wristsim("optimize", "--out", str(out), "--generations", "1", "--pop", "3"
+                     ).returncode == 0
+    # the snapshot (pop 3) is the base: only the --set key differs
+    proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--set", "control.kp=0.03")
+    assert proc.returncode == 2
+    assert "control.kp: 0.01925 -> 0.03" in proc.stderr and "pop_size" not in proc.stderr
+    proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--generations", "0")
+    assert proc.returncode == 2 and "error:" in proc.stderr
+    proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--set", "control.kp=0.03",
+                     "--force", "--generations", "2")
+    assert proc.returncode == 0, proc.stderr
+    ledger = Ledger(out / "ledger.sqlite")
+    events = ledger.events(1)
+    assert any("forced resume" in e and "control.kp" in e for e in events)
+    assert len(ledger.evaluations(1)) == 6

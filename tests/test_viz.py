@@ -19,7 +19,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import Chunk, RrdReader
 
-from wristsim.viz import MOVEMENT_SERIES, RerunLogger, pareto_mask
+from wristsim.viz import MOVEMENT_SERIES, RerunLogger, _listening, pareto_mask
 
 RUN = "runA"
 LENGTHS = [[50, 73, 61], [88, 40, 57]]          # samples per movement, 2 generations x 3
@@ -237,13 +237,6 @@ def test_zwidth_and_objectives(recording):
 def _port(url: str) -> int:
     return int(urlsplit(url).port)
 
-
-def _listening(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-            return True
-    except OSError:
-        return False
 
 
 def test_serve_headless_tee_and_connect(tmp_path):

@@ -216,6 +216,17 @@ class Config:
         _apply_overrides(raw, overrides)
         return _build(raw, source="overrides")
 
+    def with_file(self, path: str | Path) -> Config:
+        """A new validated config with the keys of a TOML file applied on top of this one."""
+        raw = self.to_dict()
+        _merge(raw, _read_toml(Path(path)), str(path))
+        return _build(raw, source=str(path))
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Mapping[str, Any]]) -> Config:
+        """Validate a nested dict of every section and key (e.g. a stored snapshot)."""
+        return _build(raw, source="snapshot")
+
 
 def _check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
     key = f"{section}.{f.name}"
