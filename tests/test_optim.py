@@ -190,22 +190,54 @@ def test_resume_of_unknown_run_is_refused(tmp_path):
     assert proc.returncode == 2 and "no ledger.sqlite" in proc.stderr
 
 
-def _kill_and_resume(out: Path, args: list[str], kill_after: Sequence[float]) -> None:
-    """Start the run, SIGKILL it after each delay (resuming in between), then finish it."""
+def _has_run(path: Path) -> bool:
+    if not path.exists():
+        return False
+    with sqlite3.connect(path) as db:
+        try:
+            return db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] > 0
+        except sqlite3.OperationalError:          # killed before the schema was written
+            return False
+
+
+def _n_evaluations(path: Path) -> int:
+    if not _has_run(path):
+        return 0
+    with sqlite3.connect(path) as db:
+        return db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+
+
+def _kill_and_resume(out: Path, args: list[str], rng: np.random.Generator,
+                     targets: Sequence[int]) -> int:
+    """SIGKILL the run repeatedly, resuming each time; return how many kills hit a live run.
+
+    The first kill comes at a random moment of start-up (imports, ledger creation); each
+    later one once the ledger holds ``target`` evaluations, plus a random 0-0.4 s so that it
+    lands anywhere in the next batch, the checkpoint or the figures.
+    """
     cmd = [sys.executable, "-m", "wristsim", "optimize", "--out", str(out), *args]
-    for i, delay in enumerate(kill_after):
-        extra = ["--resume", "1"] if i > 0 else []
+    ledger = out / "ledger.sqlite"
+    kills = 0
+    for target in [None, *targets]:
+        extra = ["--resume", "1"] if _has_run(ledger) else []
         proc = subprocess.Popen(cmd + extra, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-        time.sleep(delay)
+        if target is None:
+            time.sleep(rng.uniform(0.5, 3.0))
+        else:
+            deadline = time.monotonic() + 300
+            while (proc.poll() is None and _n_evaluations(ledger) < target
+                   and time.monotonic() < deadline):
+                time.sleep(0.02)
+            time.sleep(rng.uniform(0.0, 0.4))
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
+            kills += 1
         proc.wait()
-        if i == 0 and not (out / "ledger.sqlite").exists():
-            # killed before the ledger existed: start again
-            return _kill_and_resume(out, args, kill_after[1:])
-    done = _wristsim("optimize", "--out", str(out), *args, "--resume", "1")
+    extra = ["--resume", "1"] if _has_run(ledger) else []
+    done = subprocess.run(cmd + extra, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
+    return kills
 
 
 def _ledger_rows(path: Path) -> list[tuple]:
@@ -221,10 +253,10 @@ def test_sigkill_at_random_points_resumes_to_the_uninterrupted_result(tmp_path):
     expected = _ledger_rows(tmp_path / "ref" / "ledger.sqlite")
     assert len(expected) == 16
     rng = np.random.default_rng(2024)
-    # the process imports for ~2-3 s, then evaluates a generation every ~0.5 s
-    delays = list(rng.uniform(2.5, 5.0, size=3))
+    targets = sorted(rng.choice(np.arange(1, 16), size=3, replace=False))
     out = tmp_path / "killed"
-    _kill_and_resume(out, args, delays)
+    kills = _kill_and_resume(out, args, rng, targets)
+    assert kills >= 2
     got = _ledger_rows(out / "ledger.sqlite")
     assert got == expected
     with sqlite3.connect(out / "ledger.sqlite") as db:
