@@ -70,7 +70,10 @@ class PassiveRepair(Repair):
             X, bad = self._project(X, bad)
         # resample (and the few projections that found no passive B_y at their K_y)
         if bad.any():
-            rng = random_state if random_state is not None else np.random.default_rng(0)
+            if random_state is None:
+                raise ValueError("PassiveRepair resamples from the algorithm's generator: "
+                                 "pass random_state")
+            rng = random_state
             for _ in range(_MAX_DRAWS):
                 idx = np.flatnonzero(bad)
                 X[idx] = self.space.sample(rng, idx.size)

@@ -441,7 +441,8 @@ def test_no_mujoco_warnings_in_any_scene(batch_spy):
     K = [1.0, 1e-3, 1e-3, 3e-2, 10.0, 1e-3]
     r = run_movements(cfg, B, K, subjects, np.random.default_rng(1), record=False)
     assert r.metrics.unstable.any()
-    probe(cfg, [0.05, 1e-3], [1.0, 0.1], ticks_per_period=(3, 10), targeted=False)
+    probe(cfg, [0.05, 1e-3], [1.0, 0.1], ticks_per_period=(3, 10), targeted=False,
+          rng=np.random.default_rng(2))
     assert len(batch_spy) == 2
     for b in batch_spy:
         counts = _warning_counts(b)

@@ -110,7 +110,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     if args.empirical:
         from wristsim.probe import probe_grid  # issue 3: the simulator's energy probe
 
-        overlay = probe_grid(cfg, progress=not args.quiet)
+        overlay = probe_grid(cfg, np.random.default_rng(args.seed), progress=not args.quiet)
     panels = zwidth_figure(cfg, out, crit, overlay=overlay)
     csv_path = out.with_suffix(".csv")
     write_curves_csv(csv_path, panels)
@@ -182,7 +182,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     pairs = gain_pairs(args.gains)
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
-    res = probe(cfg, B, K, progress=not args.json)
+    res = probe(cfg, B, K, rng=np.random.default_rng(args.seed), progress=not args.json)
     rows = []
     for i in range(B.size):
         rows.append({"B": float(B[i]), "K": float(K[i]),
@@ -236,6 +236,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     p.add_argument("--empirical", action="store_true",
                    help="overlay the simulator's energy probe on a gain grid")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--seed", type=int, default=0, help="seed of the probe's sensor noise")
     handlers["zwidth"] = cmd_zwidth
 
     p = sub.add_parser("subjects", help="sample subjects of a population and print them")
@@ -262,6 +263,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list with keys B, K, min_mean_power, passive, ...")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     handlers["probe"] = cmd_probe
 
     for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):

@@ -101,7 +101,7 @@ class SensorModel:
     """
 
     cfg: Config
-    rng: np.random.Generator | WorldNoise
+    rng: np.random.Generator | WorldNoise | None
 
     def __post_init__(self) -> None:
         cpr = self.cfg.rig.encoder_counts_per_rev

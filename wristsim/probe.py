@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from wristsim.config import Config
 from wristsim.control import AdmittanceController, SensorModel
 from wristsim.model import WristModel, build_model
+from wristsim.noise import world_streams
 from wristsim.passivity import imposed_motion_poles, sampled_frequencies, sampled_impedance
 from wristsim.sim import substeps_per_tick
 
@@ -96,7 +97,8 @@ def _settle_time(cfg: Config, B: np.ndarray, K: np.ndarray, cap_s: float) -> np.
 def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
           ticks_per_period: tuple[int, ...] = DEFAULT_TICKS_PER_PERIOD,
           amplitude: float = 0.05, periods: int = 2, settle_cap_s: float = 20.0,
-          targeted: bool = True, nthread: int = 1, progress: bool = False) -> ProbeResult:
+          targeted: bool = True, rng: np.random.Generator | None = None, nthread: int = 1,
+          progress: bool = False) -> ProbeResult:
     """Measure the absorbed power of gain pairs ``(B[i], K[i])`` under imposed motion.
 
     Parameters
@@ -119,6 +121,9 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
         prediction says energy is generated, instead of hoping a fixed grid hits it.
     settle_cap_s : float
         Longest transient allowed before the window [s].
+    rng : numpy.random.Generator, optional
+        Source of the sensor noise, split into per-world streams; required when
+        ``sensor.noise_std > 0``.
     nthread : int
         Threads of the MuJoCo batch.
     progress : bool
@@ -127,6 +132,8 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     B = np.atleast_1d(np.asarray(B, dtype=float))
     K = np.atleast_1d(np.asarray(K, dtype=float))
     B, K = np.broadcast_arrays(B, K)
+    if cfg.sensor.noise_std > 0 and rng is None:
+        raise ValueError("probe with sensor noise needs an injected rng")
     if any(m < 3 for m in ticks_per_period):
         raise ValueError("each probe period must be >= 3 controller periods (below Nyquist)")
     T = cfg.control.period
@@ -159,7 +166,8 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     sens = batch.bind("sensordata")
     qpos = batch.bind("qpos")
     controller = AdmittanceController(cfg, Bw, Kw)
-    sensors = SensorModel(cfg, np.random.default_rng(0))
+    (noise,) = world_streams(rng, n, 1) if rng is not None else (None,)
+    sensors = SensorModel(cfg, noise)
     spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
     nctrl = mujoco.mj_stateSize(model, spec)
     quat_col = model.nu + 4 * idx.probe_mocap
@@ -211,11 +219,12 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
                        saturated=saturated.reshape(shape))
 
 
-def probe_grid(cfg: Config, n_B: int = 7, n_K: int = 4, progress: bool = False
+def probe_grid(cfg: Config, rng: np.random.Generator | None = None, n_B: int = 7,
+               n_K: int = 4, progress: bool = False
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Probe a log grid over the optimizer's box; ``(K, B, passive)`` for the Z-width overlay."""
     o = cfg.optim
     Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), n_B),
                          np.logspace(np.log10(o.K_min), np.log10(o.K_max), n_K))
-    res = probe(cfg, Bg.ravel(), Kg.ravel(), progress=progress)
+    res = probe(cfg, Bg.ravel(), Kg.ravel(), rng=rng, progress=progress)
     return Kg.ravel(), Bg.ravel(), res.passive
