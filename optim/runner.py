@@ -33,8 +33,12 @@ from wristsim.config import Config
 from wristsim.passivity import CRITERIA, margin
 from wristsim.subjects import Subjects
 
-__all__ = ["ConfigMismatch", "ResumeError", "Run", "UnsafeController", "drive",
+__all__ = ["RUN_IDENTITY", "ConfigMismatch", "ResumeError", "Run", "UnsafeController", "drive",
            "subject_record"]
+
+
+#: Config keys that define a run (stored in its ``runs`` row): never changed on resume.
+RUN_IDENTITY = ("optim.mode", "passivity.criterion", "optim.seed", "optim.pop_size")
 
 
 class ConfigMismatch(ValueError):
@@ -105,10 +109,10 @@ class Run:
         self.algorithm = self.problem = None
         self.done_generations = 0
         if self.mode != "fixed":
-            self.algorithm, self.problem = make_algorithm(cfg, self.mode, self.criterion,
-                                                          self.seed)
             ckpt = ledger.latest_checkpoint(run_id)
             if ckpt is None:
+                self.algorithm, self.problem = make_algorithm(cfg, self.mode, self.criterion,
+                                                              self.seed)
                 ledger.save_checkpoint(run_id, 0, pickle.dumps(self.algorithm))
             else:
                 self.done_generations, blob = ckpt
@@ -142,6 +146,9 @@ class Run:
             raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
         if mode == "constrained":
             check_box_has_passive(cfg, criterion)
+        # the snapshot states the run's identity too, so that the row and it cannot disagree
+        cfg = cfg.with_overrides({"optim.mode": mode, "passivity.criterion": criterion,
+                                  "optim.seed": int(seed)})
         o = cfg.optim
         generations, pop = (1, o.fixed_movements) if mode == "fixed" else (o.generations,
                                                                           o.pop_size)
@@ -161,6 +168,11 @@ class Run:
         if cfg is None:
             cfg = Config.from_dict(snapshot)
         diff = _config_diff(_comparable(snapshot), _comparable(cfg.to_dict()))
+        identity = [d for d in diff if d.split(":")[0] in RUN_IDENTITY]
+        if identity:
+            raise ConfigMismatch(f"run {run_id}: {'; '.join(identity)} would change what the run "
+                                 "is (its mode, criterion, seed or population size), not even "
+                                 "--force resumes that: start a new run")
         if diff and not force:
             raise ConfigMismatch(f"run {run_id} was made with another config: "
                                  + "; ".join(diff) + " (use --force to resume anyway)")

@@ -19,7 +19,7 @@ from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
 from optim.ledger import Ledger, LedgerError
 from optim.repair import NoPassivePoint
 from optim.runner import ConfigMismatch, ResumeError, Run, drive, subject_record
-from wristsim.config import load_config
+from wristsim.config import Config, load_config
 from wristsim.passivity import margin
 from wristsim.subjects import sample_subjects
 
@@ -347,3 +347,15 @@ def test_cli_resume_applies_changes_to_the_snapshot_and_refuses_them_unless_forc
     events = ledger.events(1)
     assert any("forced resume" in e and "control.kp" in e for e in events)
     assert len(ledger.evaluations(1)) == 6
+
+
+def test_forced_resume_cannot_change_what_the_run_is(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    run = Run.create(ledger, cfg, "constrained", "exact", 3, _subject())
+    assert ledger.run(run.run_id)["config"]["passivity"]["criterion"] == "exact"
+    for key, value in (("passivity.criterion", "paper"), ("optim.mode", "unconstrained"),
+                       ("optim.seed", 4), ("optim.pop_size", 5)):
+        other = Config.from_dict(ledger.run(run.run_id)["config"]).with_overrides({key: value})
+        with pytest.raises(ConfigMismatch, match=key.replace(".", r"\.")):
+            Run.resume(ledger, run.run_id, other, force=True)
