@@ -34,7 +34,8 @@ def _overrides(args: argparse.Namespace) -> dict:
 
 def _config(args: argparse.Namespace) -> Config:
     cfg = config_from_args(args)
-    return cfg.with_overrides(_overrides(args)) if _overrides(args) else cfg
+    changes = _overrides(args)
+    return cfg.with_overrides(changes) if changes else cfg
 
 
 def _out_dir(path: str, must_exist: bool = False) -> Path:

@@ -110,10 +110,9 @@ def compare(cfg: Config, out: Path, n_subjects: int = 3, population: str = "heal
                              outcome.request.individual, outcome.trace)
 
     def on_generation(run: Run, rows: list[dict[str, Any]]) -> None:
-        all_rows = ledger.evaluations(run.run_id)
-        log_generation(viz, f"run{run.run_id}", all_rows, run.done_generations)
+        log_generation(viz, f"run{run.run_id}", rows, run.done_generations)
         if progress is not None and run.mode != "fixed":
-            print(progress_line(all_rows, run.done_generations, run.generations,
+            print(progress_line(rows, run.done_generations, run.generations,
                                 f"subject {run.subject_info['index']} {run.mode:>13} "),
                   file=progress, flush=True)
 

@@ -17,11 +17,13 @@ import numpy as np
 from wristsim.config import Config
 from wristsim.sim import run_movements
 from wristsim.subjects import Subjects
+from wristsim.viz import TRACE_KEYS
 
-__all__ = ["TRACE_KEYS", "EvalOutcome", "EvalRequest", "Evaluator", "SimEvaluator"]
+__all__ = ["STORED_TRACE_KEYS", "EvalOutcome", "EvalRequest", "Evaluator", "SimEvaluator"]
 
-#: Time series stored per movement (``Trace`` fields), trimmed to the movement.
-TRACE_KEYS = ("t", "q", "target", "tau_meas", "tau_motor", "tau_human", "energy")
+#: Time series stored per movement (``Trace`` fields), trimmed to the movement: what the
+#: Rerun view needs plus the passivity observer's energy.
+STORED_TRACE_KEYS = (*TRACE_KEYS, "energy")
 
 
 @dataclass(frozen=True)
@@ -31,9 +33,9 @@ class EvalRequest:
     run_id: int
     generation: int
     individual: int
-    B: float
-    K: float
-    seed: tuple[int, ...]
+    B: float            #: admittance damping B_y [Nms/rad]
+    K: float            #: admittance stiffness K_y [Nm/rad]
+    seed: tuple[int, ...]  #: per-movement noise seed (run seed, generation, individual)
     subject: Subjects = field(repr=False)
 
 
@@ -86,7 +88,7 @@ class SimEvaluator:
             if res.trace is not None:
                 tr = res.trace
                 n = max(1, int(tr.active[i].sum()))
-                trace = {"t": tr.t[:n], **{k: getattr(tr, k)[i, :n] for k in TRACE_KEYS[1:]}}
+                trace = {"t": tr.t[:n], **{k: getattr(tr, k)[i, :n] for k in STORED_TRACE_KEYS[1:]}}
             yield EvalOutcome(req, float(m.tau_rms[i]), float(m.T_total[i]),
                               bool(m.unstable[i]), str(m.reason[i]), bool(m.completed[i]),
                               trace)

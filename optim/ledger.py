@@ -21,7 +21,7 @@ import io
 import json
 import sqlite3
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -127,6 +127,7 @@ class Ledger:
         return out
 
     def runs(self) -> list[dict[str, Any]]:
+        """Every run's row, in id order."""
         return [self.run(r[0]) for r in self.db.execute("SELECT id FROM runs ORDER BY id")]
 
     def update_run(self, run_id: int, **fields: Any) -> None:
@@ -143,6 +144,7 @@ class Ledger:
         self.db.execute("INSERT INTO events VALUES (?, ?, ?)", (int(run_id), time.time(), text))
 
     def events(self, run_id: int) -> list[str]:
+        """A run's event texts (resumes, forced changes), oldest first."""
         return [r[0] for r in self.db.execute(
             "SELECT text FROM events WHERE run_id=? ORDER BY rowid", (int(run_id),))]
 
@@ -192,6 +194,7 @@ class Ledger:
         return out
 
     def trace(self, run_id: int, generation: int, individual: int) -> dict[str, np.ndarray]:
+        """A movement's stored time series (float32; ``t`` [s], angles [rad], torques [Nm])."""
         row = self.db.execute("SELECT data FROM traces WHERE run_id=? AND generation=? AND "
                               "individual=?", (run_id, generation, individual)).fetchone()
         if row is None:
@@ -218,12 +221,3 @@ def _plain(v: Any) -> Any:
         return int(v)
     return v
 
-
-def rows_to_arrays(rows: Iterable[Mapping[str, Any]], *keys: str) -> list[np.ndarray]:
-    """Columns of evaluation rows as arrays (``margin`` None -> -inf)."""
-    rows = list(rows)
-    out = []
-    for k in keys:
-        vals = [(-np.inf if (k == "margin" and r[k] is None) else r[k]) for r in rows]
-        out.append(np.asarray(vals))
-    return out

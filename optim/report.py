@@ -22,22 +22,11 @@ import numpy as np
 
 from optim.ledger import Ledger
 from wristsim.config import Config
-from wristsim.passivity import CRITERIA, zwidth
+from wristsim.figures import CRITERION_COLORS, boundary_curves
+from wristsim.viz import pareto_mask
 
-__all__ = ["generation_figure", "generation_stats", "pareto_mask", "pareto_rows",
-           "progress_line", "torque_figure"]
-
-_COLORS = {"paper": "tab:blue", "exact": "tab:green", "sampled": "tab:red"}
-
-
-def pareto_mask(F: np.ndarray) -> np.ndarray:
-    """Non-dominated rows of ``F`` (n, 2) for minimization."""
-    F = np.asarray(F, dtype=float)
-    le = (F[:, None, :] <= F[None, :, :]).all(-1)
-    lt = (F[:, None, :] < F[None, :, :]).any(-1)
-    dominated = (le & lt).any(axis=0)
-    return ~dominated
-
+__all__ = ["generation_figure", "generation_stats", "pareto_rows", "progress_line",
+           "torque_figure"]
 
 def pareto_rows(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """The completed movements no other completed movement dominates, by ``tau_rms``."""
@@ -84,10 +73,8 @@ def progress_line(rows: Sequence[Mapping[str, Any]], generation: int, generation
 
 def _boundaries(ax: plt.Axes, cfg: Config) -> None:
     o = cfg.optim
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), 40)
-    for crit in CRITERIA:
-        z = zwidth(cfg, crit, K_values=K, B_range=(o.B_min / 10, o.B_max * 10), n_B=200)
-        ax.plot(z.K, z.B_min, color=_COLORS[crit], lw=1.5, label=f"{crit} boundary")
+    for crit, (K, B_min) in boundary_curves(cfg).items():
+        ax.plot(K, B_min, color=CRITERION_COLORS[crit], lw=1.5, label=f"{crit} boundary")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(o.K_min, o.K_max)

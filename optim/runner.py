@@ -88,6 +88,7 @@ class _Pending:
     pop: Population | None
     B: np.ndarray
     K: np.ndarray
+    margin: np.ndarray      # under the run's criterion, computed once per generation
 
 
 class Run:
@@ -227,7 +228,7 @@ class Run:
                                            random_state=self.algorithm.random_state)
                     pop = Population.merge(pop, extra_pop)
                 B, K = self.space.decode(pop.get("X"))
-            self._pending = _Pending(gen, pop, B, K)
+            self._pending = _Pending(gen, pop, B, K, self._margin(B, K))
         p = self._pending
         done = {r["individual"]: r for r in self.ledger.evaluations(self.run_id, gen)}
         out = []
@@ -242,7 +243,7 @@ class Run:
             out.append(EvalRequest(self.run_id, gen, i, float(b), float(k),
                                    (int(self.seed), gen, i), self.subject))
         if self.mode == "constrained" and out:
-            m = self._margin(np.array([r.B for r in out]), np.array([r.K for r in out]))
+            m = p.margin[[r.individual for r in out]]
             if np.any(m < 0):
                 raise UnsafeController(f"run {self.run_id}: the repair let a non-passive "
                                        f"controller through (margins {m})")
@@ -251,7 +252,11 @@ class Run:
     def record(self, outcome: EvalOutcome) -> None:
         """Commit one outcome to the ledger (with its passivity verdict and trace)."""
         r = outcome.request
-        m = float(self._margin(np.array([r.B]), np.array([r.K]))[0])
+        p = self._pending
+        if p is None or p.generation != r.generation:
+            raise LedgerError(f"run {self.run_id}: an outcome of generation {r.generation} "
+                              "arrived outside that generation")
+        m = float(p.margin[r.individual])
         self.ledger.add_evaluation({
             "run_id": self.run_id, "generation": r.generation, "individual": r.individual,
             "B": r.B, "K": r.K, "passive": m >= 0, "margin": m, "tau_rms": outcome.tau_rms,

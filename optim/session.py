@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
-from wristsim.viz import RerunLogger
 
 from optim.evaluator import EvalOutcome, SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger
@@ -20,24 +19,17 @@ from optim.repair import check_box_has_passive
 from optim.report import generation_figure, pareto_rows, progress_line, torque_figure
 from optim.runner import Run, drive, subject_record
 from wristsim.config import Config
-from wristsim.passivity import CRITERIA, zwidth
+from wristsim.figures import boundary_curves
 from wristsim.subjects import sample_subjects
+from wristsim.viz import RerunLogger
 
-__all__ = ["boundary_curves", "open_logger", "optimize", "pareto_table", "validate"]
+__all__ = ["open_logger", "optimize", "pareto_table", "validate"]
 
 
 def validate(cfg: Config) -> None:
     """Refuse, before anything is written, what no run could start with."""
     if cfg.optim.mode == "constrained":
         check_box_has_passive(cfg, cfg.passivity.criterion)
-
-
-def boundary_curves(cfg: Config) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``{criterion: (K, B_min)}`` over the optimizer's box, for the Z-width views."""
-    o = cfg.optim
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), 60)
-    return {c: (K, zwidth(cfg, c, K_values=K, B_range=(o.B_min / 10, o.B_max * 10),
-                          n_B=300).B_min) for c in CRITERIA}
 
 
 def open_logger(cfg: Config, rrd: Path, serve: bool = False, connect: str | None = None,
@@ -58,12 +50,12 @@ def log_rows(viz: RerunLogger, ledger: Ledger, label: str, rows: list[dict[str, 
         for r in gen_rows:
             viz.log_movement(label, g, r["individual"],
                              ledger.trace(r["run_id"], g, r["individual"]))
-        log_generation(viz, label, [r for r in rows if r["generation"] <= g], g)
+        log_generation(viz, label, gen_rows, g)
 
 
 def log_generation(viz: RerunLogger, label: str, rows: list[dict[str, Any]], g: int) -> None:
-    cur = [r for r in rows if r["generation"] == g]
-    viz.log_generation(label, g, *(np.array([r[k] for r in cur]) for k in
+    """Log generation ``g`` (its evaluation ``rows``) to the Z-width and objective views."""
+    viz.log_generation(label, g, *(np.array([r[k] for r in rows]) for k in
                                    ("B", "K", "tau_rms", "T_total", "unstable", "passive")))
 
 
@@ -129,10 +121,9 @@ def optimize(out: Path, cfg: Config | None = None, population: str = "healthy",
                              outcome.trace)
 
     def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
-        all_rows = ledger.evaluations(r.run_id)
-        log_generation(viz, label, all_rows, r.done_generations)
+        log_generation(viz, label, rows, r.done_generations)
         if progress is not None:
-            print(progress_line(all_rows, r.done_generations, r.generations), file=progress,
+            print(progress_line(rows, r.done_generations, r.generations), file=progress,
                   flush=True)
 
     try:

@@ -33,10 +33,12 @@ class GainSpace:
 
     @property
     def xl(self) -> NDArray[np.float64]:
+        """Lower bounds of the search variables (log10 or linear B [Nms/rad], K [Nm/rad])."""
         return self.encode(self.B_min, self.K_min)[0]
 
     @property
     def xu(self) -> NDArray[np.float64]:
+        """Upper bounds of the search variables."""
         return self.encode(self.B_max, self.K_max)[0]
 
     def encode(self, B: ArrayLike, K: ArrayLike) -> NDArray[np.float64]:

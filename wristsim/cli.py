@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from wristsim.config import Config, ConfigError, load_config, parse_set_options
+from wristsim.passivity import CRITERIA
 
 __all__ = ["UsageError", "add_common_options", "check_out_file", "check_population",
            "config_from_args", "gain_pairs", "main"]
@@ -99,12 +100,9 @@ def cmd_passivity(args: argparse.Namespace) -> int:
 def cmd_zwidth(args: argparse.Namespace) -> int:
     """The Z-width figure (paper's Fig. 3 plus criteria comparison) and its CSV."""
     from wristsim.figures import write_curves_csv, zwidth_figure
-    from wristsim.passivity import CRITERIA
 
     cfg = config_from_args(args)
     crit = args.criterion or "paper"
-    if crit not in CRITERIA:
-        raise UsageError(f"unknown criterion {crit!r}; known: {', '.join(CRITERIA)}")
     out = check_out_file(args.out, (".png",))
     overlay = None
     if args.empirical:
@@ -223,14 +221,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     add_common_options(p)
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
-    p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
+    p.add_argument("--criterion", choices=CRITERIA,
                    help="default: passivity.criterion of the config")
     p.add_argument("--json", action="store_true", help="print a JSON list")
     handlers["passivity"] = cmd_passivity
 
     p = sub.add_parser("zwidth", help="Z-width figure (PNG) and curves (CSV)")
     add_common_options(p)
-    p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
+    p.add_argument("--criterion", choices=CRITERIA,
                    help="criterion of the first panel (default: paper, eq. 4)")
     p.add_argument("--out", default="zwidth.png", help="PNG path; the CSV goes beside it")
     p.add_argument("--empirical", action="store_true",

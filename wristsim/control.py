@@ -165,7 +165,11 @@ class AdmittanceController:
         self.e_prev = -self.theta_prev
         self._queue = np.zeros((self.delay + 1, self.n))
         self._head = 0
-        self.q_ref = z.copy()
+
+    @property
+    def q_ref(self) -> FloatArray:
+        """The admittance's latest reference shift ``q_Y = y_k`` [rad]."""
+        return self.y_prev
 
     def step(self, theta: ArrayLike, tau: ArrayLike) -> FloatArray:
         """One tick: encoder angle [rad] and torque sample [Nm] in, motor-side torque [Nm] out.
@@ -183,7 +187,6 @@ class AdmittanceController:
         else:
             u = self.kp * e - self.kd * (theta - self.theta_prev) / self.T
         self.tf_prev, self.y_prev, self.e_prev, self.theta_prev = tf, y, e, theta
-        self.q_ref = y
         # ring buffer of d+1 commands: write u_k, read u_{k-d}                      (C4)
         self._queue[self._head] = u
         self._head = (self._head + 1) % (self.delay + 1)

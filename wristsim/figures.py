@@ -22,12 +22,14 @@ import numpy as np
 from wristsim.config import Config
 from wristsim.passivity import CRITERIA, ZWidth, zwidth
 
-__all__ = ["GAIN_SETS", "ZWidthCurve", "write_curves_csv", "zwidth_curves", "zwidth_figure"]
+__all__ = ["CRITERION_COLORS", "GAIN_SETS", "ZWidthCurve", "boundary_curves", "write_curves_csv",
+           "zwidth_curves", "zwidth_figure"]
 
 # Inner-loop gain sets of the first panel, as multiples of the configured (kp, kd):
 # the paper's Fig. 3 varies P and D around the rig's values.
 GAIN_SETS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (0.5, 0.5))
-_COLORS = {"paper": "tab:blue", "exact": "tab:green", "sampled": "tab:red"}
+#: One colour per passivity criterion, in every figure and view.
+CRITERION_COLORS = {"paper": "tab:blue", "exact": "tab:green", "sampled": "tab:red"}
 
 
 @dataclass(frozen=True)
@@ -35,9 +37,15 @@ class ZWidthCurve:
     """One boundary: criterion, inner-loop gains (motor side) and the region."""
 
     label: str
-    kp: float
-    kd: float
+    kp: float       #: motor-side P [Nm/rad]
+    kd: float       #: motor-side D [Nms/rad]
     region: ZWidth
+
+
+def boundary_curves(cfg: Config, n_B: int = 300
+                    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{criterion: (K [Nm/rad], lowest passive B [Nms/rad])}`` over the optimizer's box."""
+    return {c: (z.K, z.B_min) for c in CRITERIA for z in [zwidth(cfg, c, n_B=n_B)]}
 
 
 def zwidth_curves(cfg: Config, criterion: str, K_values: np.ndarray | None = None
@@ -97,7 +105,7 @@ def zwidth_figure(cfg: Config, path: str | Path, criterion: str = "paper",
     _draw(axes[0], panel1, [f"C{i}" for i in range(len(panel1))],
           f"Z-width under the '{criterion}' criterion for several (P, D)\n"
           "(shaded: passive; the paper's Fig. 3 is the 'paper' criterion)", cfg)
-    _draw(axes[1], panel2, [_COLORS[cv.label] for cv in panel2],
+    _draw(axes[1], panel2, [CRITERION_COLORS[cv.label] for cv in panel2],
           f"paper vs exact vs sampled, rig defaults: {c.admittance_form}, D on "
           f"{c.derivative_on},\n{c.rate_hz:g} Hz, delay {c.delay_samples}, "
           f"b = {cfg.rig.damping:g} Nms/rad", cfg)

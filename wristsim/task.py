@@ -94,7 +94,7 @@ class Task:
         if targets is None:
             targets = np.tile([t.target_flexion, t.target_extension], (n, 1))
         self.targets = np.broadcast_to(np.asarray(targets, dtype=float), (n, 2)).copy()
-        lim = cfg.rig.range_of_motion - t.rom_margin
+        self._rom_limit = lim = cfg.rig.range_of_motion - t.rom_margin
         if np.any(np.abs(self.targets) + t.tolerance >= lim):
             raise ValueError(f"targets +- tolerance must lie inside +-{lim:.3g} rad "
                              "(range of motion less the instability margin)")
@@ -102,7 +102,6 @@ class Task:
         self.dwell_ticks = np.zeros(n, dtype=np.int64)    # ticks inside the band so far
         self.hold_ticks = round(t.hold_time / self.T)
         self._in_band = np.zeros(n, dtype=bool)
-        self.onset = np.zeros(n)                        # time the current target appeared
         self.active = np.ones(n, dtype=bool)
         self.reason_code = np.zeros(n, dtype=np.int64)
         self.t_end = np.full(n, np.nan)
@@ -146,7 +145,6 @@ class Task:
         reached = act & (self.dwell_ticks - 1 >= self.hold_ticks)
         self.phase = np.where(reached, self.phase + 1, self.phase)
         self.dwell_ticks = np.where(reached, 0, self.dwell_ticks)
-        self.onset = np.where(reached, t, self.onset)
         finished = reached & (self.phase >= 2)
 
         # oscillation: ring buffer of the last R reversal times per world
@@ -161,12 +159,9 @@ class Task:
         self.prev_sign = np.where(sign != 0, sign, self.prev_sign)
         oscillating = (t - self._reversals.min(axis=1)) <= c.oscillation_window
 
-        lim = self.cfg.rig.range_of_motion - c.rom_margin
-        conds = (np.abs(q) >= lim, np.abs(qdot) > c.velocity_limit, oscillating,
-                 self.energy < -c.energy_bound, np.full(self.n, t >= c.timeout - 0.5 * self.T))
-        code = np.zeros(self.n, dtype=np.int64)
-        for i, cond in reversed(list(enumerate(conds, start=1))):       # first listed wins
-            code = np.where(cond, i, code)
+        conds = [np.abs(q) >= self._rom_limit, np.abs(qdot) > c.velocity_limit, oscillating,
+                 self.energy < -c.energy_bound, np.full(self.n, t >= c.timeout - 0.5 * self.T)]
+        code = np.select(conds, np.arange(1, len(conds) + 1), 0)        # first listed wins
         stop = act & ~finished & (code > 0)
         self.reason_code = np.where(stop, code, self.reason_code)
         ended = finished | stop
