@@ -264,6 +264,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Nam
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     handlers["probe"] = cmd_probe
 
+    __import__("wristsim.logs_cli", fromlist=["register"]).register(sub, handlers)
     for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):
         ep.load()(sub, handlers)
     return parser, handlers

@@ -108,13 +108,16 @@ faster the loop runs, unless the sensor low-pass (``sensor.cutoff_hz``) removes 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import Config
 from wristsim.control import admittance_coefficients, sensor_filter_alpha
+
+if TYPE_CHECKING:  # python-control costs ~2 s to import; only impedance() needs it
+    import control as ct
 
 __all__ = [
     "CRITERIA",
@@ -154,6 +157,8 @@ def impedance(cfg: Config, B: float, K: float) -> tuple[ct.TransferFunction, np.
     Z : control.TransferFunction
     poles : ndarray of complex
     """
+    import control as ct
+
     J, Jh, b, kr, P, D = _plant(cfg)
     # polynomials in s, highest power first; Z = (Jh s * s Delta + N) / (s Delta)
     h = [1.0] if cfg.control.admittance_form == "spring_damper" else [1.0, 0.0]
