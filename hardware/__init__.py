@@ -1,1 +1,2 @@
-"""hardware: filled in by its own issue (see ../shared/DESIGN.md section 5)."""
+"""hardware: the rig over CAN (EPOS 24/5 drive, ATI Net CAN OEM sensor), its emulated devices,
+the fixed-rate loop, the safety supervisor and the rig evaluator."""

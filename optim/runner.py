@@ -25,8 +25,8 @@ import numpy as np
 from pymoo.core.population import Population
 
 from optim.algorithm import MODES, constraint_values, make_algorithm
-from optim.evaluator import EvalOutcome, EvalRequest, Evaluator
 from optim.ledger import Ledger, LedgerError
+from optim.protocol import EvalOutcome, EvalRequest, Evaluator
 from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
 from wristsim.config import Config

@@ -13,8 +13,9 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from optim.evaluator import EvalOutcome, SimEvaluator
+from optim.evaluator import SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger
+from optim.protocol import EvalOutcome
 from optim.repair import check_box_has_passive
 from optim.report import generation_figure, pareto_rows, progress_line, torque_figure
 from optim.runner import Run, drive, subject_record

@@ -14,13 +14,11 @@ from __future__ import annotations
 import argparse
 import time
 
-import mujoco
 import numpy as np
-from mujoco import batch as mjbatch
 
 from wristsim.config import load_config
-from wristsim.model import WristModel, build_model, set_subject_parameters
-from wristsim.sim import run_movements, substeps_per_tick
+from wristsim.engine import SceneBatch, substeps_per_tick
+from wristsim.sim import run_movements
 from wristsim.subjects import sample_subjects
 
 
@@ -30,28 +28,20 @@ def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:
     The physics (solver iterations depend on the motion) is the closed loop's own; the only
     Python work per tick is one ``ctrl`` write and the ``step`` call.
     """
-    model = build_model(cfg, "scene")
-    idx = WristModel(model)
-    n = len(subjects)
-    batch = mjbatch.Batch(model, n, nthread)
-    set_subject_parameters(batch, subjects)
-    batch.reset(keyframe=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
-    ctrl = batch.bind("ctrl")
-    n_sub = substeps_per_tick(cfg)
-    tr = result.trace
-    commands = np.zeros((tr.t.size, n, model.nu))
-    commands[:, :, idx.motor_ctrl] = (tr.tau_motor / cfg.rig.gear_ratio).T
-    commands[:, :, idx.muscle_ctrl] = tr.tau_human.T
+    scene = SceneBatch(cfg, "scene", len(subjects), subjects, nthread)
+    idx, tr = scene.idx, result.trace
+    commands = np.zeros((tr.t.size, scene.n, scene.model.nu))
+    idx.set_motor_torque(commands, (tr.tau_motor / cfg.rig.gear_ratio).T)
+    idx.set_muscle_torque(commands, tr.tau_human.T)
     active_ids = [np.flatnonzero(a) for a in tr.active.T]
-    stage = mujoco.mjtStage.mjSTAGE_ACC.value
     t0 = time.perf_counter()
     for k, ids in enumerate(active_ids):
         if ids.size == 0:
             break
-        ctrl[:] = commands[k]
-        batch.step(ids=ids, nstep=n_sub, stage=stage)
+        scene.ctrl[:] = commands[k]
+        scene.hold(ids)
     wall = time.perf_counter() - t0
-    return int(tr.active.sum()) * n_sub / wall
+    return int(tr.active.sum()) * scene.n_sub / wall
 
 
 def closed_loop(cfg, subjects, nthread: int, B: float, K: float):

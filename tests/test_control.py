@@ -15,8 +15,9 @@ import pytest
 
 from wristsim import passivity
 from wristsim.config import load_config
-from wristsim.control import AdmittanceController, SensorModel, sensor_filter_alpha
+from wristsim.control import AdmittanceController, sensor_filter_alpha
 from wristsim.noise import WorldNoise
+from wristsim.sensor import SensorModel
 
 EPS = np.finfo(float).eps
 FORMS = ("spring_damper", "paper")

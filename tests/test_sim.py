@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 from mujoco import batch as mjbatch
 
-import wristsim.probe
-import wristsim.sim
+import wristsim.engine
 from wristsim import passivity
 from wristsim.config import load_config
-from wristsim.control import AdmittanceController, SensorModel
-from wristsim.model import WristModel, build_model
+from wristsim.control import AdmittanceController
+from wristsim.engine import SceneBatch, closed_loop
 from wristsim.probe import probe
+from wristsim.sensor import SensorModel
 from wristsim.sim import run_movements, substeps_per_tick
 from wristsim.subjects import Subjects, sample_subjects
 
@@ -89,28 +89,74 @@ def _sensitivity(cfg, B, K, w):
     return (np.abs(d_p) + np.abs(d_d)) / np.abs(z)
 
 
+class _ControllerBank:
+    """G controllers (one config each) side by side over consecutive slices of the worlds."""
+
+    def __init__(self, ctrls, width):
+        self.ctrls, self.width = ctrls, width
+        self.u_peak = np.zeros(len(ctrls))
+
+    def step(self, theta, tau):
+        u = np.empty(theta.shape)
+        for g, c in enumerate(self.ctrls):
+            sl = slice(g * self.width, (g + 1) * self.width)
+            u[sl] = c.step(theta[sl], tau[sl])
+            self.u_peak[g] = max(self.u_peak[g], np.abs(u[sl]).max())
+        return u
+
+
+class _ForcedRig:
+    """The rig under a sinusoidal port torque on the handler, as a closed-loop plant."""
+
+    def __init__(self, cfg, ww, t0, t1, amplitude):
+        self.scene = sc = SceneBatch(cfg, "rig", ww.size)
+        self.sensors = SensorModel(cfg, np.random.default_rng(0))
+        self.xfrc = sc.bind("xfrc_applied")
+        self.ww, self.t0, self.t1, self.amplitude = ww, t0, t1, amplitude
+        self.T, self.dt = cfg.control.period, cfg.sim.timestep
+        self.spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+        self.motor_col = sc.idx.motor_control_column(self.spec)
+        self.torque_col = sc.idx.handler_torque_column(self.spec)
+        self.control = np.zeros((ww.size, sc.n_sub, mujoco.mj_stateSize(sc.model, self.spec)))
+        self.sub = np.arange(sc.n_sub) * self.dt
+        self.f_tau = np.zeros(ww.size, complex)
+        self.f_vel = np.zeros(ww.size, complex)
+
+    def sense(self, k):
+        sc = self.scene
+        sc.idx.set_handler_torque(self.xfrc, self.amplitude * np.sin(self.ww * k * self.T))
+        sc.batch.forward()                               # sensor at the tick, held command
+        return self.sensors.measure(sc.idx.handler_angle(sc.qpos),
+                                    sc.idx.interaction_torque(sc.sensordata))
+
+    def actuate(self, k, u):
+        sc, ww, dt = self.scene, self.ww, self.dt
+        t = k * self.T
+        t_mid = t + self.sub + dt / 2                    # the torque of substep j is held
+        tau_h = self.amplitude * np.sin(ww[:, None] * t_mid)  # over it: sample at its midpoint
+        self.control[:, :, self.motor_col] = u[:, None]
+        self.control[:, :, self.torque_col] = tau_h
+        rec = sc.rollout(np.arange(ww.size), self.control, self.spec, ("qvel",))
+        v = rec["qvel"][:, :, sc.idx.motor_dof]          # velocity at the end of substep j
+        t_sub = t + self.sub
+        window = (t_sub >= self.t0[:, None] - 1e-9) & (t_sub < self.t1[:, None] - 1e-9)
+        self.f_tau += np.sum(np.where(window, tau_h * np.exp(-1j * ww[:, None] * t_mid), 0), 1)
+        self.f_vel += np.sum(np.where(window, v * np.exp(-1j * ww[:, None] * (t_sub + dt)), 0),
+                             1)
+        return True
+
+
 def _rig_frequency_response(groups, w, amplitude=0.05, periods=2):
     """Z_sim at frequencies ``w`` for each (cfg, B, K) group; one batch, one rate.
 
     Returns Z_sim (G, F) and the largest |u| per group (to check the drive never clips).
     """
     cfg = groups[0][0]
-    model = build_model(cfg, "rig")
-    idx = WristModel(model)
     nw, G = len(w), len(groups)
-    n = G * nw
-    T, dt, n_sub = cfg.control.period, cfg.sim.timestep, substeps_per_tick(cfg)
-    batch = mjbatch.Batch(model, n, 1)
-    batch.reset()
-    sens, xfrc, qpos = batch.bind("sensordata"), batch.bind("xfrc_applied"), batch.bind("qpos")
-    spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
-    col = model.nu + 6 * idx.handler_body + 5            # torque about z on the handler
-    control = np.zeros((n, n_sub, mujoco.mj_stateSize(model, spec)))
-    ctrls, sensors, settle = [], [], []
+    ctrls, settle = [], []
     for c, B, K in groups:
         assert c.rig == cfg.rig and c.sim == cfg.sim and c.control.rate_hz == cfg.control.rate_hz
         ctrls.append(AdmittanceController(c, B, K, n=nw))
-        sensors.append(SensorModel(c, np.random.default_rng(0)))
         Z, _ = passivity.impedance(c, B, K)
         slowest = np.min(-Z.zeros().real)                # force-driven modes: zeros of Z
         assert slowest > 0, "the continuous rig under a torque source is unstable"
@@ -119,33 +165,11 @@ def _rig_frequency_response(groups, w, amplitude=0.05, periods=2):
     period = 2 * np.pi / ww
     t0 = np.ceil(np.repeat(settle, nw) / period) * period
     t1 = t0 + periods * period
-    f_tau = np.zeros(n, complex)
-    f_vel = np.zeros(n, complex)
-    u_peak = np.zeros(G)
-    sub = np.arange(n_sub) * dt
-    for k in range(int(np.ceil(t1.max() / T)) + 1):
-        t = k * T
-        xfrc[:, idx.handler_body, 5] = amplitude * np.sin(ww * t)
-        batch.forward()                                  # sensor at the tick, held command
-        q, tau_s = idx.handler_angle(qpos), idx.interaction_torque(sens)
-        u = np.empty(n)
-        for g in range(G):
-            sl = slice(g * nw, (g + 1) * nw)
-            theta, tau_m = sensors[g].measure(q[sl], tau_s[sl])
-            u[sl] = ctrls[g].step(theta, tau_m)
-            u_peak[g] = max(u_peak[g], np.abs(u[sl]).max())
-        t_mid = t + sub + dt / 2                         # the torque of substep j is held
-        tau_h = amplitude * np.sin(ww[:, None] * t_mid)  # over it: sample at its midpoint
-        control[:, :, idx.motor_ctrl] = u[:, None]
-        control[:, :, col] = tau_h
-        rec = batch.rollout(n_sub, control=control, control_spec=spec, record=("qvel",))
-        v = rec["qvel"][:, :, idx.motor_dof]             # velocity at the end of substep j
-        t_sub = t + sub
-        window = (t_sub >= t0[:, None] - 1e-9) & (t_sub < t1[:, None] - 1e-9)
-        f_tau += np.sum(np.where(window, tau_h * np.exp(-1j * ww[:, None] * t_mid), 0), 1)
-        f_vel += np.sum(np.where(window, v * np.exp(-1j * ww[:, None] * (t_sub + dt)), 0), 1)
-    assert not _warning_counts(batch).any()
-    return (f_tau / f_vel).reshape(G, nw), u_peak
+    plant = _ForcedRig(cfg, ww, t0, t1, amplitude)
+    bank = _ControllerBank(ctrls, nw)
+    closed_loop(plant, bank, int(np.ceil(t1.max() / cfg.control.period)) + 1)
+    assert not plant.scene.warning_counts().any()
+    return (plant.f_tau / plant.f_vel).reshape(G, nw), bank.u_peak
 
 
 # Gains per (form, derivative). The paper form with the derivative on the error needs a large
@@ -417,7 +441,7 @@ def test_instability_table_full():
 
 @pytest.fixture
 def batch_spy(monkeypatch):
-    """Real MuJoCo batches, recorded as wristsim.sim and wristsim.probe create them."""
+    """Real MuJoCo batches, recorded as the engine creates them for wristsim.sim and .probe."""
     made: list[mjbatch.Batch] = []
 
     def make(*args, **kwargs):
@@ -426,8 +450,7 @@ def batch_spy(monkeypatch):
         return b
 
     spy = types.SimpleNamespace(Batch=make)
-    monkeypatch.setattr(wristsim.sim, "mjbatch", spy)
-    monkeypatch.setattr(wristsim.probe, "mjbatch", spy)
+    monkeypatch.setattr(wristsim.engine, "mjbatch", spy)
     return made
 
 

@@ -24,6 +24,7 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
+from importlib import resources
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,8 @@ __all__ = [
     "parse_set_options",
 ]
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+#: The model data (``models/`` of the repository, installed as the package ``wristsim.models``).
+MODELS_DIR = Path(str(resources.files("wristsim.models")))
 DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
 
 

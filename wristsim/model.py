@@ -355,11 +355,6 @@ class WristModel:
         self._need_subject()
         return _get(qvel, self.wrist_dof, -1.0)
 
-    def grip_deflection(self, qpos: np.ndarray) -> np.ndarray | float:
-        """Hand angle minus handler angle [rad] (stretch of the grip coupling)."""
-        self._need_subject()
-        return _get(qpos, self.grip_qpos)
-
     def flange_torque(self, sensordata: np.ndarray) -> np.ndarray | float:
         """Raw sensor z: torque the shaft applies to the handler's subtree about +z [Nm]."""
         return _get(sensordata, self.flange_adr)
@@ -380,6 +375,10 @@ class WristModel:
         self._need_subject()
         ctrl[..., self.muscle_ctrl] = torque
 
+    def set_handler_torque(self, xfrc_applied: np.ndarray, torque: np.ndarray | float) -> None:
+        """Write an external torque about +z on the handler [Nm] (``xfrc_applied``)."""
+        xfrc_applied[..., self.handler_body, 5] = torque
+
     def set_probe_angle(self, mocap_quat: np.ndarray, angle: np.ndarray | float) -> None:
         """Turn the probe (mocap body of the ``"probe"`` scene) to ``angle`` about +z [rad]."""
         if self.probe_mocap < 0:
@@ -390,6 +389,43 @@ class WristModel:
         quat[..., 1] = 0.0
         quat[..., 2] = 0.0
         quat[..., 3] = np.sin(half)
+
+    def state_column(self, spec: int, component: mujoco.mjtState, index: int = 0) -> int:
+        """Column of element ``index`` of ``component`` in a state vector of ``spec``.
+
+        The layout is ``mj_getState``'s (and ``rollout``'s ``control_spec``): the elementary
+        components present in ``spec`` in the order of their bits, each
+        ``mj_stateSize(model, component)`` wide.
+        """
+        bit = int(component)
+        if bit & (bit - 1) or not spec & bit:
+            raise ValueError(f"{component} is not one elementary component of spec {spec}")
+        offset = sum(mujoco.mj_stateSize(self.model, 1 << i) for i in range(bit.bit_length() - 1)
+                     if spec & (1 << i))
+        return offset + index
+
+    def motor_control_column(self, spec: int) -> int:
+        """Column of the motor command (motor-side torque [Nm]) in a ``spec`` state vector."""
+        return self.state_column(spec, mujoco.mjtState.mjSTATE_CTRL, self.motor_ctrl)
+
+    def probe_quat_columns(self, spec: int) -> tuple[int, int]:
+        """Columns of the probe's mocap quaternion ``w`` and ``z`` in a ``spec`` state vector."""
+        if self.probe_mocap < 0:
+            raise ModelError("this model has no probe (build it with scene='probe')")
+        w = self.state_column(spec, mujoco.mjtState.mjSTATE_MOCAP_QUAT, 4 * self.probe_mocap)
+        return w, w + 3
+
+    def handler_torque_column(self, spec: int) -> int:
+        """Column of the external torque about +z on the handler [Nm] (``xfrc_applied``)."""
+        return self.state_column(spec, mujoco.mjtState.mjSTATE_XFRC_APPLIED,
+                                 6 * self.handler_body + 5)
+
+    @staticmethod
+    def warning_counts(warning: np.ndarray) -> np.ndarray:
+        """Warnings raised, all kinds summed: per world for a batch's ``warning`` array
+        (``(nsim, mjNWARNING, 2)``, number in the last column), a scalar for ``data.warning``
+        counts (``(mjNWARNING, 2)``)."""
+        return np.asarray(warning)[..., 1].sum(axis=-1).astype(np.int64)
 
     def subtree(self, body: int) -> np.ndarray:
         """Ids of ``body`` and all its descendants."""

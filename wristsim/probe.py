@@ -30,15 +30,14 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from mujoco import batch as mjbatch
 from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import Config
-from wristsim.control import AdmittanceController, SensorModel
-from wristsim.model import WristModel, build_model
+from wristsim.control import AdmittanceController
+from wristsim.engine import SceneBatch, closed_loop, substeps_per_tick
 from wristsim.noise import world_streams
 from wristsim.passivity import imposed_motion_poles, sampled_frequencies, sampled_impedance
-from wristsim.sim import substeps_per_tick
+from wristsim.sensor import SensorModel
 
 __all__ = ["DEFAULT_TICKS_PER_PERIOD", "ProbeResult", "probe", "probe_grid"]
 
@@ -94,6 +93,68 @@ def _settle_time(cfg: Config, B: np.ndarray, K: np.ndarray, cap_s: float) -> np.
     return np.clip(8.0 * tau, 0.5, cap_s)
 
 
+class _ProbePlant:
+    """The probe scene as a plant of :func:`~wristsim.engine.closed_loop`: imposed motion
+    ``Q sin(w t)`` per world, work (P1) and velocity phasor (P2) summed over the window."""
+
+    def __init__(self, cfg: Config, w: np.ndarray, amplitude: float, settle_ticks: np.ndarray,
+                 end_ticks: np.ndarray, rng: np.random.Generator | None, nthread: int,
+                 progress: bool) -> None:
+        n = w.size
+        self.scene = sc = SceneBatch(cfg, "probe", n, nthread=nthread)
+        self.w, self.amplitude, self.T, self.dt = w, amplitude, cfg.control.period, cfg.sim.timestep
+        self.settle_ticks, self.end_ticks = settle_ticks, end_ticks
+        self.mocap = sc.bind("mocap_quat")
+        (noise,) = world_streams(rng, n, 1) if rng is not None else (None,)
+        self.sensors = SensorModel(cfg, noise)
+        self.spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+        self.motor_col = sc.idx.motor_control_column(self.spec)
+        self.quat_cols = sc.idx.probe_quat_columns(self.spec)
+        self.control = np.zeros((n, sc.n_sub, mujoco.mj_stateSize(sc.model, self.spec)))
+        self.sub_t = np.arange(1, sc.n_sub + 1) * self.dt  # substep start times in a tick, + dt
+        self.work = np.zeros(n)
+        self.v_prev = np.zeros(n)                            # handler velocity at a step's start
+        self.fourier = np.zeros(n, dtype=complex)
+        self.saturated = np.zeros(n, dtype=bool)
+        self.u_max = cfg.rig.max_motor_torque * (1.0 - 1e-9)
+        self.n_ticks = int(end_ticks.max())
+        self.progress = progress
+
+    def sense(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        sc = self.scene
+        self._ids = np.flatnonzero(k < self.end_ticks)
+        sc.idx.set_probe_angle(self.mocap, self.amplitude * np.sin(self.w * k * self.T))
+        sc.batch.forward(ids=self._ids)
+        return self.sensors.measure(sc.idx.handler_angle(sc.qpos),
+                                    sc.idx.interaction_torque(sc.sensordata))
+
+    def actuate(self, k: int, u: np.ndarray) -> bool:
+        sc, ids, dt = self.scene, self._ids, self.dt
+        running = (k < self.end_ticks) & (k >= self.settle_ticks)
+        self.saturated |= running & (np.abs(u) >= self.u_max)
+        # per substep: motor command held, probe angle at the substep's start
+        t_sub = k * self.T + self.sub_t - dt
+        half = 0.5 * self.amplitude * np.sin(self.w[ids, None] * t_sub[None, :])
+        qw, qz = self.quat_cols
+        self.control[ids, :, self.motor_col] = u[ids, None]
+        self.control[ids, :, qw] = np.cos(half)
+        self.control[ids, :, qz] = np.sin(half)
+        rec = sc.rollout(ids, self.control[ids], self.spec, ("sensordata", "qvel"))
+        tau_sub = -rec["sensordata"][:, :, sc.idx.flange_adr]      # interaction torque
+        v_new = rec["qvel"][:, :, sc.idx.motor_dof]
+        v_mid = 0.5 * (np.concatenate([self.v_prev[ids, None], v_new[:, :-1]], axis=1) + v_new)
+        self.v_prev[ids] = v_new[:, -1]
+        window = k >= self.settle_ticks[ids]
+        sel = ids[window]
+        self.work[sel] += (tau_sub[window] * v_mid[window]).sum(axis=1) * dt            # (P1)
+        phase = np.exp(-1j * self.w[sel, None] * (t_sub[None, :] + 0.5 * dt))
+        self.fourier[sel] += (v_mid[window] * phase).sum(axis=1) * dt                   # (P2)
+        if self.progress and k % max(1, self.n_ticks // 20) == 0:
+            print(f"probe: {100 * k / self.n_ticks:5.1f} % of {self.n_ticks} ticks",
+                  file=sys.stderr)
+        return True
+
+
 def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
           ticks_per_period: tuple[int, ...] = DEFAULT_TICKS_PER_PERIOD,
           amplitude: float = 0.05, periods: int = 2, settle_cap_s: float = 20.0,
@@ -137,8 +198,7 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     if any(m < 3 for m in ticks_per_period):
         raise ValueError("each probe period must be >= 3 controller periods (below Nyquist)")
     T = cfg.control.period
-    dt = cfg.sim.timestep
-    n_sub = substeps_per_tick(cfg)
+    substeps_per_tick(cfg)              # fail early on a period that is no whole step count
     m_per = np.tile(np.asarray(ticks_per_period, dtype=int), (B.size, 1))
     if targeted:
         grid = sampled_frequencies(cfg)
@@ -157,57 +217,10 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
     settle_ticks = np.ceil(settle / (mw * T)).astype(int) * mw     # whole periods
     end_ticks = settle_ticks + periods * mw
 
-    model = build_model(cfg, "probe")
-    idx = WristModel(model)
-    n = Bw.size
-    batch = mjbatch.Batch(model, n, nthread)
-    batch.reset()
-    mocap = batch.bind("mocap_quat")
-    sens = batch.bind("sensordata")
-    qpos = batch.bind("qpos")
-    controller = AdmittanceController(cfg, Bw, Kw)
-    (noise,) = world_streams(rng, n, 1) if rng is not None else (None,)
-    sensors = SensorModel(cfg, noise)
-    spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
-    nctrl = mujoco.mj_stateSize(model, spec)
-    quat_col = model.nu + 4 * idx.probe_mocap
-    control = np.zeros((n, n_sub, nctrl))
-    sub_t = np.arange(1, n_sub + 1) * dt            # substep start times within a tick, + dt
-    work = np.zeros(n)
-    v_prev = np.zeros(n)                            # handler velocity at the step's start
-    fourier = np.zeros(n, dtype=complex)
-    saturated = np.zeros(n, dtype=bool)
-    u_max = cfg.rig.max_motor_torque * (1.0 - 1e-9)
-    n_ticks = int(end_ticks.max())
-    for k in range(n_ticks):
-        t = k * T
-        active = k < end_ticks
-        ids = np.flatnonzero(active)
-        idx.set_probe_angle(mocap, amplitude * np.sin(ww * t))
-        batch.forward(ids=ids)
-        theta, tau = sensors.measure(idx.handler_angle(qpos),
-                                     idx.interaction_torque(sens))
-        u = controller.step(theta, tau)
-        saturated |= active & (k >= settle_ticks) & (np.abs(u) >= u_max)
-        # per substep: motor command held, probe angle at the substep's start
-        t_sub = t + sub_t - dt
-        half = 0.5 * amplitude * np.sin(ww[ids, None] * t_sub[None, :])
-        control[ids, :, idx.motor_ctrl] = u[ids, None]
-        control[ids, :, quat_col] = np.cos(half)
-        control[ids, :, quat_col + 3] = np.sin(half)
-        rec = batch.rollout(n_sub, control=control[ids], control_spec=spec,
-                            record=("sensordata", "qvel"), ids=ids)
-        tau_sub = -rec["sensordata"][:, :, idx.flange_adr]       # interaction torque
-        v_new = rec["qvel"][:, :, idx.motor_dof]
-        v_mid = 0.5 * (np.concatenate([v_prev[ids, None], v_new[:, :-1]], axis=1) + v_new)
-        v_prev[ids] = v_new[:, -1]
-        window = k >= settle_ticks[ids]
-        sel = ids[window]
-        work[sel] += (tau_sub[window] * v_mid[window]).sum(axis=1) * dt              # (P1)
-        phase = np.exp(-1j * ww[sel, None] * (t_sub[None, :] + 0.5 * dt))
-        fourier[sel] += (v_mid[window] * phase).sum(axis=1) * dt                     # (P2)
-        if progress and k % max(1, n_ticks // 20) == 0:
-            print(f"probe: {100 * k / n_ticks:5.1f} % of {n_ticks} ticks", file=sys.stderr)
+    plant = _ProbePlant(cfg, ww, amplitude, settle_ticks, end_ticks, rng, nthread,
+                        progress)
+    closed_loop(plant, AdmittanceController(cfg, Bw, Kw), int(end_ticks.max()))
+    work, fourier, saturated = plant.work, plant.fourier, plant.saturated
     span = periods * mw * T
     mean_power = work / span
     V = 2.0 * fourier / span

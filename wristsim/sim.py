@@ -1,12 +1,14 @@
 """The batched simulator: N movements in lock-step, one world per (subject, gains) pair.
 
 Each world is the ``scene`` model (rig + subject, :mod:`wristsim.model`) in a
-:class:`mujoco.batch.Batch`. Every controller tick (period ``T = 1/control.rate_hz``):
+:class:`mujoco.batch.Batch` (:class:`wristsim.engine.SceneBatch`); :class:`MovementPlant` is
+the plant of the one per-tick loop :func:`wristsim.engine.closed_loop`. Every controller tick
+(period ``T = 1/control.rate_hz``):
 
 1. read the handler angle, velocity and the flange torque at the current state (the batch
    steps with ``stage=mjSTAGE_ACC``, so the acceleration-dependent torque sensor is current
    and still sees the command held over the last period, as the rig's sensor does);
-2. pass them through the sensor model (:class:`wristsim.control.SensorModel`: encoder
+2. pass them through the sensor model (:class:`wristsim.sensor.SensorModel`: encoder
    quantization, torque noise) to the one controller
    (:class:`wristsim.control.AdmittanceController`) and to the task
    (:class:`wristsim.task.Task`);
@@ -27,25 +29,30 @@ joint damping.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
-from mujoco import batch as mjbatch
 from numpy.typing import ArrayLike, NDArray
 
-from wristsim.config import Config, ConfigError
-from wristsim.control import AdmittanceController, SensorModel
+from wristsim.config import Config
+from wristsim.control import AdmittanceController
+from wristsim.engine import SceneBatch, closed_loop, substeps_per_tick
 from wristsim.human import HumanModel, HumanOptions
-from wristsim.model import WristModel, build_model, set_subject_parameters
 from wristsim.noise import SeedLike, world_streams
+from wristsim.sensor import SensorModel
 from wristsim.subjects import Subjects
 from wristsim.task import MovementMetrics, Task
 
-__all__ = ["Trace", "TrialResult", "run_movements", "substeps_per_tick"]
+__all__ = ["TRACE_SERIES", "MovementPlant", "Trace", "TrialResult", "run_movements",
+           "substeps_per_tick"]
 
 FloatArray = NDArray[np.float64]
+
+#: The per-world series a :class:`Trace` holds, in field order (each ``(N, n_ticks)``).
+TRACE_SERIES: tuple[str, ...] = ("q", "qdot", "target", "tau_meas", "tau_motor", "tau_human",
+                                 "energy")
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,14 @@ class Trace:
     energy: FloatArray
     active: NDArray[np.bool_]
 
+    def movement(self, i: int) -> dict[str, FloatArray]:
+        """World ``i``'s series trimmed to its movement: ``{"t": ..., <TRACE_SERIES>: ...}``."""
+        n = max(1, int(self.active[i].sum()))
+        return {"t": self.t[:n], **{k: getattr(self, k)[i, :n] for k in TRACE_SERIES}}
+
+
+assert tuple(f.name for f in dataclasses.fields(Trace)) == ("t", *TRACE_SERIES, "active")
+
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -90,14 +105,100 @@ class TrialResult:
     mujoco_warnings: NDArray[np.int64]
 
 
-def substeps_per_tick(cfg: Config) -> int:
-    """Physics steps per controller period; the period must be a whole number of steps."""
-    ratio = cfg.control.period / cfg.sim.timestep
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-6 * ratio:
-        raise ConfigError(f"control period {cfg.control.period:g} s is not a whole number of "
-                          f"sim.timestep = {cfg.sim.timestep:g} s")
-    return n
+class MovementPlant:
+    """N simulated movements, one per world, as a plant of :func:`~wristsim.engine.closed_loop`.
+
+    The scene (rig + subject) in a :class:`~wristsim.engine.SceneBatch`, the sensor model, the
+    subjects' motor model and the task. :meth:`sense` reads the state at a tick, passes it
+    through the sensor model, updates the task and evaluates the human; :meth:`actuate`
+    records the tick, then holds the motor and muscle torques for one period. Finished worlds
+    are no longer stepped. The hardware's simulated rig drives the same plant with the torque
+    its emulated drive produces.
+
+    Parameters
+    ----------
+    cfg : Config
+    subjects : Subjects
+        One subject per world.
+    rng : numpy.random.Generator or sequence of seeds
+        The only randomness (sensor noise, motor noise), split into independent per-world
+        streams (:func:`wristsim.noise.world_streams`).
+    record : bool
+        Keep the per-tick :class:`Trace`.
+    nthread : int
+    human_options : HumanOptions, optional
+
+    Attributes
+    ----------
+    theta0 : ndarray (N,)
+        Encoder angle at the start [rad], for the controller's ``reset``.
+    n_ticks : int
+        Longest movement in ticks (``task.timeout`` plus the end tick).
+    """
+
+    def __init__(self, cfg: Config, subjects: Subjects,
+                 rng: np.random.Generator | Sequence[SeedLike], *, record: bool = True,
+                 nthread: int = 1, human_options: HumanOptions | None = None) -> None:
+        n = len(subjects)
+        self.n, self.period, self.kr = n, cfg.control.period, cfg.rig.gear_ratio
+        self.scene = SceneBatch(cfg, "scene", n, subjects, nthread)
+        idx, qpos = self.scene.idx, self.scene.qpos
+        rng_sensor, rng_human = world_streams(rng, n, 2)
+        self.sensors = SensorModel(cfg, rng_sensor)
+        self.human = HumanModel(subjects, rng_human, human_options)
+        self.task = Task(cfg, n, np.stack([subjects.target_flexion, subjects.target_extension], 1))
+        self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
+        self.human.reset(idx.wrist_angle(qpos))
+        self.n_ticks = int(np.ceil(cfg.task.timeout / self.period)) + 1
+        self.record = record
+        if record:
+            self._buf = {k: np.zeros((n, self.n_ticks)) for k in TRACE_SERIES}
+            self._active = np.zeros((n, self.n_ticks), dtype=bool)
+        self._ids = np.arange(n)
+        self._ticks = 0
+
+    def sense(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """Encoder angle [rad] and torque sample [Nm] at tick ``k``; updates task and human."""
+        sc, idx = self.scene, self.scene.idx
+        t = k * self.period
+        self._q = idx.handler_angle(sc.qpos)
+        self._qd = idx.handler_velocity(sc.qvel)
+        theta, self._tau = self.sensors.measure(self._q, idx.interaction_torque(sc.sensordata))
+        self.task.update(t, self._q, self._qd, self._tau)
+        self._h = self.human(t, idx.wrist_angle(sc.qpos), idx.wrist_velocity(sc.qvel),
+                             self.task.target, self.task.in_band)
+        return theta, self._tau
+
+    def actuate(self, k: int, torque: FloatArray) -> bool:
+        """Record tick ``k``, then hold the motor-side ``torque`` [Nm] one period."""
+        active = self.task.active
+        if self.record:
+            for key, val in (("q", self._q), ("qdot", self._qd), ("target", self.task.target),
+                             ("tau_meas", self._tau), ("tau_motor", self.kr * torque),
+                             ("tau_human", self._h), ("energy", self.task.energy)):
+                self._buf[key][:, k] = val
+            self._active[:, k] = active
+        self._ticks = k + 1
+        if not active.any():
+            return False
+        sc = self.scene
+        sc.idx.set_motor_torque(sc.ctrl, torque)
+        sc.idx.set_muscle_torque(sc.ctrl, self._h)
+        sc.hold(self._ids[active])
+        return True
+
+    def trace(self) -> Trace | None:
+        """The recorded ticks so far (None unless ``record``)."""
+        if not self.record:
+            return None
+        m = self._ticks
+        return Trace(t=np.arange(m) * self.period, active=self._active[:, :m],
+                     **{key: val[:, :m] for key, val in self._buf.items()})
+
+    def result(self, B: FloatArray, K: FloatArray) -> TrialResult:
+        """Metrics, trace and MuJoCo warning counts of the movements run so far."""
+        return TrialResult(B=B, K=K, metrics=self.task.metrics(), trace=self.trace(),
+                           mujoco_warnings=self.scene.warning_counts())
 
 
 def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
@@ -135,60 +236,9 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
         subjects = subjects.take(np.zeros(n, dtype=int))
     if len(subjects) != n:
         raise ValueError(f"{len(subjects)} subjects for {n} worlds")
-    n_sub = substeps_per_tick(cfg)
-    T = cfg.control.period
-    kr = cfg.rig.gear_ratio
-
-    model = build_model(cfg, "scene")
-    idx = WristModel(model)
-    batch = mjbatch.Batch(model, n, nthread)
-    set_subject_parameters(batch, subjects)
-    home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-    batch.reset(keyframe=home)
-    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
-    ctrl, sens = batch.bind("ctrl"), batch.bind("sensordata")
-
-    rng_sensor, rng_human = world_streams(rng, n, 2)
+    plant = MovementPlant(cfg, subjects, rng, record=record, nthread=nthread,
+                          human_options=human_options)
     controller = AdmittanceController(cfg, B, K)
-    sensors = SensorModel(cfg, rng_sensor)
-    human = HumanModel(subjects, rng_human, human_options)
-    task = Task(cfg, n, np.stack([subjects.target_flexion, subjects.target_extension], 1))
-    q0 = idx.handler_angle(qpos)
-    controller.reset(sensors.measure(q0, np.zeros(n))[0])
-    human.reset(idx.wrist_angle(qpos))
-
-    n_ticks = int(np.ceil(cfg.task.timeout / T)) + 1
-    if record:
-        buf = {k: np.zeros((n, n_ticks)) for k in
-               ("q", "qdot", "target", "tau_meas", "tau_motor", "tau_human", "energy")}
-        act_buf = np.zeros((n, n_ticks), dtype=bool)
-    ids = np.arange(n)
-    k = 0
-    for k in range(n_ticks):
-        t = k * T
-        q = idx.handler_angle(qpos)
-        qd = idx.handler_velocity(qvel)
-        theta, tau_m = sensors.measure(q, idx.interaction_torque(sens))
-        task.update(t, q, qd, tau_m)
-        active = task.active
-        u = controller.step(theta, tau_m)
-        h = human(t, idx.wrist_angle(qpos), idx.wrist_velocity(qvel), task.target,
-                  task.in_band)
-        if record:
-            for key, val in (("q", q), ("qdot", qd), ("target", task.target),
-                             ("tau_meas", tau_m), ("tau_motor", kr * u), ("tau_human", h),
-                             ("energy", task.energy)):
-                buf[key][:, k] = val
-            act_buf[:, k] = active
-        if not active.any():
-            break
-        idx.set_motor_torque(ctrl, u)
-        idx.set_muscle_torque(ctrl, h)
-        batch.step(ids=ids[active], nstep=n_sub, stage=mujoco.mjtStage.mjSTAGE_ACC.value)
-    trace = None
-    if record:
-        m = k + 1
-        trace = Trace(t=np.arange(m) * T, active=act_buf[:, :m],
-                      **{key: val[:, :m] for key, val in buf.items()})
-    warnings = np.asarray(batch.warning)[..., 1].sum(axis=-1).astype(np.int64)
-    return TrialResult(B=B, K=K, metrics=task.metrics(), trace=trace, mujoco_warnings=warnings)
+    controller.reset(plant.theta0)
+    closed_loop(plant, controller, plant.n_ticks)
+    return plant.result(B, K)

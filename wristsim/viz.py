@@ -57,14 +57,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MOVEMENT_SERIES", "TRACE_KEYS", "RerunLogger", "pareto_mask"]
+__all__ = ["MOVEMENT_SERIES", "RerunLogger", "pareto_mask"]
 
 _log = logging.getLogger(__name__)
 
-#: Series names of a movement entity, in instance order.
+#: Series names of a movement entity, in instance order: fields of the simulator's
+#: ``wristsim.sim.Trace`` (the trace schema lives there; this is the view's choice of them).
 MOVEMENT_SERIES: tuple[str, ...] = ("q", "target", "tau_meas", "tau_motor", "tau_human")
-#: Keys :meth:`RerunLogger.log_movement` reads from a trace (``t`` plus the series).
-TRACE_KEYS: tuple[str, ...] = ("t", "q", "target", "tau_meas", "tau_motor", "tau_human")
 
 _SERIES_COLORS = [(31, 119, 180), (127, 127, 127), (214, 39, 40), (44, 160, 44),
                   (148, 103, 189)]
@@ -372,7 +371,7 @@ class RerunLogger:
             The movement's value on the ``evaluation`` timeline (a running count over the
             whole recording, starting at 0).
         """
-        missing = [k for k in TRACE_KEYS if k not in trace]
+        missing = [k for k in ("t", *MOVEMENT_SERIES) if k not in trace]
         if missing:
             raise KeyError(f"trace lacks {missing}")
         t = np.asarray(trace["t"], dtype=float).reshape(-1)
