@@ -5,7 +5,7 @@ rig's own logs (which the project does not ship). One log per simulated world, i
 :class:`wristsim.logs.MovementLog`:
 
 - ``q``: the encoder angle the controller saw (the true angle quantized by
-  :class:`wristsim.control.SensorModel`, as the rig logs its encoder);
+  :class:`wristsim.sensor.SensorModel`, as the rig logs its encoder);
 - ``qvel``: its backward difference over the period, the velocity the controller's D term
   used (``control.derivative_on = "measurement"``);
 - ``tau``: the torque sample the controller saw (with the sensor model's noise);
@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from wristsim.config import Config
-from wristsim.control import SensorModel
+from wristsim.sensor import SensorModel
 from wristsim.logs import RIG_GAIN_PERIOD_S, MovementLog
 from wristsim.noise import SeedLike
 from wristsim.subjects import Subjects
