@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from wristsim.cli import UsageError
+from wristsim.cli import UsageError, add_common_options, check_out_file, config_from_args
 
 __all__ = ["register"]
 
@@ -105,6 +105,129 @@ def cmd_logs_table1(args: argparse.Namespace) -> int:
     return 0
 
 
+def _unique_movements(logs):
+    """Drop byte-identical copies (a surviving individual's re-saved file) and non-movements."""
+    from wristsim.logs import file_digest
+
+    seen, out = set(), []
+    for log in logs:
+        digest = file_digest(log.path)
+        if digest in seen or log.metadata.get("kind", "movement") != "movement":
+            continue
+        seen.add(digest)
+        out.append(log)
+    return out
+
+
+def _ci(pair) -> list[float]:
+    return [float(pair[0]), float(pair[1])]
+
+
+def sysid_report(cfg, logs) -> dict:
+    """The ``sysid`` JSON object of a list of (unique) movement logs."""
+    from wristsim.sysid import SysidError, identify_controller, identify_plant
+
+    kt, kr = cfg.rig.torque_constant, cfg.rig.gear_ratio
+    try:
+        c = identify_controller(logs, kt, current_limit=cfg.rig.current_limit)
+        p = identify_plant(logs, kr, kt)
+    except SysidError as exc:
+        raise UsageError(str(exc)) from None
+    usable = [lg for lg in logs if lg.current is not None and lg.qvel is not None
+              and (lg.K_rig is not None or lg.K_y is not None)]
+    by_session: dict[str, dict] = {}
+    sessions = [lg.metadata.get("session", "") for lg in usable]
+    if len(sessions) == c.per_file_P_mA.size:
+        import numpy as np
+
+        for name in sorted(set(sessions)):
+            sel = np.array([s == name for s in sessions])
+            by_session[name or "-"] = {
+                "n_files": int(sel.sum()), "P_mA": float(np.median(c.per_file_P_mA[sel])),
+                "D_mA": float(np.median(c.per_file_D_mA[sel])),
+                "r2": float(np.median(c.per_file_r2[sel]))}
+    return {
+        "handler_inertia": p.inertia, "handler_inertia_sd": p.inertia_sd,
+        "handler_inertia_ci": _ci(p.inertia_ci),
+        "handler_inertia_meaning": "inertia behind the flange sensor [kg m^2] (rotor, gearbox, "
+                                   "shaft: rig.gear_ratio**2 * rig.rotor_inertia); the handler "
+                                   "in front of the sensor does not enter the fit",
+        "damping": p.damping, "damping_sd": p.damping_sd, "damping_ci": _ci(p.damping_ci),
+        "coulomb_friction": p.coulomb_friction, "coulomb_friction_sd": p.coulomb_friction_sd,
+        "coulomb_friction_ci": _ci(p.coulomb_friction_ci), "torque_bias": p.bias,
+        "plant_r2": p.r2, "plant_n_files": p.n_files, "plant_n_rows": p.n_rows,
+        "kp": c.kp, "kp_sd": c.kp_sd, "kp_ci": [c.P_mA_ci[0] * 1e-3 * kt, c.P_mA_ci[1] * 1e-3 * kt],
+        "kd": c.kd, "kd_sd": c.kd_sd, "kd_ci": [c.D_mA_ci[0] * 1e-3 * kt, c.D_mA_ci[1] * 1e-3 * kt],
+        "P_mA_per_rad": c.P_mA, "P_mA_per_rad_sd": c.P_mA_sd,
+        "D_mA_per_rad_s": c.D_mA, "D_mA_per_rad_s_sd": c.D_mA_sd,
+        "delay_samples": c.delay_samples, "admittance_law": c.law, "gain_map": c.gain_map,
+        "controller_r2": c.r2, "controller_n_files": c.n_files,
+        "r2_candidates": c.r2_candidates, "current_max_abs": c.current_max_abs,
+        "clamp_current": c.clamp_current, "by_session": by_session,
+    }
+
+
+def cmd_sysid(args: argparse.Namespace) -> int:
+    """Identify the controller and the plant from the movement logs under DIR."""
+    cfg = config_from_args(args)
+    _, logs = _read_folder(args.dir, args.skip_bad)
+    report = sysid_report(cfg, _unique_movements(logs))
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    r = report
+    print(f"controller ({r['controller_n_files']} files): admittance law {r['admittance_law']}, "
+          f"gains {r['gain_map']}, lag {r['delay_samples']} rows, median r2 "
+          f"{r['controller_r2']:.4f}")
+    print(f"  P = {r['P_mA_per_rad']:.0f} ± {r['P_mA_per_rad_sd']:.0f} mA/rad -> control.kp = "
+          f"{r['kp']:.4g} Nm/rad (motor side; CI of the median {r['kp_ci'][0]:.4g}.."
+          f"{r['kp_ci'][1]:.4g})")
+    print(f"  D = {r['D_mA_per_rad_s']:.1f} ± {r['D_mA_per_rad_s_sd']:.1f} mA/(rad/s) -> "
+          f"control.kd = {r['kd']:.3g} Nms/rad (CI {r['kd_ci'][0]:.3g}..{r['kd_ci'][1]:.3g})")
+    clamp = "none reached" if r["clamp_current"] is None else f"{r['clamp_current']:.3f} A"
+    print(f"  largest |current| {r['current_max_abs']:.3f} A; clamp: {clamp}")
+    print(f"plant behind the sensor ({r['plant_n_files']} files, {r['plant_n_rows']} moving "
+          f"rows, median r2 {r['plant_r2']:.3f}):")
+    for key, unit in (("handler_inertia", "kg m^2"), ("damping", "Nms/rad"),
+                      ("coulomb_friction", "Nm")):
+        print(f"  {key} = {r[key]:.4g} ± {r[key + '_sd']:.2g} {unit} (CI of the median "
+              f"{r[key + '_ci'][0]:.4g}..{r[key + '_ci'][1]:.4g})")
+    print(f"  torque bias {r['torque_bias']:.4f} Nm")
+    if len(r["by_session"]) > 1:
+        print("by session: " + "; ".join(f"{k}: P {v['P_mA']:.0f} mA/rad, r2 {v['r2']:.3f}"
+                                         for k, v in r["by_session"].items()))
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay one log on the rig model, re-initialized every window."""
+    from wristsim.logs import LogFormatError, read_movement_log
+    from wristsim.replay import plot_replay, replay
+
+    cfg = config_from_args(args)
+    out = check_out_file(args.out, (".png",))
+    if args.window <= 0:
+        raise UsageError("--window must be > 0 s")
+    try:
+        log = read_movement_log(args.log)
+    except LogFormatError as exc:
+        raise UsageError(str(exc)) from None
+    if log.current is None:
+        raise UsageError(f"{args.log}: has no measured current to replay")
+    result = replay(cfg, log, args.window, torque_bias=args.torque_bias)
+    if out is not None:
+        plot_replay(result, out)
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=1))
+        return 0
+    d = result.as_dict()
+    print(f"{args.log}: {d['n_windows']} windows of {args.window:g} s, velocity NRMSE "
+          f"{d['velocity_nrmse']:.4f} (against the drive's velocity: "
+          f"{_num(d['velocity_nrmse_drive'], '.4f')}), position RMSE "
+          f"{d['position_rmse'] * 1e3:.3f} mrad")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``logs``, ``sysid``, ``replay``, ``calibrate`` and ``predict`` to the CLI."""
     p = sub.add_parser("logs", help="read rig / hardware-in-the-loop movement logs")
@@ -123,3 +246,20 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     q.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
     q.set_defaults(logs_handler=cmd_logs_table1)
     handlers["logs"] = lambda args: args.logs_handler(args)
+
+    p = sub.add_parser("sysid", help="identify the controller and the plant from movement logs")
+    add_common_options(p)
+    p.add_argument("dir", metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print a JSON object")
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    handlers["sysid"] = cmd_sysid
+
+    p = sub.add_parser("replay", help="replay a log on the rig model (logged current and torque)")
+    add_common_options(p)
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--json", action="store_true", help="print a JSON object")
+    p.add_argument("--out", metavar="FILE.png", help="figure of logged vs replayed motion")
+    p.add_argument("--window", type=float, default=1.0, help="re-initialization window [s]")
+    p.add_argument("--torque-bias", type=float, default=0.0,
+                   help="sensor bias [Nm] to remove from the logged torque (sysid's torque_bias)")
+    handlers["replay"] = cmd_replay

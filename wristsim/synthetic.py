@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from wristsim.config import Config
-from wristsim.sensor import SensorModel
 from wristsim.logs import RIG_GAIN_PERIOD_S, MovementLog
 from wristsim.noise import SeedLike
+from wristsim.sensor import SensorModel
 from wristsim.subjects import Subjects
 
 __all__ = ["simulate_logs"]
