@@ -170,8 +170,31 @@ def sysid_report(cfg, logs) -> dict:
 def cmd_sysid(args: argparse.Namespace) -> int:
     """Identify the controller and the plant from the movement logs under DIR."""
     cfg = config_from_args(args)
+    fig = check_out_file(args.boundary_figure, (".png",))
     _, logs = _read_folder(args.dir, args.skip_bad)
-    report = sysid_report(cfg, _unique_movements(logs))
+    unique = _unique_movements(logs)
+    report = sysid_report(cfg, unique)
+    if fig is not None:
+        import numpy as np
+
+        from wristsim.boundary import plot_boundary_uncertainty
+
+        ident = cfg.with_overrides({
+            "rig.rotor_inertia": report["handler_inertia"] / cfg.rig.gear_ratio**2,
+            "rig.damping": max(report["damping"], 0.0),
+            "rig.coulomb_friction": max(report["coulomb_friction"], 0.0),
+            "control.kp": report["kp"], "control.kd": max(report["kd"], 0.0),
+            "control.delay_samples": report["delay_samples"]})
+        pts = {}
+        for mode in ("constrained", "unconstrained"):
+            g = [(lg.B_y, lg.K_y) for lg in unique if lg.metadata.get("mode") == mode
+                 and lg.B_y is not None]
+            if g:
+                pts[f"{mode} (logged)"] = np.array(g)
+        print(f"computing the boundary figure {fig} ...", file=sys.stderr)
+        report["passive_share"] = plot_boundary_uncertainty(
+            ident, fig, damping_ci=tuple(report["damping_ci"]),
+            coulomb_friction=max(report["coulomb_friction"], 0.0), points=pts)
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
@@ -193,6 +216,8 @@ def cmd_sysid(args: argparse.Namespace) -> int:
         print(f"  {key} = {r[key]:.4g} ± {r[key + '_sd']:.2g} {unit} (CI of the median "
               f"{r[key + '_ci'][0]:.4g}..{r[key + '_ci'][1]:.4g})")
     print(f"  torque bias {r['torque_bias']:.4f} Nm")
+    for label, share in r.get("passive_share", {}).items():
+        print(f"  sampled boundary, {label}: passive share of the box {share:.0%}")
     if len(r["by_session"]) > 1:
         print("by session: " + "; ".join(f"{k}: P {v['P_mA']:.0f} mA/rad, r2 {v['r2']:.3f}"
                                          for k, v in r["by_session"].items()))
@@ -252,6 +277,9 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    p.add_argument("--boundary-figure", metavar="FILE.png",
+                   help="the sampled passivity boundary of the identified rig within the "
+                        "evidence's uncertainty (box from --config)")
     handlers["sysid"] = cmd_sysid
 
     p = sub.add_parser("replay", help="replay a log on the rig model (logged current and torque)")
