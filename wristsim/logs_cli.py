@@ -253,6 +253,50 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _benchmark(root, logs, window=None):
+    """The benchmark movements (Table I's first row) and their subject labels."""
+    from wristsim.logstats import stage_rows, summarize
+
+    rows = summarize(logs, root)
+    idx = stage_rows(rows, "No optimization", window)
+    if len(idx) < 4 or len({rows[i].subject for i in idx}) < 2:
+        raise UsageError("need fixed-gain benchmark movements of at least two subjects "
+                         f"(found {len(idx)} movements)")
+    return [logs[i] for i in idx], [rows[i].subject for i in idx]
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Calibrate a subject population on the benchmark sessions under DIR."""
+    from wristsim.calibrate import calibrate, write_population
+
+    cfg = config_from_args(args)
+    out = check_out_file(args.out, (".toml",))
+    if args.subjects < 2 or args.movements < 2:
+        raise UsageError("--subjects and --movements must be >= 2")
+    root, logs = _read_folder(args.dir, args.skip_bad)
+    bench, who = _benchmark(root, logs, _benchmark_window(args.benchmark_movements))
+    result = calibrate(cfg, bench, who, base=args.base, n_subjects=args.subjects,
+                       n_movements=args.movements, seed=args.seed)
+    write_population(out, result, name=out.stem,
+                     provenance=f"calibrated on {len(bench)} benchmark movements of "
+                                f"{len(set(who))} subjects")
+    report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
+              "scales": result.scales, "within_subject": result.within.__dict__,
+              **result.compare}
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for name in ("tau_rms", "T_total"):
+            c = result.compare[name]
+            print(f"{name}: simulated mean {c['sim_mean']:.4f} vs logged {c['logged_mean']:.4f} "
+                  f"(95 % CI {c['logged_ci'][0]:.4f}..{c['logged_ci'][1]:.4f}: "
+                  f"{'inside' if c['mean_in_ci'] else 'OUTSIDE'}); sd over movements "
+                  f"{c['sim_sd_movements']:.4f} vs {c['logged_sd_movements']:.4f}, over subjects "
+                  f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f}")
+        print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``logs``, ``sysid``, ``replay``, ``calibrate`` and ``predict`` to the CLI."""
     p = sub.add_parser("logs", help="read rig / hardware-in-the-loop movement logs")
@@ -291,3 +335,17 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--torque-bias", type=float, default=0.0,
                    help="sensor bias [Nm] to remove from the logged torque (sysid's torque_bias)")
     handlers["replay"] = cmd_replay
+
+    p = sub.add_parser("calibrate", help="calibrate a subject population on benchmark logs")
+    add_common_options(p)
+    p.add_argument("dir", metavar="DIR")
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="population file to write")
+    p.add_argument("--base", default="healthy", help="population whose body parameters are kept")
+    p.add_argument("--subjects", type=int, default=10, help="simulated subjects")
+    p.add_argument("--movements", type=int, default=5, help="simulated movements per subject")
+    p.add_argument("--seed", type=int, default=0, help="seed of subjects and noise")
+    p.add_argument("--benchmark-movements", metavar="FIRST:LAST",
+                   help="only these movement numbers of the benchmark sessions")
+    p.add_argument("--json", action="store_true", help="print a JSON object")
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    handlers["calibrate"] = cmd_calibrate
