@@ -5,7 +5,11 @@ Task measured from the logs (:func:`measure_task`, per benchmark movement)
 - flexion plateau: median angle within 0.05 rad of the movement's largest angle;
 - extension plateau: median angle over the last 0.5 s (the file ends in the extension hold);
 - reaction: time from the file's start (target onset) to 10 % of the flexion rise;
-- rise time: 10 % to 90 % of the flexion rise.
+- rise time: 10 % to 90 % of the flexion rise;
+- band half-width: the hold ends 2 s (``task.hold_time``) after the marker entered the band, so
+  the angle 2 s before the file's end is at the extension band's edge (band = that angle
+  minus the extension plateau), and the angle 2 s before the flexion plateau is left (the
+  first angle 0.02 rad below the peak after it) is at the flexion band's edge.
 
 Calibration (:func:`calibrate`)
 -------------------------------
@@ -78,6 +82,8 @@ class TaskMeasurement:
     extension: FloatArray
     reaction: FloatArray
     rise: FloatArray
+    band_flexion: FloatArray
+    band_extension: FloatArray
     tau_rms: FloatArray
     T_total: FloatArray
 
@@ -92,9 +98,11 @@ class TaskMeasurement:
         return float(between), float(within)
 
 
-def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
-    """Measure the task quantities of each movement (module docstring)."""
-    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "tau_rms", "T_total")}
+def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str],
+                 hold_time: float = 2.0) -> TaskMeasurement:
+    """Measure the task quantities of each movement (module docstring); ``hold_time`` [s]."""
+    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "band_flexion",
+                           "band_extension", "tau_rms", "T_total")}
     for log in logs:
         t, q = log.t, log.q
         peak = q.max()
@@ -106,6 +114,13 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMe
         t90 = t[np.argmax(q > q0 + 0.9 * amp)]
         out["reaction"].append(float(t10 - t[0]))
         out["rise"].append(float(t90 - t10))
+        i_peak = int(np.argmax(q))
+        left = np.flatnonzero((t > t[i_peak]) & (q < peak - 0.02))
+        t_left = t[left[0]] if left.size else t[-1]
+        out["band_flexion"].append(float(out["flexion"][-1]
+                                         - np.interp(t_left - hold_time, t, q)))
+        out["band_extension"].append(float(np.interp(t[-1] - hold_time, t, q)
+                                           - out["extension"][-1]))
         out["tau_rms"].append(log.tau_rms)
         out["T_total"].append(log.T_total)
     return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
@@ -191,7 +206,8 @@ def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArr
         half = 1.959963984540054 * x.std(ddof=1) / math.sqrt(n)
         mv_log, sb_log = _spreads(x, logged.subject)
         mv_sim, sb_sim = _spreads(sim, who)
-        out[name] = {"logged_mean": float(x.mean()), "logged_ci": [x.mean() - half, x.mean() + half],
+        out[name] = {"logged_mean": float(x.mean()),
+                     "logged_ci": [x.mean() - half, x.mean() + half],
                      "sim_mean": float(sim.mean()),
                      "mean_in_ci": bool(abs(sim.mean() - x.mean()) <= half),
                      "logged_sd_movements": mv_log, "sim_sd_movements": mv_sim,
@@ -252,7 +268,8 @@ def _within(m: TaskMeasurement) -> WithinSubject:
 def write_population(path: str | Path, result: CalibrationResult, *, name: str,
                      provenance: str) -> None:
     """Write the calibrated population as a population TOML (plus ``[within_subject]``)."""
-    lines = [f"# {provenance}", "# Written by `wristsim calibrate`; provenance in models/README.md.",
+    lines = [f"# {provenance}",
+             "# Written by `wristsim calibrate`; provenance in models/README.md.",
              "", f'name = "{name}"',
              f'description = "calibrated on fixed-gain benchmark movements (scales s_a = '
              f'{result.scales["s_a"]:.4f}, s_t = {result.scales["s_t"]:.4f})"', ""]
@@ -270,7 +287,7 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
     lines += ["[within_subject]            # per-movement scatter about a subject's own values",
               f"target_sd = {w.target_sd!r}          # rad",
               f"reaction_sd = {w.reaction_sd!r}        # s",
-              f"duration_gsd = {w.duration_gsd!r}       # geometric sd of the movement duration", ""]
+              f"duration_gsd = {w.duration_gsd!r}       # geometric sd of the duration", ""]
     Path(path).write_text("\n".join(lines))
 
 
@@ -301,7 +318,7 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
 
     from wristsim.sim import run_movements
 
-    m = measure_task(logs, subjects)
+    m = measure_task(logs, subjects, cfg.task.hold_time)
     within = _within(m)
     s_a, s_t = 1.0, 1.0
     holds = 2.0 * cfg.task.hold_time

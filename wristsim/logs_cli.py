@@ -267,6 +267,8 @@ def _benchmark(root, logs, window=None):
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a subject population on the benchmark sessions under DIR."""
+    import numpy as np
+
     from wristsim.calibrate import calibrate, write_population
 
     cfg = config_from_args(args)
@@ -280,7 +282,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     write_population(out, result, name=out.stem,
                      provenance=f"calibrated on {len(bench)} benchmark movements of "
                                 f"{len(set(who))} subjects")
+    from wristsim.calibrate import measure_task
+
+    m = measure_task(bench, who, cfg.task.hold_time)
+    task = {name: {"median": float(np.median(getattr(m, name))),
+                   "p10": float(np.percentile(getattr(m, name), 10)),
+                   "p90": float(np.percentile(getattr(m, name), 90))}
+            for name in ("flexion", "extension", "reaction", "rise", "band_flexion",
+                         "band_extension")}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
+              "task_measured": task,
               "scales": result.scales, "within_subject": result.within.__dict__,
               **result.compare}
     if args.json:
@@ -294,6 +305,50 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                   f"{c['sim_sd_movements']:.4f} vs {c['logged_sd_movements']:.4f}, over subjects "
                   f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f}")
         print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")
+    return 0
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    """Simulated metrics at every logged movement's gains, with scores and a scatter figure."""
+    from wristsim.logstats import summarize
+    from wristsim.predict import plot_prediction, predict_gains, score
+    from wristsim.subjects import PopulationError, load_population
+
+    cfg = config_from_args(args)
+    fig = check_out_file(args.out, (".png",))
+    if args.subjects < 10:
+        raise UsageError("--subjects must be >= 10")
+    try:
+        load_population(args.population)
+    except PopulationError as exc:
+        raise UsageError(str(exc)) from None
+    root, logs = _read_folder(args.dir, args.skip_bad)
+    rows = [r for r, lg in zip(summarize(logs, root), logs, strict=True)
+            if r.kind == "movement" and lg.B_y is not None and lg.K_y is not None]
+    gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
+    pairs = sorted({gains[str(root / r.path)] for r in rows})
+    pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], args.population,
+                         n_subjects=args.subjects, seed=args.seed)
+    at = {p: i for i, p in enumerate(pairs)}
+    out = []
+    for r in rows:
+        i = at[gains[str(root / r.path)]]
+        out.append({**r.as_dict(), "tau_rms_sim": float(pred.tau_rms[i]),
+                    "T_total_sim": float(pred.T_total[i]),
+                    "unstable_share_sim": float(pred.unstable_share[i])})
+    scored = score([r for r in out if r["copy_of"] is None])
+    if fig is not None:
+        plot_prediction([r for r in out if r["copy_of"] is None], fig)
+    if args.json:
+        print(json.dumps(out, indent=1))
+        print(json.dumps({"scores": scored}), file=sys.stderr)
+        return 0
+    for s in scored:
+        print(f"{s['subject']} {s['mode']:13} n={s['n_movements']:3}: tau_rms rho "
+              f"{_num(s['tau_rms_spearman'], '.2f')}, median rel. error "
+              f"{s['tau_rms_median_rel_error']:.0%}; T_total rho "
+              f"{_num(s['T_total_spearman'], '.2f')}, median rel. error "
+              f"{s['T_total_median_rel_error']:.0%}")
     return 0
 
 
@@ -349,3 +404,15 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
     handlers["calibrate"] = cmd_calibrate
+
+    p = sub.add_parser("predict", help="simulated metrics at each logged movement's gains")
+    add_common_options(p)
+    p.add_argument("dir", metavar="DIR")
+    p.add_argument("--population", default="paper-2021", help="population name or FILE.toml")
+    p.add_argument("--subjects", type=int, default=10, help="simulated subjects per gain pair")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="FILE.png", help="scatter figure of predicted vs logged")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON array (the per-subject scores go to stderr)")
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    handlers["predict"] = cmd_predict
