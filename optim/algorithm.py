@@ -16,11 +16,10 @@ from pymoo.core.termination import NoTermination
 from optim.problem import AdmittanceProblem
 from optim.repair import PassiveRepair
 from optim.space import GainSpace
-from wristsim.config import Config
+from wristsim.config import MODES, Config
 
 __all__ = ["MODES", "constraint_values", "make_algorithm"]
 
-MODES = ("fixed", "unconstrained", "constrained", "penalty")
 
 
 def constraint_values(cfg: Config, margin: np.ndarray) -> np.ndarray:

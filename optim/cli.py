@@ -9,14 +9,23 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from optim.algorithm import MODES
 from optim.ledger import LEDGER_NAME, Ledger, LedgerError
-from optim.repair import NoPassivePoint
+from optim.repair import NoPassivePoint, check_box_has_passive
 from optim.runner import ConfigMismatch, ResumeError
-from wristsim.cli import UsageError, add_common_options, check_population, config_from_args
-from wristsim.config import Config, ConfigError, parse_set_options
-from wristsim.passivity import CRITERIA
+from wristsim.cli import (
+    UsageError,
+    add_common_options,
+    check_population,
+    config_from_args,
+    prepare_out_dir,
+    prepare_out_file,
+)
+from wristsim.config import CRITERIA, MODES, REPAIRS, Config, ConfigError, parse_set_options
+
+if TYPE_CHECKING:
+    from optim.session import OptimizeResult
 
 __all__ = ["register"]
 
@@ -38,15 +47,25 @@ def _config(args: argparse.Namespace) -> Config:
     return cfg.with_overrides(changes) if changes else cfg
 
 
-def _out_dir(path: str, must_exist: bool = False) -> Path:
+def _ledger_dir(path: str) -> Path:
+    """The folder of an existing ledger (for ``--resume``)."""
     out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {path}: exists and is not a folder")
-    if must_exist and not (out / LEDGER_NAME).exists():
+    if not (out / LEDGER_NAME).is_file():
         raise UsageError(f"--out {path}: no {LEDGER_NAME} to resume from")
-    if not out.exists() and not out.parent.exists():
-        raise UsageError(f"--out {path}: parent folder {out.parent} does not exist")
     return out
+
+
+def _rrd(args: argparse.Namespace) -> Path | None:
+    return prepare_out_file(args.rrd, (".rrd",), "--rrd")
+
+
+def _print_optimize(res: OptimizeResult) -> None:
+    from optim.session import pareto_table
+
+    print(f"run {res.run_id} ({res.mode}, criterion {res.criterion}, seed {res.seed}): "
+          f"{len(res.rows)} movements in {res.files['ledger']}")
+    print(pareto_table(res.rows))
+    print(f"wrote {res.files['fig6']}, {res.files['fig5']}, {res.files['rrd']}")
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
@@ -54,7 +73,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
     try:
         if args.resume is not None:
-            out = _out_dir(args.out, must_exist=True)
+            out = _ledger_dir(args.out)
             cfg = None
             changes = {k: v for k, v in _overrides(args).items() if k != "optim.generations"}
             changes.update(parse_set_options(args.set))
@@ -66,15 +85,20 @@ def cmd_optimize(args: argparse.Namespace) -> int:
                     cfg = cfg.with_file(args.config)
                 if changes:
                     cfg = cfg.with_overrides(changes)
-            optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
-                     force=args.force, rrd=args.rrd, serve=args.serve, connect=args.connect,
-                     progress=sys.stderr)
+            res = optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
+                           force=args.force, rrd=_rrd(args), serve=args.serve,
+                           connect=args.connect, progress=sys.stderr)
+            _print_optimize(res)
             return 0
         cfg = _config(args)
         population = check_population(args.population)
-        out = _out_dir(args.out)
-        optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
-                 rrd=args.rrd, serve=args.serve, connect=args.connect, progress=sys.stderr)
+        if cfg.optim.mode == "constrained":
+            check_box_has_passive(cfg, cfg.passivity.criterion)
+        rrd = _rrd(args)
+        out = prepare_out_dir(args.out)
+        res = optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
+                       rrd=rrd, serve=args.serve, connect=args.connect, progress=sys.stderr)
+        _print_optimize(res)
     except (NoPassivePoint, ConfigMismatch, ResumeError, LedgerError, ConfigError) as exc:
         raise UsageError(str(exc)) from None
     return 0
@@ -88,9 +112,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if args.subjects < 1:
             raise UsageError("--subjects must be >= 1")
         population = check_population(args.population)
-        out = _out_dir(args.out)
-        compare(cfg, out, n_subjects=args.subjects, population=population,
-                subject_seed=args.subject_seed, rrd=args.rrd, progress=sys.stderr)
+        check_box_has_passive(cfg, cfg.passivity.criterion)
+        rrd = _rrd(args)
+        out = prepare_out_dir(args.out)
+        res = compare(cfg, out, n_subjects=args.subjects, population=population,
+                      subject_seed=args.subject_seed, rrd=rrd, progress=sys.stderr)
+        print(res.markdown)
+        print("\nwrote " + ", ".join(str(p) for p in res.files.values()))
     except (NoPassivePoint, ConfigMismatch, LedgerError, ConfigError) as exc:
         raise UsageError(str(exc)) from None
     return 0
@@ -109,7 +137,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     add_common_options(p)
     p.add_argument("--mode", choices=MODES, help="default: optim.mode (constrained)")
     p.add_argument("--criterion", choices=CRITERIA, help="default: passivity.criterion")
-    p.add_argument("--repair", choices=("resample", "project"), help="default: optim.repair")
+    p.add_argument("--repair", choices=REPAIRS, help="default: optim.repair")
     p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
     p.add_argument("--population", default="healthy")
     p.add_argument("--generations", type=int, help="default: optim.generations (10)")

@@ -8,7 +8,7 @@ Tables
                   unstable, reason, completed, seed (JSON), created; one row per movement
 ``traces``        run_id, generation, individual, data (``.npz`` bytes of the movement's
                   time series)
-``checkpoints``   run_id, generation, algorithm (dill pickle after ``tell``)
+``checkpoints``   run_id, generation, algorithm (standard-library pickle after ``tell``)
 ``events``        run_id, created, text (resumes, forced config changes, stops)
 
 Every write is its own transaction with ``synchronous=FULL``: when a call returns, the row is
@@ -125,10 +125,6 @@ class Ledger:
         out["subject"] = json.loads(out["subject"])
         out["config"] = json.loads(out["config"])
         return out
-
-    def runs(self) -> list[dict[str, Any]]:
-        """Every run's row, in id order."""
-        return [self.run(r[0]) for r in self.db.execute("SELECT id FROM runs ORDER BY id")]
 
     def update_run(self, run_id: int, **fields: Any) -> None:
         """Set ``status``, ``generations`` or ``config``/``config_digest`` of a run."""

@@ -12,7 +12,7 @@ import numpy as np
 from pymoo.core.repair import Repair
 
 from optim.space import GainSpace
-from wristsim.config import Config
+from wristsim.config import REPAIRS, Config
 from wristsim.passivity import is_passive, zwidth
 
 __all__ = ["PROJECT_MARGIN", "NoPassivePoint", "PassiveRepair", "check_box_has_passive"]
@@ -53,7 +53,7 @@ class PassiveRepair(Repair):
 
     def __init__(self, cfg: Config, criterion: str, strategy: str, space: GainSpace) -> None:
         super().__init__()
-        if strategy not in ("resample", "project"):
+        if strategy not in REPAIRS:
             raise ValueError(f"unknown repair strategy {strategy!r}")
         self.cfg, self.criterion, self.strategy, self.space = cfg, criterion, strategy, space
 

@@ -2,7 +2,6 @@
 
 - :func:`generation_stats`: mean and sd of gains and metrics per generation (Fig. 6 left and
   centre; the per-generation progress line).
-- :func:`pareto_rows`: the non-dominated (tau_rms, T_total) set of a run's completed movements.
 - :func:`generation_figure`: the paper's Fig. 6 for one or more modes (gains per generation,
   metrics per generation, last generation on the Z-width plot).
 - :func:`torque_figure`: the paper's Fig. 5 (mean and sd of the measured torque profiles).
@@ -14,28 +13,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from optim.ledger import Ledger
+from wristsim.colors import CRITERION_COLORS, mpl
 from wristsim.config import Config
-from wristsim.figures import CRITERION_COLORS, boundary_curves
-from wristsim.viz import pareto_mask
+from wristsim.passivity import boundary_curves
 
-__all__ = ["generation_figure", "generation_stats", "pareto_rows", "progress_line",
+__all__ = ["generation_figure", "generation_stats", "progress_line",
            "torque_figure"]
-
-def pareto_rows(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    """The completed movements no other completed movement dominates, by ``tau_rms``."""
-    done = [r for r in rows if r["completed"]]
-    if not done:
-        return []
-    mask = pareto_mask(np.array([[r["tau_rms"], r["T_total"]] for r in done]))
-    return sorted((r for r, m in zip(done, mask, strict=True) if m), key=lambda r: r["tau_rms"])
-
 
 def generation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
     """Per generation: mean/sd of B, K, tau_rms, T_total; counts of non-passive, unstable."""
@@ -71,10 +59,10 @@ def progress_line(rows: Sequence[Mapping[str, Any]], generation: int, generation
             f"non-passive {s['non_passive'][0]}  unstable {s['unstable'][0]}")
 
 
-def _boundaries(ax: plt.Axes, cfg: Config) -> None:
+def _boundaries(ax: Axes, cfg: Config) -> None:
     o = cfg.optim
     for crit, (K, B_min) in boundary_curves(cfg).items():
-        ax.plot(K, B_min, color=CRITERION_COLORS[crit], lw=1.5, label=f"{crit} boundary")
+        ax.plot(K, B_min, color=mpl(CRITERION_COLORS[crit]), lw=1.5, label=f"{crit} boundary")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(o.K_min, o.K_max)
@@ -91,8 +79,9 @@ def generation_figure(cfg: Config, modes: Mapping[str, Sequence[Sequence[Mapping
     tau_rms and T_total per generation; right: the last generation of every run on the
     Z-width plane with the paper, exact and sampled boundaries (crosses: unstable).
     """
-    fig, axes = plt.subplots(len(modes), 3, figsize=(15, 4.2 * len(modes)), squeeze=False,
-                             constrained_layout=True)
+    # bare Figures (no pyplot): the caller's matplotlib backend is left alone
+    fig = Figure(figsize=(15, 4.2 * len(modes)), layout="constrained")
+    axes = fig.subplots(len(modes), 3, squeeze=False)
     for row, (mode, runs) in zip(axes, modes.items(), strict=True):
         a_gain, a_met, a_z = row
         a_t = a_met.twinx()
@@ -131,7 +120,6 @@ def generation_figure(cfg: Config, modes: Mapping[str, Sequence[Sequence[Mapping
         for a in (a_gain, a_met, a_z):
             a.grid(True, alpha=0.3)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def torque_figure(ledger: Ledger, stages: Mapping[str, Sequence[tuple[int, int]]],
@@ -141,8 +129,8 @@ def torque_figure(ledger: Ledger, stages: Mapping[str, Sequence[tuple[int, int]]
     ``stages`` maps a label to ``(run_id, generation)`` pairs whose movements are pooled;
     each movement's trace is held at its last value up to ``horizon_s`` [s].
     """
-    fig, axes = plt.subplots(1, len(stages), figsize=(3.6 * len(stages), 3.4), sharey=True,
-                             squeeze=False, constrained_layout=True)
+    fig = Figure(figsize=(3.6 * len(stages), 3.4), layout="constrained")
+    axes = fig.subplots(1, len(stages), sharey=True, squeeze=False)
     for ax, (label, pairs) in zip(axes[0], stages.items(), strict=True):
         series = []
         t_grid = None
@@ -172,4 +160,3 @@ def torque_figure(ledger: Ledger, stages: Mapping[str, Sequence[tuple[int, int]]
                 va="top")
     axes[0][0].set_ylabel("measured torque [Nm]")
     fig.savefig(path, dpi=100)
-    plt.close(fig)

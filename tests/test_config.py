@@ -16,16 +16,18 @@ from wristsim.config import (
     parse_set_options,
 )
 
-DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
 SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim")
 
 
 def _file_values() -> dict[str, dict]:
+    """Every default file, read here by its own name: params/<section>.toml holds [section]."""
     out: dict[str, dict] = {}
-    for rel in DEFAULT_FILES:
-        with (MODELS_DIR / rel).open("rb") as fh:
-            for name, table in tomllib.load(fh).items():
-                out.setdefault(name, {}).update(table)
+    for path in sorted((MODELS_DIR / "params").glob("*.toml")):
+        with path.open("rb") as fh:
+            tables = tomllib.load(fh)
+        assert list(tables) == [path.stem], f"{path.name} holds {list(tables)}"
+        out[path.stem] = tables[path.stem]
+    assert sorted(out) == sorted(SECTIONS)
     return out
 
 

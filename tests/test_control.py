@@ -235,7 +235,8 @@ def test_encoder_quantizes_to_counts_at_the_handler():
     cfg = _cfg(**{"sensor.noise_std": 0.0})
     cpr, kr = cfg.rig.encoder_counts_per_rev, cfg.rig.gear_ratio
     step = 2 * np.pi / (cpr * kr)                       # one count of the motor encoder
-    assert step == pytest.approx(0.898e-3, abs=0.5e-6)   # DESIGN.md: 0.898 mrad at the handler
+    # 2 pi / (2000 qc x 3.5) = 0.898 mrad at the handler
+    assert step == pytest.approx(0.898e-3, abs=0.5e-6)
     sm = SensorModel(cfg, np.random.default_rng(0))
     q = np.linspace(-1.0, 1.0, 100_003)
     theta, tau = sm.measure(q, np.zeros_like(q))

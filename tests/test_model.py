@@ -182,7 +182,7 @@ def _sensor_tolerance(*terms: np.ndarray) -> float:
 
     The sensor (recursive Newton-Euler over the subtree, spatial transforms) and the
     prediction add the same O(1) number of products; 1e3 ulps of the largest magnitude bounds
-    their difference generously. The requirement of the brief, 1e-9 Nm, must hold too.
+    their difference generously. The simulator's stated accuracy, 1e-9 Nm, must hold too.
     """
     scale = max(1.0, *(float(np.max(np.abs(t))) for t in terms))
     tol = 1e3 * EPS * scale

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from optim.compare import STAGES
 from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
-from optim.ledger import Ledger, LedgerError
+from optim.ledger import LEDGER_NAME, Ledger, LedgerError
 from optim.repair import NoPassivePoint
 from optim.runner import ConfigMismatch, ResumeError, Run, drive, subject_record
 from wristsim.config import Config, load_config
@@ -292,7 +293,17 @@ def test_compare_end_to_end_table(tmp_path):
     for r in rows:
         assert 0 < float(r["tau_rms_mean"]) and 0 < float(r["T_total_mean"])
     constrained = [r for r in rows if "constrained" in r["stage"] and "un" not in r["stage"]]
-    assert all(int(r["mode_non_passive"]) == 0 for r in constrained)
+    assert all(int(r["non_passive"]) == 0 for r in constrained)
+    # the counts are the stage's own movements, recounted here from the ledger
+    with Ledger(out / LEDGER_NAME) as ledger:
+        runs = {m: [r for r in range(1, 7) if ledger.run(r)["mode"] == m]
+                for m in ("fixed", "unconstrained", "constrained")}
+        for r, st in zip(rows, STAGES, strict=True):
+            gen = ledger.run(runs[st.mode][0])["generations"] if st.last else 1
+            evs = [e for run_id in runs[st.mode] for e in ledger.evaluations(run_id, gen)]
+            assert int(r["movements"]) == len(evs)
+            assert int(r["non_passive"]) == sum(not e["passive"] for e in evs), st.label
+            assert int(r["unstable"]) == sum(bool(e["unstable"]) for e in evs), st.label
     md = (out / "table1.md").read_text()
     assert md.count("\n| ") >= 6 and "tau_rms [Nm]" in md
     for name in ("fig5.png", "fig6.png", "recording.rrd", "ledger.sqlite"):

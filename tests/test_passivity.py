@@ -580,7 +580,7 @@ def test_sampled_stability_check_resolves_slow_admittance_pole():
 def test_single_sinusoid_criterion_is_weaker_than_colgate(rate):
     """The documented limit of the ``sampled`` criterion (a design decision, see the
     passivity module docstring): it tests single sinusoids, the experiment the probe runs.
-    Colgate & Schenkel (DESIGN 3.3): a sampled PD wall is passive only if
+    Colgate & Schenkel (1997): a sampled PD wall is passive only if
     ``b > k_r P T/2 + k_r D``. The ``sampled`` criterion accepts b = 0.6 k_r D (B huge, so
     the force path is negligible): it uses the single-sinusoid kernel 1/(wT)^2 where the
     passivity bound has 1/(2(1 - cos wT)), up to pi^2/4 weaker at Nyquist. The simulated

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from scipy import special
 
+from wristsim.config import load_config
 from wristsim.subjects import (
     PopulationError,
     Subjects,
     known_populations,
     load_population,
-    main_subjects,
     nominal_subjects,
     sample_subjects,
     subjects_table,
@@ -70,10 +70,10 @@ def test_nominal_is_median_of_truncated_lognormal():
 
 
 # Documented directions (models/README.md): impaired is stiffer, slower, weaker, noisier, with
-# a smaller active range, a softer (weaker) grip, and the same hand inertia.
+# a softer (weaker) grip, and the same hand inertia.
 HIGHER = ["wrist_stiffness", "wrist_damping", "cocontraction_stiffness", "reaction_time",
-          "movement_duration", "visual_delay", "noise_coefficient", "target_extension"]
-LOWER = ["max_torque", "target_flexion", "grip_stiffness"]
+          "movement_duration", "visual_delay", "noise_coefficient"]
+LOWER = ["max_torque", "grip_stiffness"]
 
 
 def test_populations_differ_in_documented_direction():
@@ -87,12 +87,10 @@ def test_populations_differ_in_documented_direction():
         assert getattr(i, name)[0] < getattr(h, name)[0], name
         assert getattr(is_, name).mean() < getattr(hs, name).mean(), name
     assert i.hand_inertia[0] == h.hand_inertia[0]
-    # target_extension is negative: "higher" means a smaller extension
-    assert abs(i.target_extension[0]) < abs(h.target_extension[0])
 
 
 def test_ranges_match_design():
-    # DESIGN.md section 4 ranges for the healthy population
+    # the healthy population's ranges of models/README.md
     p = load_population("healthy").parameters
     assert (p["hand_inertia"].lo, p["hand_inertia"].hi) == (2e-3, 5e-3)
     assert (p["wrist_stiffness"].lo, p["wrist_stiffness"].hi) == (0.5, 3.0)
@@ -100,8 +98,6 @@ def test_ranges_match_design():
     assert (p["grip_stiffness"].lo, p["grip_stiffness"].hi) == (10.0, 100.0)
     assert (p["reaction_time"].lo, p["reaction_time"].hi) == (0.15, 0.3)
     assert (p["movement_duration"].lo, p["movement_duration"].hi) == (0.3, 0.8)
-    assert (p["target_flexion"].lo, p["target_flexion"].hi) == (0.6, 1.0)
-    assert (p["target_extension"].lo, p["target_extension"].hi) == (-1.0, -0.6)
     assert load_population("impaired").parameters["cocontraction_stiffness"].hi == 20.0
 
 
@@ -135,19 +131,17 @@ def test_bad_population_files(tmp_path):
         load_population(text)
 
 
-def test_table_and_cli_text():
-    out = main_subjects(10, 1, "healthy")
-    lines = out.splitlines()
-    assert lines[0].startswith("population 'healthy'") and "seed = 1" in lines[0]
-    assert len(lines) == 1 + 2 + 10        # header, names, units, one row per subject
-    assert "[Nm/rad]" in lines[2]
-    assert main_subjects(10, 1, "healthy") == out
+def test_table_text():
+    table = subjects_table(sample_subjects(np.random.default_rng(1), 10, "healthy"))
+    lines = table.splitlines()
+    assert len(lines) == 2 + 10            # names, units, one row per subject
+    assert "[Nm/rad]" in lines[1]
     assert subjects_table(nominal_subjects()).count("\n") == 2
     with pytest.raises(PopulationError, match="known populations"):
-        main_subjects(3, 1, "nobody")
+        load_population("nobody")
 
 
 def test_reachable_angle():
     s = nominal_subjects("healthy")
     assert s.reachable_angle()[0] == pytest.approx(s.max_torque[0] / s.wrist_stiffness[0])
-    assert s.reachable_angle()[0] > s.target_flexion[0]
+    assert s.reachable_angle()[0] > load_config().task.target_flexion

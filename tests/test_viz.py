@@ -19,43 +19,12 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import Chunk, RrdReader
 
-from wristsim.viz import MOVEMENT_SERIES, RerunLogger, _listening, pareto_mask
+from wristsim.viz import MOVEMENT_SERIES, RerunLogger, _listening
 
 RUN = "runA"
 LENGTHS = [[50, 73, 61], [88, 40, 57]]          # samples per movement, 2 generations x 3
 UNSTABLE = [[False, True, False], [False, False, True]]
 PASSIVE = [[True, True, False], [True, True, True]]
-
-
-# -- pareto_mask -------------------------------------------------------------------------------
-def _pareto_brute(F: np.ndarray) -> np.ndarray:
-    out = np.zeros(len(F), dtype=bool)
-    for i, fi in enumerate(F):
-        if np.isnan(fi).any():
-            continue
-        others = F[~np.isnan(F).any(axis=1)]
-        dominated = np.any(np.all(others <= fi, axis=1) & np.any(others < fi, axis=1))
-        out[i] = not dominated
-    return out
-
-
-@pytest.mark.parametrize("seed", range(20))
-def test_pareto_mask_matches_definition(seed):
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 40))
-    F = rng.integers(0, 6, size=(n, 2)).astype(float)      # many ties and duplicates
-    F[rng.random(n) < 0.1] = np.nan
-    if seed % 4 == 0:
-        F[rng.random(n) < 0.2, 1] = np.inf
-    np.testing.assert_array_equal(pareto_mask(F), _pareto_brute(F))
-
-
-def test_pareto_mask_edge_cases():
-    assert pareto_mask(np.empty((0, 2))).shape == (0,)
-    np.testing.assert_array_equal(pareto_mask([[1.0, 2.0], [1.0, 2.0], [2.0, 1.0], [2.0, 2.0]]),
-                                  [True, True, True, False])
-    with pytest.raises(ValueError):
-        pareto_mask(np.zeros((3, 3)))
 
 
 # -- a synthetic run ---------------------------------------------------------------------------
@@ -87,8 +56,14 @@ def _write_run(viz: RerunLogger) -> dict[int, dict[str, np.ndarray]]:
         for i, n in enumerate(lengths):
             tr = _trace(n, 10 * g + i)
             traces[viz.log_movement(RUN, g, i, tr)] = tr
-        viz.log_generation(RUN, g, *_gen_arrays(g))
+        viz.log_generation(RUN, g, *_gen_arrays(g), pareto_front=_front(g))
     return traces
+
+
+def _front(g: int) -> np.ndarray:
+    """A front as the caller computes it, in reverse order (the view sorts it by tau_rms)."""
+    _, _, tau, T, *_ = _gen_arrays(g)
+    return np.column_stack([tau, T])[::-1]
 
 
 def _chunks(path: Path) -> dict[str, list[Chunk]]:
@@ -223,9 +198,7 @@ def test_zwidth_and_objectives(recording):
 
     obj = f"/objectives/{RUN}"
     assert len(_latest(chunks[f"{obj}/evaluated"], "Points2D:positions")) == 6
-    F = np.column_stack([np.concatenate([_gen_arrays(g)[k] for g in range(2)]) for k in (2, 3)])
-    feasible = ~np.array(UNSTABLE).ravel() & np.array(PASSIVE).ravel()
-    front = F[feasible][_pareto_brute(F[feasible])]
+    front = _front(1)
     front = front[np.argsort(front[:, 0])]
     got = np.array(_latest(chunks[f"{obj}/pareto"], "Points2D:positions"))
     np.testing.assert_allclose(got, front, rtol=1e-6)

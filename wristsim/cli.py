@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
@@ -20,8 +21,8 @@ import numpy as np
 from wristsim.config import Config, ConfigError, load_config, parse_set_options
 from wristsim.passivity import CRITERIA
 
-__all__ = ["UsageError", "add_common_options", "check_out_file", "check_population",
-           "config_from_args", "gain_pairs", "main"]
+__all__ = ["UsageError", "add_common_options", "check_population", "config_from_args",
+           "gain_pairs", "main", "prepare_out_dir", "prepare_out_file"]
 
 #: Entry-point group through which other packages (``optim``) add commands without
 #: ``wristsim`` importing them: each entry is ``register(subparsers, handlers)``.
@@ -41,15 +42,38 @@ def _criterion(args: argparse.Namespace, cfg: Config) -> str:
     return args.criterion or cfg.passivity.criterion
 
 
-def check_out_file(path: str | None, suffixes: Sequence[str]) -> Path | None:
-    """Validate an output path before any work: parent folder exists, suffix allowed."""
+def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """Create an output folder (parents included) before any work, or refuse it.
+
+    Refuses only a path that is (or lies under) an existing file, or that cannot be created
+    or written to.
+    """
+    p = Path(path)
+    for part in (p, *p.parents):
+        if part.exists() and not part.is_dir():
+            raise UsageError(f"{flag} {path}: {part} exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot create the folder ({exc.strerror})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {path}: the folder is not writable")
+    return p
+
+
+def prepare_out_file(path: str | Path | None, suffixes: Sequence[str],
+                     flag: str = "--out") -> Path | None:
+    """Check an output file's suffix and create its folder before any work (None: no file)."""
     if path is None:
         return None
     p = Path(path)
     if p.suffix.lower() not in suffixes:
-        raise UsageError(f"{path}: expected a file ending in {' or '.join(suffixes)}")
-    if not p.parent.exists():
-        raise UsageError(f"{path}: folder {p.parent} does not exist")
+        raise UsageError(f"{flag} {path}: expected a file ending in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise UsageError(f"{flag} {path}: is a folder, expected a file")
+    prepare_out_dir(p.parent, flag)
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UsageError(f"{flag} {path}: the file is not writable")
     return p
 
 
@@ -103,10 +127,10 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     crit = args.criterion or "paper"
-    out = check_out_file(args.out, (".png",))
+    out = prepare_out_file(args.out, (".png",))
     overlay = None
     if args.empirical:
-        from wristsim.probe import probe_grid  # issue 3: the simulator's energy probe
+        from wristsim.probe import probe_grid  # the simulator's energy probe
 
         overlay = probe_grid(cfg, np.random.default_rng(args.seed), progress=not args.quiet)
     panels = zwidth_figure(cfg, out, crit, overlay=overlay)
@@ -132,13 +156,14 @@ def check_population(name: str) -> str:
 
 def cmd_subjects(args: argparse.Namespace) -> int:
     """Print N sampled subjects of a population as a table."""
-    from wristsim.subjects import sample_subjects, subjects_table
+    from wristsim.subjects import load_population, sample_subjects, subjects_table
 
     config_from_args(args)
     if args.n < 1:
         raise UsageError("--n must be >= 1")
-    subjects = sample_subjects(np.random.default_rng(args.seed), args.n,
-                               check_population(args.population))
+    pop = load_population(check_population(args.population))
+    subjects = sample_subjects(np.random.default_rng(args.seed), args.n, pop)
+    print(f"population {pop.name!r} ({pop.description}); n = {args.n}, seed = {args.seed}")
     print(subjects_table(subjects))
     return 0
 

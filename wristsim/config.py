@@ -24,13 +24,16 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from importlib import resources
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "CRITERIA",
     "MODELS_DIR",
+    "MODES",
+    "REPAIRS",
     "Config",
     "ConfigError",
     "ControlConfig",
@@ -46,7 +49,18 @@ __all__ = [
 
 #: The model data (``models/`` of the repository, installed as the package ``wristsim.models``).
 MODELS_DIR = Path(str(resources.files("wristsim.models")))
-DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
+#: One parameter file per config section, ``models/params/<section>.toml``.
+DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
+                      ("rig", "control", "sensor", "passivity", "task", "sim", "optim"))
+
+
+#: Passivity criteria (:mod:`wristsim.passivity`): eq. 4, the exact continuous condition,
+#: the sampled-data one.
+CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled")
+#: Optimizer modes (:mod:`optim.algorithm`).
+MODES: tuple[str, ...] = ("fixed", "unconstrained", "constrained", "penalty")
+#: Repair strategies of the paper's Algorithm 1 (:mod:`optim.repair`).
+REPAIRS: tuple[str, ...] = ("resample", "project")
 
 
 class ConfigError(ValueError):
@@ -125,7 +139,7 @@ class SensorConfig:
 class PassivityConfig:
     """Which passivity boundary the optimizer and the CLI use by default."""
 
-    criterion: str = _p("-", doc="passivity criterion", choices=("paper", "exact", "sampled"))
+    criterion: str = _p("-", doc="passivity criterion", choices=CRITERIA)
     n_frequencies: int = _p("-", 16, 100000, doc="frequency grid size of the sampled criterion")
 
 
@@ -167,8 +181,8 @@ class OptimConfig:
     pop_size: int = _p("-", 1, 10000, doc="individuals per generation")
     generations: int = _p("-", 1, 100000, doc="generations")
     mode: str = _p("-", doc="optimizer mode",
-                   choices=("fixed", "unconstrained", "constrained", "penalty"))
-    repair: str = _p("-", doc="Algorithm 1 repair strategy", choices=("resample", "project"))
+                   choices=MODES)
+    repair: str = _p("-", doc="Algorithm 1 repair strategy", choices=REPAIRS)
     B_min: float = _p("Nms/rad", 0.0, 1.0e6, doc="lower bound of B_y", lo_open=True)
     B_max: float = _p("Nms/rad", 0.0, 1.0e6, doc="upper bound of B_y", lo_open=True)
     K_min: float = _p("Nm/rad", 0.0, 1.0e6, doc="lower bound of K_y", lo_open=True)

@@ -13,23 +13,20 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
+from wristsim.colors import CRITERION_COLORS, mpl
 from wristsim.config import Config
 from wristsim.passivity import CRITERIA, ZWidth, zwidth
 
-__all__ = ["CRITERION_COLORS", "GAIN_SETS", "ZWidthCurve", "boundary_curves", "write_curves_csv",
-           "zwidth_curves", "zwidth_figure"]
+__all__ = ["GAIN_SETS", "ZWidthCurve", "write_curves_csv", "zwidth_curves", "zwidth_figure"]
 
 # Inner-loop gain sets of the first panel, as multiples of the configured (kp, kd):
 # the paper's Fig. 3 varies P and D around the rig's values.
 GAIN_SETS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (0.5, 0.5))
-#: One colour per passivity criterion, in every figure and view.
-CRITERION_COLORS = {"paper": "tab:blue", "exact": "tab:green", "sampled": "tab:red"}
 
 
 @dataclass(frozen=True)
@@ -40,12 +37,6 @@ class ZWidthCurve:
     kp: float       #: motor-side P [Nm/rad]
     kd: float       #: motor-side D [Nms/rad]
     region: ZWidth
-
-
-def boundary_curves(cfg: Config, n_B: int = 300
-                    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``{criterion: (K [Nm/rad], lowest passive B [Nms/rad])}`` over the optimizer's box."""
-    return {c: (z.K, z.B_min) for c in CRITERIA for z in [zwidth(cfg, c, n_B=n_B)]}
 
 
 def zwidth_curves(cfg: Config, criterion: str, K_values: np.ndarray | None = None
@@ -62,7 +53,7 @@ def zwidth_curves(cfg: Config, criterion: str, K_values: np.ndarray | None = Non
     return panel1, panel2
 
 
-def _draw(ax: plt.Axes, curves: Sequence[ZWidthCurve], colors: Sequence[str], title: str,
+def _draw(ax: Axes, curves: Sequence[ZWidthCurve], colors: Sequence, title: str,
           cfg: Config) -> None:
     for curve, color in zip(curves, colors, strict=True):
         z = curve.region
@@ -71,7 +62,7 @@ def _draw(ax: plt.Axes, curves: Sequence[ZWidthCurve], colors: Sequence[str], ti
                     colors=[color], alpha=0.12)
         ax.plot(z.K, z.B_min, color=color, lw=2, label=curve.label)
     o = cfg.optim
-    ax.add_patch(plt.Rectangle((o.K_min, o.B_min), o.K_max - o.K_min, o.B_max - o.B_min,
+    ax.add_patch(Rectangle((o.K_min, o.B_min), o.K_max - o.K_min, o.B_max - o.B_min,
                                fill=False, ls="--", color="0.3", label="optimizer box"))
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -100,12 +91,14 @@ def zwidth_figure(cfg: Config, path: str | Path, criterion: str = "paper",
         Empirical probe points drawn on the second panel (filled: passive, crosses: not).
     """
     panel1, panel2 = zwidth_curves(cfg, criterion, K_values)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
+    # a bare Figure: no pyplot, so the caller's matplotlib backend is left alone
+    fig = Figure(figsize=(12, 5), layout="constrained")
+    axes = fig.subplots(1, 2)
     c = cfg.control
     _draw(axes[0], panel1, [f"C{i}" for i in range(len(panel1))],
           f"Z-width under the '{criterion}' criterion for several (P, D)\n"
           "(shaded: passive; the paper's Fig. 3 is the 'paper' criterion)", cfg)
-    _draw(axes[1], panel2, [CRITERION_COLORS[cv.label] for cv in panel2],
+    _draw(axes[1], panel2, [mpl(CRITERION_COLORS[cv.label]) for cv in panel2],
           f"paper vs exact vs sampled, rig defaults: {c.admittance_form}, D on "
           f"{c.derivative_on},\n{c.rate_hz:g} Hz, delay {c.delay_samples}, "
           f"b = {cfg.rig.damping:g} Nms/rad", cfg)
@@ -117,7 +110,6 @@ def zwidth_figure(cfg: Config, path: str | Path, criterion: str = "paper",
                         label="probe: generates energy")
         axes[1].legend(fontsize=7, loc="lower right")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return panel1, panel2
 
 

@@ -82,17 +82,17 @@ that would make the controller absorb energy at every frequency (``-inf`` when t
 imposed-motion loop is unstable).
 
 Why single sinusoids (a design decision). This is exactly what the simulator's probe
-measures (:mod:`wristsim.probe`) and what the issue asks for. It is a *necessary* condition
-for sampled-data passivity, not a sufficient one: a motion made of several tones that alias
-onto the same sampled frequency (``w`` and ``2 pi/T - w``) can extract energy where every
-single tone is absorbed. For the position path alone the worst case is Colgate &
-Schenkel's condition, whose kernel ``T / (2 (1 - cos wT))`` replaces this criterion's
-``1 / (w^2 T)``; for a PD wall it needs ``b > k_r P T/2 + k_r D`` where this criterion needs
-about ``(4/pi^2) k_r D`` (``tests/test_passivity.py`` shows the two-tone energy leak in that
-band). With the torque sensor sampled ideally the multi-tone worst case has no finite bound
-at all (motion between samples can make the sampled inertial torque arbitrarily large), so a
-rigorous worst-case boundary needs the sensor's continuous-time anti-alias dynamics, which
-are not modelled.
+measures (:mod:`wristsim.probe`) and what the optimizer's boundary needs. It is a
+*necessary* condition for sampled-data passivity, not a sufficient one: a motion made of
+several tones that alias onto the same sampled frequency (``w`` and ``2 pi/T - w``) can
+extract energy where every single tone is absorbed. For the position path alone the worst
+case is Colgate & Schenkel's condition, whose kernel ``T / (2 (1 - cos wT))`` replaces this
+criterion's ``1 / (w^2 T)``; for a PD wall it needs ``b > k_r P T/2 + k_r D`` where this
+criterion needs about ``(4/pi^2) k_r D`` (``tests/test_passivity.py`` shows the two-tone
+energy leak in that band). With the torque sensor sampled ideally the multi-tone worst case
+has no finite bound at all (motion between samples can make the sampled inertial torque
+arbitrarily large), so a rigorous worst-case boundary needs the sensor's continuous-time
+anti-alias dynamics, which are not modelled.
 
 How ``sampled`` relates to ``exact``: as ``T -> 0`` the delay and the hold vanish and
 ``Z_T -> Z`` at every fixed ``w``, but not uniformly up to Nyquist: (i) the backward-
@@ -113,12 +113,13 @@ import control as ct
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wristsim.config import Config
+from wristsim.config import CRITERIA, Config
 from wristsim.control import admittance_coefficients, sensor_filter_alpha
 
 __all__ = [
     "CRITERIA",
     "ZWidth",
+    "boundary_curves",
     "impedance",
     "imposed_motion_poles",
     "is_passive",
@@ -129,7 +130,6 @@ __all__ = [
     "zwidth",
 ]
 
-CRITERIA = ("paper", "exact", "sampled")
 FloatArray = NDArray[np.float64]
 
 
@@ -463,3 +463,13 @@ def zwidth(cfg: Config, criterion: str | None = None, K_values: ArrayLike | None
     B_min = np.where(n_top > 0, B_grid[np.clip(n_B - n_top, 0, n_B - 1)], np.nan)
     monotone = passive.sum(axis=1) == n_top
     return ZWidth(criterion, K, B_grid, passive, B_min, monotone)
+
+
+def boundary_curves(cfg: Config, n_B: int = 300
+                    ) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Each criterion's boundary over the optimizer's box (Z-width lower edge).
+
+    Returns ``{criterion: (K [Nm/rad], lowest passive B [Nms/rad], NaN where none)}`` for
+    every criterion of :data:`CRITERIA`, on :func:`zwidth`'s grid with ``n_B`` B values.
+    """
+    return {c: (z.K, z.B_min) for c in CRITERIA for z in [zwidth(cfg, c, n_B=n_B)]}

@@ -146,7 +146,7 @@ class MovementPlant:
         rng_sensor, rng_human = world_streams(rng, n, 2)
         self.sensors = SensorModel(cfg, rng_sensor)
         self.human = HumanModel(subjects, rng_human, human_options)
-        self.task = Task(cfg, n, np.stack([subjects.target_flexion, subjects.target_extension], 1))
+        self.task = Task(cfg, n)            # the game shows every subject the same targets
         self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
         self.human.reset(idx.wrist_angle(qpos))
         self.n_ticks = int(np.ceil(cfg.task.timeout / self.period)) + 1

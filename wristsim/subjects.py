@@ -40,7 +40,6 @@ __all__ = [
     "Subjects",
     "known_populations",
     "load_population",
-    "main_subjects",
     "nominal_subjects",
     "sample_subjects",
     "subjects_table",
@@ -94,10 +93,9 @@ class Subjects:
     noise_coefficient : ndarray
         Signal-dependent motor noise: std of the muscle torque noise divided by the
         magnitude of the commanded torque [-] ([2]_).
-    target_flexion : ndarray
-        Comfortable active flexion, usable as the flexion target [rad], > 0.
-    target_extension : ndarray
-        Comfortable active extension, usable as the extension target [rad], < 0.
+
+    The movement's targets are not a subject's: the rig's game shows the same targets to
+    everyone (``task.target_flexion``, ``task.target_extension``).
     """
 
     hand_inertia: np.ndarray = field(metadata=_m("kg m^2", 1e-4, 0.1))
@@ -112,8 +110,6 @@ class Subjects:
     visual_delay: np.ndarray = field(metadata=_m("s", 0.0, 1.0))
     max_torque: np.ndarray = field(metadata=_m("Nm", 1e-3, 100.0))
     noise_coefficient: np.ndarray = field(metadata=_m("-", 0.0, 1.0))
-    target_flexion: np.ndarray = field(metadata=_m("rad", 0.0, 3.0))
-    target_extension: np.ndarray = field(metadata=_m("rad", -3.0, 0.0))
 
     def __post_init__(self) -> None:
         n = None
@@ -148,8 +144,8 @@ class Subjects:
         """Largest angle the subject can hold against its own passive wrist [rad].
 
         ``max_torque / wrist_stiffness``, with a transparent robot. Parameters are sampled
-        independently, so a weak, stiff subject can have a target beyond it (it then cannot
-        finish the task, as some patients cannot).
+        independently, so a weak, stiff subject may not reach the task's targets (it then
+        cannot finish the task, as some patients cannot).
         """
         with np.errstate(divide="ignore"):
             return self.max_torque / self.wrist_stiffness
@@ -376,8 +372,6 @@ _SHORT = {
     "visual_delay": ("T_vis", 1.0, None),
     "max_torque": ("tau_max", 1.0, None),
     "noise_coefficient": ("c_noise", 1.0, None),
-    "target_flexion": ("q_flex", 1.0, None),
-    "target_extension": ("q_ext", 1.0, None),
 }
 
 
@@ -397,15 +391,3 @@ def subjects_table(subjects: Subjects) -> str:
     for row in zip(*cols, strict=True):
         lines.append("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)))
     return "\n".join(lines)
-
-
-def main_subjects(n: int = 10, seed: int = 1, population: str = "healthy") -> str:
-    """The text of ``wristsim subjects --n N --seed S --population P``.
-
-    Samples with ``numpy.random.default_rng(seed)`` and returns a header line followed by
-    :func:`subjects_table`. Raises :class:`PopulationError` for an unknown population.
-    """
-    pop = load_population(population)
-    subjects = sample_subjects(np.random.default_rng(seed), n, pop)
-    header = f"population {pop.name!r} ({pop.description}); n = {n}, seed = {seed}"
-    return header + "\n" + subjects_table(subjects)

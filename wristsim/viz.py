@@ -57,7 +57,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MOVEMENT_SERIES", "RerunLogger", "pareto_mask"]
+from wristsim.colors import CRITERION_COLORS
+
+__all__ = ["MOVEMENT_SERIES", "RerunLogger"]
 
 _log = logging.getLogger(__name__)
 
@@ -69,8 +71,6 @@ _SERIES_COLORS = [(31, 119, 180), (127, 127, 127), (214, 39, 40), (44, 160, 44),
                   (148, 103, 189)]
 _ANGLE_VISIBLE = [True, True, False, False, False]
 _TORQUE_VISIBLE = [False, False, True, True, True]
-_BOUNDARY_COLORS = {"paper": (31, 119, 180), "exact": (44, 160, 44),
-                    "sampled": (255, 127, 14)}
 _PALETTE = [(148, 103, 189), (140, 86, 75), (227, 119, 194), (23, 190, 207)]
 _VIRIDIS = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98),
                      (253, 231, 37)], dtype=float)
@@ -79,44 +79,6 @@ _PASSIVE = (0, 200, 80)
 _NOT_PASSIVE = (255, 150, 0)
 _PARETO = (230, 230, 230)
 _READY_TIMEOUT = 15.0       # [s] for the served viewer to start listening
-
-
-def pareto_mask(F: ArrayLike) -> NDArray[np.bool_]:
-    """Non-dominated rows of a two-objective minimization problem.
-
-    Row ``i`` is dominated if some row ``j`` is no worse in both objectives and strictly
-    better in one. Identical rows do not dominate each other; rows with a NaN are never
-    non-dominated and never dominate.
-
-    Parameters
-    ----------
-    F : array_like, shape (n, 2)
-        Objective values (any units; both minimized).
-
-    Returns
-    -------
-    numpy.ndarray of bool, shape (n,)
-        True for the non-dominated rows.
-    """
-    F = np.asarray(F, dtype=float)
-    if F.ndim != 2 or F.shape[1] != 2:
-        raise ValueError(f"pareto_mask needs an (n, 2) array, got shape {F.shape}")
-    valid = ~np.isnan(F).any(axis=1)
-    out = np.zeros(F.shape[0], dtype=bool)
-    idx = np.flatnonzero(valid)
-    if idx.size == 0:
-        return out
-    f1, f2 = F[idx, 0], F[idx, 1]
-    order = np.lexsort((f2, f1))                  # by f1, then f2
-    s1 = f1[order]
-    cummin = np.minimum.accumulate(f2[order])     # min f2 over the first k sorted rows
-    n_less = np.searchsorted(s1, f1, side="left")     # rows with strictly smaller f1
-    n_leq = np.searchsorted(s1, f1, side="right")     # rows with f1 <= own (incl. itself)
-    # dominated by a row with smaller f1 and f2 <= own, or with f1 <= own and smaller f2
-    by_less = (n_less > 0) & (cummin[np.maximum(n_less - 1, 0)] <= f2)
-    by_leq = cummin[n_leq - 1] < f2
-    out[idx] = ~(by_less | by_leq)
-    return out
 
 
 def _generation_colors(gen: NDArray[np.int64], g_max: int) -> NDArray[np.uint8]:
@@ -421,7 +383,7 @@ class RerunLogger:
         self._init_2d(run)
         for i, (name, (K, B)) in enumerate(curves.items()):
             xy = np.column_stack([_log10(K).reshape(-1), _log10(B).reshape(-1)])
-            color = _BOUNDARY_COLORS.get(name, _PALETTE[i % len(_PALETTE)])
+            color = CRITERION_COLORS.get(name, _PALETTE[i % len(_PALETTE)])
             strips = _finite_runs(xy)
             self.recording.log(
                 f"{self._path('zwidth', run)}/boundary/{rr.escape_entity_path_part(name)}",
@@ -431,7 +393,7 @@ class RerunLogger:
 
     def log_generation(self, run: str, generation: int, B: ArrayLike, K: ArrayLike,
                        tau_rms: ArrayLike, T_total: ArrayLike, unstable: ArrayLike,
-                       passive: ArrayLike) -> None:
+                       passive: ArrayLike, pareto_front: ArrayLike | None = None) -> None:
         """Add one generation to the Z-width and objective views.
 
         Logged on the ``generation`` timeline (and on ``evaluation`` at the last movement
@@ -456,11 +418,10 @@ class RerunLogger:
             Simulation went unstable.
         passive : array_like of bool, shape (m,)
             Gains inside the passivity boundary.
-
-        Notes
-        -----
-        The Pareto front is the non-dominated set (:func:`pareto_mask`) of the feasible
-        individuals so far: stable, passive and with finite objectives.
+        pareto_front : array_like, shape (p, 2), optional
+            ``(tau_rms [Nm], T_total [s])`` of the run's Pareto set so far, as the caller
+            defines it (the optimizer's ``optim.pareto.pareto_set``); drawn as given, sorted
+            by ``tau_rms``. None draws no front.
         """
         cols = [np.asarray(a, dtype=float).reshape(-1) for a in (B, K, tau_rms, T_total)]
         flags = [np.asarray(a).astype(bool).reshape(-1) for a in (unstable, passive)]
@@ -480,7 +441,6 @@ class RerunLogger:
         hist["passive"].append(flags[1])
         gen = np.concatenate(hist["gen"])
         unst = np.concatenate(hist["unstable"])
-        pas = np.concatenate(hist["passive"])
         colors = _generation_colors(gen, int(gen.max()))
         current_colors = np.where(flags[1][:, None], _PASSIVE, _NOT_PASSIVE).astype(np.uint8)
 
@@ -507,9 +467,8 @@ class RerunLogger:
             rec.log(f"{base}/current",
                     rr.Points2D(current[cur_ok], colors=current_colors[cur_ok],
                                 radii=rr.Radius.ui_points(8.5), draw_order=20.0), strict=True)
-            if view == "objectives":
-                feasible = ok & ~unst & pas
-                front = pts[feasible][pareto_mask(pts[feasible])]
+            if view == "objectives" and pareto_front is not None:
+                front = np.asarray(pareto_front, dtype=float).reshape(-1, 2)
                 front = front[np.lexsort((front[:, 1], front[:, 0]))]
                 rec.log(f"{base}/pareto",
                         rr.LineStrips2D([front] if len(front) >= 2 else [], colors=[_PARETO],
