@@ -42,6 +42,20 @@ def _criterion(args: argparse.Namespace, cfg: Config) -> str:
     return args.criterion or cfg.passivity.criterion
 
 
+def _make_dir(p: Path) -> str | None:
+    """Create folder ``p`` with its parents; the reason it cannot be, or None."""
+    for part in (p, *p.parents):
+        if part.exists() and not part.is_dir():
+            return f"{part} exists and is not a folder"
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create the folder {p} ({exc.strerror})"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return f"the folder {p} is not writable"
+    return None
+
+
 def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     """Create an output folder (parents included) before any work, or refuse it.
 
@@ -49,15 +63,8 @@ def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     or written to.
     """
     p = Path(path)
-    for part in (p, *p.parents):
-        if part.exists() and not part.is_dir():
-            raise UsageError(f"{flag} {path}: {part} exists and is not a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot create the folder ({exc.strerror})") from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: the folder is not writable")
+    if (problem := _make_dir(p)) is not None:
+        raise UsageError(f"{flag} {path}: {problem}")
     return p
 
 
@@ -71,7 +78,8 @@ def prepare_out_file(path: str | Path | None, suffixes: Sequence[str],
         raise UsageError(f"{flag} {path}: expected a file ending in {' or '.join(suffixes)}")
     if p.is_dir():
         raise UsageError(f"{flag} {path}: is a folder, expected a file")
-    prepare_out_dir(p.parent, flag)
+    if (problem := _make_dir(p.parent)) is not None:
+        raise UsageError(f"{flag} {path}: {problem}")
     if p.exists() and not os.access(p, os.W_OK):
         raise UsageError(f"{flag} {path}: the file is not writable")
     return p
