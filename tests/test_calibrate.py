@@ -1,12 +1,11 @@
 """Calibration and prediction on synthetic benchmark logs from a known population.
 
-A known population (``healthy`` body, targets and timing set here) makes synthetic benchmark
-movements at the preset's fixed gains (``wristsim.synthetic``); ``calibrate`` sees only those
-logs. It must (a) bring the simulated benchmark means inside the logs' 95 % CIs, and (b)
-recover the known population's mean targets: the measured plateau of a movement is where the
-subject held inside the band, within the band's half-width ``task.tolerance`` of its target,
-and the calibrated mean is the measured mean times ``s_a``, so it must land within one
-tolerance of the truth (the CI and the plateau scatter are both smaller than that here).
+``healthy`` subjects make synthetic benchmark movements at the preset's fixed gains and at known
+task targets (``wristsim.synthetic``); ``calibrate`` sees only those logs. It must (a) bring
+the simulated benchmark means inside the logs' 95 % CIs, and (b) recover the known targets:
+the measured plateau of a movement is where the subject held inside the band, within the
+band's half-width ``task.tolerance`` of the target, and the calibrated target is the measured
+mean times ``s_a``, so it must land within one tolerance of the truth.
 ``predict`` must then return, for each logged movement, the mean of its simulated subjects.
 """
 
@@ -29,23 +28,14 @@ TRUE_FLEXION, TRUE_EXTENSION = 0.30, -0.15
 
 
 @pytest.fixture(scope="module")
-def truth(tmp_path_factory):
-    """A population file with known targets, and 12 benchmark movements of 4 subjects."""
-    tmp = tmp_path_factory.mktemp("pop")
-    text = load_population("healthy").path.read_text()
-    text = text[:text.index("[parameters.target_flexion]")]      # the last two tables
-    assert "target_extension" not in text
-    text += (f'\n[parameters.target_flexion]\ndistribution = "normal"\nmean = {TRUE_FLEXION}\n'
-             f"sd = 0.02\nbounds = [0.2, 0.4]\n"
-             f'\n[parameters.target_extension]\ndistribution = "normal"\n'
-             f"mean = {TRUE_EXTENSION}\nsd = 0.02\nbounds = [-0.25, -0.05]\n")
-    path = tmp / "known.toml"
-    path.write_text(text)
-    cfg = load_config(PRESET)
-    worlds, who = session_subjects(path, 4, 3, np.random.default_rng(5))
+def truth():
+    """12 benchmark movements of 4 ``healthy`` subjects at known task targets."""
+    cfg = load_config(PRESET, overrides={"task.target_flexion": TRUE_FLEXION,
+                                         "task.target_extension": TRUE_EXTENSION})
+    worlds, who = session_subjects("healthy", 4, 3, np.random.default_rng(5))
     logs = simulate_logs(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
                          list(range(len(worlds))))
-    return cfg, path, logs, [f"S{i}" for i in who]
+    return cfg, "healthy", logs, [f"S{i}" for i in who]
 
 
 def test_calibrate_recovers_the_known_targets(truth, tmp_path):
@@ -56,16 +46,15 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path):
         c = result.compare[name]
         assert c["logged_ci"][0] <= c["sim_mean"] <= c["logged_ci"][1]
     tol = cfg.task.tolerance
-    assert result.parameters["target_flexion"]["mean"] == pytest.approx(TRUE_FLEXION, abs=tol)
-    assert result.parameters["target_extension"]["mean"] == pytest.approx(TRUE_EXTENSION,
-                                                                          abs=tol)
+    assert result.task["target_flexion"] == pytest.approx(TRUE_FLEXION, abs=tol)
+    assert result.task["target_extension"] == pytest.approx(TRUE_EXTENSION, abs=tol)
     # the measured plateaus themselves lie within the band of the targets they held
     m = measure_task(logs, who, cfg.task.hold_time)
-    assert np.all(np.abs(m.flexion - TRUE_FLEXION) <= tol + 4 * 0.02)
+    assert np.all(np.abs(m.flexion - TRUE_FLEXION) <= tol)
     out = tmp_path / "cal.toml"
     write_population(out, result, name="cal", provenance="test")
-    assert load_population(out).parameters["target_flexion"].loc == pytest.approx(
-        result.parameters["target_flexion"]["mean"], rel=1e-12)
+    assert load_population(out).parameters["reaction_time"].loc == pytest.approx(
+        result.parameters["reaction_time"]["mean"], rel=1e-12)
 
 
 def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):

@@ -63,10 +63,7 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
     dict
         Curve label -> passive share of the optimizer's box (fraction of a log grid).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     o = cfg.optim
     K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), 40)
@@ -83,7 +80,8 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
         beq = coulomb_equivalent_damping(coulomb_friction, v)
         cases.append((f"b + b_eq(V = {v:g} rad/s) = {b0 + beq:.3g}",
                       {"rig.damping": b0 + beq}, f"C{j}", "-"))
-    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    fig = Figure(figsize=(7.5, 5.2))
+    ax = fig.subplots()
     shares = {}
     Bg = np.logspace(np.log10(o.B_min), np.log10(o.B_max), 60)
     for label, over, color, ls in cases:
@@ -109,5 +107,4 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return shares

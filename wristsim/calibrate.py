@@ -17,13 +17,16 @@ Only the fixed-gain benchmark movements are used; nothing of the optimization lo
 population starts from a base population (``healthy``) for the body (hand, wrist, grip,
 co-contraction, torque, noise) and sets, from the measurements above:
 
-- the targets: normal, mean = ``s_a`` x the mean plateau, sd = the between-subject sd of the
-  subjects' mean plateaus; the within-subject scatter (sd of a subject's plateaus about its
-  mean) is drawn per movement;
+- the task's targets (the game shows everyone the same; ``task.target_flexion``,
+  ``task.target_extension``): ``s_a`` x the mean plateaus;
 - the timing: reaction time normal (mean ``s_t`` x the mean reaction), movement duration
   lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.6 of the
   duration for the mean plateau's amplitude, matches the logged rise), both with the
   between-subject spreads; within-subject scatter drawn per movement.
+
+The logged subjects held anywhere inside a wide band; the simulated ones converge on the
+target, so the between-movement spread of ``tau_rms`` that the plateau scatter causes is not
+reproduced (reported, not tuned).
 
 The two scales ``s_a`` (amplitude; drives ``tau_rms`` through the robot's stiffness) and ``s_t``
 (timing; drives ``T_total`` beyond the two holds) are found by a multiplicative fixed-point
@@ -130,7 +133,7 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str],
 class WithinSubject:
     """Per-movement scatter about a subject's own values."""
 
-    target_sd: float           # rad, on both targets
+    target_sd: float           # rad, of the hold plateaus (reported; the game's targets are fixed)
     reaction_sd: float         # s
     duration_gsd: float        # -, geometric sd of the movement duration
 
@@ -168,10 +171,6 @@ def session_subjects(population: str | Path, n_subjects: int, n_movements: int,
         return worlds, idx
     d = worlds.to_dict()
     n = idx.size
-    d["target_flexion"] = np.clip(d["target_flexion"] + within.target_sd
-                                  * rng.standard_normal(n), 0.02, 2.9)
-    d["target_extension"] = np.clip(d["target_extension"] + within.target_sd
-                                    * rng.standard_normal(n), -2.9, -0.02)
     d["reaction_time"] = np.clip(d["reaction_time"] + within.reaction_sd
                                  * rng.standard_normal(n), 0.02, 1.9)
     d["movement_duration"] = np.clip(d["movement_duration"] * within.duration_gsd
@@ -181,9 +180,12 @@ def session_subjects(population: str | Path, n_subjects: int, n_movements: int,
 
 @dataclass
 class CalibrationResult:
-    """The calibrated population (as TOML tables) and how it compares with the logs."""
+    """The calibrated population (as TOML tables), the calibrated task targets [rad] (the
+    game shows every subject the same targets: they belong to the config's ``[task]``), and
+    how the simulated benchmark compares with the logs."""
 
     parameters: dict[str, dict]
+    task: dict[str, float]
     within: WithinSubject
     scales: dict[str, float]
     compare: dict[str, dict] = field(default_factory=dict)
@@ -229,13 +231,6 @@ def _population_tables(base: str, m: TaskMeasurement, s_a: float, s_t: float) ->
             t.update(mean=dist.loc, sd=dist.scale)
         t["bounds"] = [dist.lo, dist.hi]
         tables[name] = t
-    for name, key, sign in (("target_flexion", "flexion", 1.0),
-                            ("target_extension", "extension", -1.0)):
-        mean = s_a * float(getattr(m, key).mean())
-        between, _ = m.by_subject(key)
-        sd = max(between, 0.005)
-        lo, hi = (0.02, mean + 4 * sd) if sign > 0 else (mean - 4 * sd, -0.02)
-        tables[name] = {"distribution": "normal", "mean": mean, "sd": sd, "bounds": [lo, hi]}
     r_between, _ = m.by_subject("reaction")
     r_mean = s_t * float(m.reaction.mean())
     r_sd = max(r_between, 0.005)
@@ -284,7 +279,10 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
                 lines.append(f"{k} = {float(v)!r}")
         lines.append("")
     w = result.within
-    lines += ["[within_subject]            # per-movement scatter about a subject's own values",
+    lines += ["# the task targets this population was calibrated with (config keys, not read "
+              "here):"]
+    lines += [f"# task.{k} = {v!r}" for k, v in result.task.items()]
+    lines += ["","[within_subject]            # per-movement scatter about a subject's own values",
               f"target_sd = {w.target_sd!r}          # rad",
               f"reaction_sd = {w.reaction_sd!r}        # s",
               f"duration_gsd = {w.duration_gsd!r}       # geometric sd of the duration", ""]
@@ -326,14 +324,17 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
             tables = _population_tables(base, m, s_a, s_t)
-            result = CalibrationResult(parameters=tables, within=within,
+            task = {"target_flexion": s_a * float(m.flexion.mean()),
+                    "target_extension": s_a * float(m.extension.mean())}
+            result = CalibrationResult(parameters=tables, task=task, within=within,
                                        scales={"s_a": s_a, "s_t": s_t}, iterations=it, base=base)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
             rng = np.random.default_rng(seed)
             worlds, who = session_subjects(path, n_subjects, n_movements, rng)
             n = len(worlds)
-            res = run_movements(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
+            cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
+            res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
                                 list(range(seed, seed + n)), record=False)
             tau, T = res.metrics.tau_rms, res.metrics.T_total
             result.compare = _compare(m, tau, T, who.astype(str))

@@ -12,7 +12,13 @@ import math
 import sys
 from pathlib import Path
 
-from wristsim.cli import UsageError, add_common_options, check_out_file, config_from_args
+from wristsim.cli import (
+    UsageError,
+    add_common_options,
+    config_from_args,
+    prepare_out_dir,
+    prepare_out_file,
+)
 
 __all__ = ["register"]
 
@@ -75,18 +81,11 @@ def cmd_logs_table1(args: argparse.Namespace) -> int:
     from wristsim.logstats import PAPER_TABLE1, plot_fig5, plot_fig6, summarize, table1
 
     window = _benchmark_window(args.benchmark_movements)
-    out = None
-    if args.out is not None:
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"--out {args.out}: exists and is not a folder")
-        if not out.parent.exists():
-            raise UsageError(f"--out {args.out}: parent folder {out.parent} does not exist")
+    out = prepare_out_dir(args.out) if args.out is not None else None
     root, logs = _read_folder(args.dir, args.skip_bad)
     rows = summarize(logs, root)
     table = table1(rows, window)
     if out is not None:
-        out.mkdir(exist_ok=True)
         plot_fig5(rows, logs, out / "fig5_torque_profiles.png", window)
         plot_fig6(rows, out / "fig6_generations.png")
         print(f"wrote {out / 'fig5_torque_profiles.png'} and {out / 'fig6_generations.png'}",
@@ -170,7 +169,7 @@ def sysid_report(cfg, logs) -> dict:
 def cmd_sysid(args: argparse.Namespace) -> int:
     """Identify the controller and the plant from the movement logs under DIR."""
     cfg = config_from_args(args)
-    fig = check_out_file(args.boundary_figure, (".png",))
+    fig = prepare_out_file(args.boundary_figure, (".png",), "--boundary-figure")
     _, logs = _read_folder(args.dir, args.skip_bad)
     unique = _unique_movements(logs)
     report = sysid_report(cfg, unique)
@@ -230,7 +229,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from wristsim.replay import plot_replay, replay
 
     cfg = config_from_args(args)
-    out = check_out_file(args.out, (".png",))
+    out = prepare_out_file(args.out, (".png",))
     if args.window <= 0:
         raise UsageError("--window must be > 0 s")
     try:
@@ -272,7 +271,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from wristsim.calibrate import calibrate, write_population
 
     cfg = config_from_args(args)
-    out = check_out_file(args.out, (".toml",))
+    out = prepare_out_file(args.out, (".toml",))
     if args.subjects < 2 or args.movements < 2:
         raise UsageError("--subjects and --movements must be >= 2")
     root, logs = _read_folder(args.dir, args.skip_bad)
@@ -292,7 +291,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                          "band_extension")}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
               "task_measured": task,
-              "scales": result.scales, "within_subject": result.within.__dict__,
+              "scales": result.scales, "task_calibrated": result.task,
+              "within_subject": result.within.__dict__,
               **result.compare}
     if args.json:
         print(json.dumps(report, indent=1))
@@ -304,6 +304,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                   f"{'inside' if c['mean_in_ci'] else 'OUTSIDE'}); sd over movements "
                   f"{c['sim_sd_movements']:.4f} vs {c['logged_sd_movements']:.4f}, over subjects "
                   f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f}")
+        print("task targets calibrated with: " + ", ".join(
+            f"task.{k} = {v:.4f} rad" for k, v in result.task.items()))
         print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")
     return 0
 
@@ -315,7 +317,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from wristsim.subjects import PopulationError, load_population
 
     cfg = config_from_args(args)
-    fig = check_out_file(args.out, (".png",))
+    fig = prepare_out_file(args.out, (".png",))
     if args.subjects < 10:
         raise UsageError("--subjects must be >= 10")
     try:

@@ -180,13 +180,11 @@ def plot_fig5(rows: Sequence[SummaryRow], logs: Sequence[MovementLog], path: str
     interpolation of the logged rows) from its start to ``clip_s`` [s] (the paper clipped at
     4 s); mean and sd over each subject's movements of the stage.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     grid = np.arange(0.0, clip_s + 0.5 * grid_s, grid_s)
-    fig, axes = plt.subplots(1, len(STAGES), figsize=(4.0 * len(STAGES), 3.4), sharey=True)
+    fig = Figure(figsize=(4.0 * len(STAGES), 3.4))
+    axes = fig.subplots(1, len(STAGES), sharey=True)
     for ax, (stage, _, _) in zip(axes, STAGES, strict=True):
         idx = stage_rows(rows, stage, benchmark_movements)
         for j, subject in enumerate(_subjects(rows, idx)):
@@ -206,7 +204,6 @@ def plot_fig5(rows: Sequence[SummaryRow], logs: Sequence[MovementLog], path: str
                  "Fig. 5", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_fig6(rows: Sequence[SummaryRow], path: str | Path) -> None:
@@ -216,14 +213,12 @@ def plot_fig6(rows: Sequence[SummaryRow], path: str | Path) -> None:
     subject; centre: the same for ``tau_rms`` [Nm] and ``T_total`` [s]; right: the tenth
     generation's gains in the Z-width plane (B_y, K_y in SI = rig units x 0.01 s).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from wristsim.logs import RIG_GAIN_PERIOD_S
 
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    fig = Figure(figsize=(14, 7.5))
+    axes = fig.subplots(2, 3)
     for r, mode in enumerate(("unconstrained", "constrained")):
         mine = [i for i, x in enumerate(rows)
                 if x.mode == mode and x.kind == "movement" and x.generation is not None]
@@ -263,4 +258,3 @@ def plot_fig6(rows: Sequence[SummaryRow], path: str | Path) -> None:
                  fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -93,12 +93,10 @@ def score(rows: Sequence[dict]) -> list[dict]:
 
 def plot_prediction(rows: Sequence[dict], path: str | Path) -> None:
     """Scatter of predicted vs logged ``tau_rms`` and ``T_total``, coloured by subject/mode."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    fig = Figure(figsize=(11, 4.8))
+    axes = fig.subplots(1, 2)
     keys = sorted({(r["subject"], r["mode"]) for r in rows})
     for ax, m, unit in zip(axes, ("tau_rms", "T_total"), ("Nm", "s"), strict=True):
         for j, key in enumerate(keys):
@@ -116,4 +114,3 @@ def plot_prediction(rows: Sequence[dict], path: str | Path) -> None:
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -132,12 +132,10 @@ def replay(cfg: Config, log: MovementLog, window_s: float = WINDOW_S,
 
 def plot_replay(result: ReplayResult, path: str | Path, title: str = "") -> None:
     """Logged vs replayed angle and velocity (PNG), window starts marked."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax_q, ax_v) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig = Figure(figsize=(9, 5.5))
+    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
     ax_q.plot(result.t, result.q_log, label="logged", color="k", lw=1.2)
     ax_q.plot(result.t, result.q_sim, label="replayed", color="C1", lw=1.0)
     ax_v.plot(result.t, result.v_log, label="logged (smoothed angle derivative)", color="k",
@@ -157,4 +155,3 @@ def plot_replay(result: ReplayResult, path: str | Path, title: str = "") -> None
         ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
