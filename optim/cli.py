@@ -131,6 +131,30 @@ def _viz_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer")
 
 
+def cmd_table1_ci(args: argparse.Namespace) -> int:
+    """Table I pooled over several ``compare`` output folders, with 95 % CIs."""
+    import json
+
+    from optim.predict import pooled_table1
+
+    for d in args.dirs:
+        if not (Path(d) / LEDGER_NAME).is_file():
+            raise UsageError(f"{d}: no {LEDGER_NAME} (a wristsim compare output folder)")
+    rows = pooled_table1(args.dirs)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    print("| stage | movements | subjects x seeds | tau_rms [Nm] (95 % CI) | T_total [s] (95 % CI) "
+          "| non-passive | unstable |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['stage']} | {r['movements']} | {r['units']} | {r['tau_rms_mean']:.3f} +- "
+              f"{r['tau_rms_sd']:.3f} ({r['tau_rms_ci'][0]:.3f}-{r['tau_rms_ci'][1]:.3f}) | "
+              f"{r['T_total_mean']:.2f} +- {r['T_total_sd']:.2f} ({r['T_total_ci'][0]:.2f}-"
+              f"{r['T_total_ci'][1]:.2f}) | {r['non_passive']} | {r['unstable']} |")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``optimize`` and ``compare`` to the ``wristsim`` command line."""
     p = sub.add_parser("optimize", help="NSGA-II over Z = [B_y, K_y] for one simulated subject")
@@ -162,3 +186,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--out", default="out/compare", metavar="DIR", help="output folder")
     p.add_argument("--rrd", metavar="PATH", help="Rerun recording (default: DIR/recording.rrd)")
     handlers["compare"] = cmd_compare
+
+    p = sub.add_parser("table1-ci", help="Table I pooled over compare folders (seeds), 95 % CIs")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="wristsim compare output folders")
+    p.add_argument("--json", action="store_true", help="print a JSON array")
+    handlers["table1-ci"] = cmd_table1_ci
