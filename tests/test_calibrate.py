@@ -18,12 +18,12 @@ import pytest
 
 from wristsim.calibrate import calibrate, measure_task, session_subjects, write_population
 from wristsim.cli import main
-from wristsim.config import load_config
+from wristsim.config import MODELS_DIR, load_config
 from wristsim.logs import write_movement_log
 from wristsim.subjects import load_population
 from wristsim.synthetic import simulate_logs
 
-PRESET = "models/params/presets/paper-2021.toml"
+PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"
 TRUE_FLEXION, TRUE_EXTENSION = 0.30, -0.15
 
 
@@ -66,7 +66,7 @@ def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
                 "individual": str(i)}
         write_movement_log(root / f"m{i}.csv", type(log)(**{**log.__dict__, "metadata": meta}))
     assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
-                 "--config", PRESET, "--json", "--out", str(tmp_path / "p.png")]) == 0
+                 "--config", str(PRESET), "--json", "--out", str(tmp_path / "p.png")]) == 0
     captured = capsys.readouterr()
     rows = json.loads(captured.out)
     assert len(rows) == 2

@@ -12,9 +12,9 @@ import pytest
 
 from optim.compare import compare
 from optim.predict import pooled_table1
-from wristsim.config import load_config
+from wristsim.config import MODELS_DIR, load_config
 
-PRESET = "models/params/presets/paper-2021.toml"
+PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"
 
 
 @pytest.fixture(scope="module")

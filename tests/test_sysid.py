@@ -16,12 +16,13 @@ Tolerances
   the rotor's mode against the subject's grip (``sqrt(k_grip / J)/(2 pi)`` <= 60 Hz for the
   population's grip stiffness <= 100 Nm/rad), ``omega T / 2 <= 0.19`` rad: the in-phase error
   of the inertial term is ``1 - cos(0.19) < 2 %``; its quadrature part ``sin(0.19) J omega^2``
-  lands on the velocity regressor, a share of the viscous estimate that is largest where
-  ``b`` is smallest relative to ``J omega``. So: ``J`` and ``F_c`` within 5 %, ``b`` within 20 %
-  (``b = 0.01`` against ``J omega`` of order 0.1 Nms/rad at 20 Hz: 0.19 x 0.1 ... bounded by the
-  fit's own spread, asserted too). At the rig's 100 Hz the lag is ten times larger and the
-  estimates are biased (``docs/against-the-paper.md``).
-- Replay at 1 kHz: the issue's bound, ``velocity_nrmse < 0.05``; the replay model has no
+  lands on the velocity regressor, where it is compared with ``b``: ``sin(omega T/2) J omega``
+  is 5e-5 Nms/rad (0.5 % of ``b = 0.01``) at the movements' ~2 Hz but 0.016 Nms/rad at the
+  grip mode's ~35 Hz, so the damping's error is the grip mode's share of the motion times
+  160 %: the 20 % bound allows it an eighth. So: ``J`` and ``F_c`` within 5 %, ``b`` within
+  20 %. At the rig's 100 Hz the lag is ten times larger and the estimates are
+  biased (``docs/against-the-paper.md``).
+- Replay at 1 kHz: the required bound, ``velocity_nrmse < 0.05``; the replay model has no
   inertia in front of the sensor (the logged torque is the transmitted one), so the synthetic
   truth has none either.
 """
@@ -128,3 +129,18 @@ def test_replay_refuses_a_log_without_current(tmp_path, capsys):
     path.write_text("q,tau,dt\n0,0.1,1.6e12\n0.01,0.1,10\n")
     assert main(["replay", str(path)]) == 2
     assert "no measured current" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("V", [0.3, 1.0, 4.0])
+def test_coulomb_equivalent_damping_dissipates_the_same_energy_per_cycle(V):
+    """Eq. (F1): integrate both dissipations over one cycle of q = A sin(w t), V = A w."""
+    from wristsim.boundary import coulomb_equivalent_damping
+
+    Fc, w = 0.0325, 2 * np.pi * 3.0
+    t = np.linspace(0.0, 2 * np.pi / w, 200_001)
+    qdot = V * np.cos(w * t)
+    coulomb = np.trapezoid(Fc * np.sign(qdot) * qdot, t)
+    b = coulomb_equivalent_damping(Fc, V)
+    viscous = np.trapezoid(b * qdot**2, t)
+    # trapezoid on 2e5 intervals: the sign jumps cost O(V dt) of the integral
+    assert viscous == pytest.approx(coulomb, rel=1e-4)
