@@ -132,19 +132,16 @@ def sysid_report(cfg, logs) -> dict:
         p = identify_plant(logs, kr, kt)
     except SysidError as exc:
         raise UsageError(str(exc)) from None
-    usable = [lg for lg in logs if lg.current is not None and lg.qvel is not None
-              and (lg.K_rig is not None or lg.K_y is not None)]
-    by_session: dict[str, dict] = {}
-    sessions = [lg.metadata.get("session", "") for lg in usable]
-    if len(sessions) == c.per_file_P_mA.size:
-        import numpy as np
+    import numpy as np
 
-        for name in sorted(set(sessions)):
-            sel = np.array([s == name for s in sessions])
-            by_session[name or "-"] = {
-                "n_files": int(sel.sum()), "P_mA": float(np.median(c.per_file_P_mA[sel])),
-                "D_mA": float(np.median(c.per_file_D_mA[sel])),
-                "r2": float(np.median(c.per_file_r2[sel]))}
+    by_session: dict[str, dict] = {}
+    sessions = np.array([lg.metadata.get("session", "") for lg in c.per_file_log])
+    for name in sorted(set(sessions.tolist())):
+        sel = sessions == name
+        by_session[name or "-"] = {
+            "n_files": int(sel.sum()), "P_mA": float(np.median(c.per_file_P_mA[sel])),
+            "D_mA": float(np.median(c.per_file_D_mA[sel])),
+            "r2": float(np.median(c.per_file_r2[sel]))}
     return {
         "handler_inertia": p.inertia, "handler_inertia_sd": p.inertia_sd,
         "handler_inertia_ci": _ci(p.inertia_ci),

@@ -189,6 +189,8 @@ class ControllerFit:
         left out of the fit), None if no file reaches a plateau.
     n_files : int
     per_file_P_mA, per_file_D_mA, per_file_r2 : ndarray
+    per_file_log : list of MovementLog
+        The logs the fit used, in the order of the per-file arrays.
     """
 
     law: str
@@ -212,6 +214,7 @@ class ControllerFit:
     per_file_P_mA: FloatArray
     per_file_D_mA: FloatArray
     per_file_r2: FloatArray
+    per_file_log: list
 
 
 def _sd(x: FloatArray) -> float:
@@ -285,7 +288,8 @@ def identify_controller(logs: Sequence[MovementLog], torque_constant: float, *,
         r2=float(np.median(r2)), r2_candidates=scores,
         current_max_abs=float(max(np.max(np.abs(lg.current)) for lg in usable)),
         clamp_current=max((f[2] for f in fits if f[2] is not None), default=None),
-        n_files=len(usable), per_file_P_mA=P, per_file_D_mA=D, per_file_r2=r2)
+        n_files=len(usable), per_file_P_mA=P, per_file_D_mA=D, per_file_r2=r2,
+        per_file_log=list(usable))
 
 
 def smooth_derivatives(log: MovementLog, window: int = SG_WINDOW
