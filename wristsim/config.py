@@ -24,8 +24,8 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from importlib import resources
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "ControlConfig",
+    "HardwareConfig",
     "OptimConfig",
     "PassivityConfig",
     "RigConfig",
@@ -46,7 +47,8 @@ __all__ = [
 
 #: The model data (``models/`` of the repository, installed as the package ``wristsim.models``).
 MODELS_DIR = Path(str(resources.files("wristsim.models")))
-DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
+DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml",
+                 "params/hardware.toml")
 
 
 class ConfigError(ValueError):
@@ -180,6 +182,43 @@ class OptimConfig:
     seed: int = _p("-", 0, 2**32 - 1, doc="optimizer seed")
 
 
+@dataclass(frozen=True)
+class HardwareConfig:
+    """The real rig's CAN bus, its two devices and the safety supervisor's limits.
+
+    The SYNC period is the controller period (``control.rate_hz``): the loop produces one
+    SYNC per tick, so it has no key of its own here.
+    """
+
+    interface: str = _p("-", doc="python-can interface: socketcan on the rig, virtual here")
+    channel: str = _p("-", doc="python-can channel, e.g. can0")
+    bitrate: int = _p("bit/s", 10_000, 1_000_000, doc="CAN bit rate")
+    epos_node_id: int = _p("-", 1, 127, doc="CANopen node id of the EPOS drive")
+    sensor_base_id: int = _p("-", 0, 0x7F, doc="ATI Net CAN base id: frames (base << 4) | op")
+    heartbeat_producer_ms: int = _p("ms", 1, 65535, doc="heartbeat period written to the "
+                                    "drive's 0x1017")
+    heartbeat_consumer_ms: float = _p("ms", 1.0, 65535.0, doc="no heartbeat for this long: "
+                                      "the drive is lost")
+    reply_deadline: float = _p("periods", 0.05, 1.0, doc="time after SYNC by which every reply "
+                               "of the cycle must be in", lo_open=True)
+    start_tolerance: float = _p("rad", 0.0, 1.0, doc="a movement starts only with the handler "
+                                "this close to neutral", lo_open=True)
+    range_limit: float = _p("rad", 0.0, 3.14, doc="supervisor: |q| above this stops the motor",
+                            lo_open=True)
+    velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="supervisor: |qvel| above this stops "
+                               "the motor", lo_open=True)
+    current_limit: float = _p("A", 0.0, 100.0, doc="supervisor: |measured current| above "
+                              "this stops the motor", lo_open=True)
+    torque_limit: float = _p("Nm", 0.0, 1000.0, doc="supervisor: |torque| above this is "
+                             "absurd (sensor or wiring fault)", lo_open=True)
+    encoder_jump: float = _p("rad", 0.0, 10.0, doc="supervisor: an angle step larger than "
+                             "this in one period is an encoder fault", lo_open=True)
+    torque_sign: int = _p("-", -1, 1, doc="sign of the sensor's Tz in the handler's "
+                          "convention (+1 or -1)")
+    drive_lag: float = _p("s", 0.0, 1.0, doc="emulated drive: time constant of the current "
+                          "loop, 0 = none")
+
+
 _SECTIONS: dict[str, type] = {
     "rig": RigConfig,
     "control": ControlConfig,
@@ -188,6 +227,7 @@ _SECTIONS: dict[str, type] = {
     "task": TaskConfig,
     "sim": SimConfig,
     "optim": OptimConfig,
+    "hardware": HardwareConfig,
 }
 
 
@@ -202,6 +242,7 @@ class Config:
     task: TaskConfig
     sim: SimConfig
     optim: OptimConfig
+    hardware: HardwareConfig
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested plain dict, the form a snapshot stores."""
@@ -282,6 +323,9 @@ def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
         sections[name] = cls(**kwargs)
     cfg = Config(**sections)
     o = cfg.optim
+    if cfg.hardware.torque_sign not in (-1, 1):
+        raise ConfigError(f"hardware.torque_sign = {cfg.hardware.torque_sign} ({source}): "
+                          "must be +1 or -1")
     if o.B_min >= o.B_max or o.K_min >= o.K_max:
         raise ConfigError(f"optim box is empty: B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, "
                           f"K in [{o.K_min:g}, {o.K_max:g}] Nm/rad ({source})")
@@ -331,7 +375,7 @@ def load_config(path: str | Path | None = None,
     ----------
     path : str or Path, optional
         A TOML file with any subset of the sections ``[rig]``, ``[control]``, ``[sensor]``,
-        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``.
+        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``, ``[hardware]``.
     overrides : mapping, optional
         Dotted keys, e.g. ``{"control.kp": 0.02}``; applied last.
 

@@ -1,0 +1,458 @@
+"""The Maxon EPOS 24/5 drive over CANopen (``canopen``): objects, units, start-up, cycle, stop.
+
+The objects used (first-generation EPOS, a CiA 402 device; values from the rig's exported EPOS
+configuration where it has them):
+
+=========  =====================================  ======  ==========================================
+index      object                                 type    use
+=========  =====================================  ======  ==========================================
+0x1017     producer heartbeat time                u16 ms  written at start-up (0 in the rig's file)
+0x1018     identity (vendor 0xFB = Maxon)         u32     read by ``wristsim rig check``
+0x2003:01  software version (0x2032 on the rig)   u16     read by ``wristsim rig check``
+0x2030     current mode setting value             i16 mA  RPDO 1 (the current command)
+0x6040     controlword                            u16     RPDO 1, and SDO during start-up
+0x6041     statusword                             u16     TPDO 1
+0x6060     modes of operation                     i8      -3 = current mode, written directly
+0x6064     position actual value                  i32 qc  TPDO 1
+0x606C     velocity actual value                  i32 rpm TPDO 2
+0x6078     current actual value                   i16 mA  TPDO 1
+0x6410:01  continuous current limit (5000 mA)     u16 mA  read by ``wristsim rig check``
+0x6410:02  output current limit (10000 mA)        u16 mA  read by ``wristsim rig check``
+=========  =====================================  ======  ==========================================
+
+PDOs (set up by :meth:`EposDriver.configure` over SDO): TPDO 1 (0x180 + id, synchronous,
+transmission type 1) maps position, current and statusword, as the rig's configuration does;
+TPDO 2 (0x280 + id, synchronous) maps the velocity; RPDO 1 (0x200 + id, asynchronous,
+type 255, applied on arrival as in the rig's configuration) maps the current set value and
+the controlword. Units are converted here, at the edge: quadrature counts and rpm at the
+motor to rad and rad/s at the handler (``rig.gear_ratio``, ``rig.encoder_counts_per_rev``),
+mA to A.
+
+``canopen`` traps handled here: ``BaseNode402.op_mode`` refuses Maxon's negative modes, so
+0x6060 is written directly; a ``LocalNode`` (the emulator) sends no PDOs by itself; one
+``can.Notifier`` per bus, so everything subscribes to the one ``canopen.Network``.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+import canopen
+from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable
+from canopen.objectdictionary import datatypes as dt
+
+from wristsim.config import Config
+
+__all__ = [
+    "CW_DISABLE_OPERATION",
+    "CW_DISABLE_VOLTAGE",
+    "CW_ENABLE_OPERATION",
+    "CW_FAULT_RESET",
+    "CW_QUICK_STOP",
+    "CW_SHUTDOWN",
+    "CW_SWITCH_ON",
+    "MODE_CURRENT",
+    "RPDO1_FORMAT",
+    "TPDO1_FORMAT",
+    "TPDO2_FORMAT",
+    "DriveError",
+    "DriveSample",
+    "EposDriver",
+    "EposUnits",
+    "epos_object_dictionary",
+    "statusword_state",
+]
+
+MODE_CURRENT = -3                 #: 0x6060: Maxon current mode (set value in 0x2030, mA)
+
+# CiA 402 controlword commands (bits 0-3 and 7)
+CW_SHUTDOWN = 0x06
+CW_SWITCH_ON = 0x07
+CW_ENABLE_OPERATION = 0x0F
+CW_DISABLE_OPERATION = 0x07
+CW_QUICK_STOP = 0x02
+CW_DISABLE_VOLTAGE = 0x00
+CW_FAULT_RESET = 0x80
+
+#: byte layouts of the PDOs (little endian, CANopen): position i32, current i16, statusword u16
+TPDO1_FORMAT = struct.Struct("<ihH")
+TPDO2_FORMAT = struct.Struct("<i")          #: velocity actual value, rpm
+RPDO1_FORMAT = struct.Struct("<hH")         #: current set value mA, controlword
+
+_TPDO1_MAP = ((0x6064, 32), (0x6078, 16), (0x6041, 16))
+_TPDO2_MAP = ((0x606C, 32),)
+_RPDO1_MAP = ((0x2030, 16), (0x6040, 16))
+
+# CiA 402 states from the statusword: (mask, value, name), first match wins
+_STATES = (
+    (0x4F, 0x00, "NOT READY TO SWITCH ON"),
+    (0x4F, 0x40, "SWITCH ON DISABLED"),
+    (0x6F, 0x21, "READY TO SWITCH ON"),
+    (0x6F, 0x23, "SWITCHED ON"),
+    (0x6F, 0x27, "OPERATION ENABLED"),
+    (0x6F, 0x07, "QUICK STOP ACTIVE"),
+    (0x4F, 0x0F, "FAULT REACTION ACTIVE"),
+    (0x4F, 0x08, "FAULT"),
+)
+
+
+def statusword_state(statusword: int) -> str:
+    """The CiA 402 state a statusword (0x6041) reports."""
+    for mask, value, name in _STATES:
+        if statusword & mask == value:
+            return name
+    return "UNKNOWN"
+
+
+class DriveError(RuntimeError):
+    """The drive did not answer, refused a command or did not reach a CiA 402 state."""
+
+
+def _var(name: str, index: int, sub: int, dtype: int, access: str = "rw",
+         default: int | None = None, pdo: bool = False) -> ODVariable:
+    v = ODVariable(name, index, sub)
+    v.data_type, v.access_type, v.default, v.pdo_mappable = dtype, access, default, pdo
+    return v
+
+
+def _record(name: str, index: int, members: list[tuple[str, int, int, str, int | None]]
+            ) -> ODRecord:
+    rec = ODRecord(name, index)
+    for sub, (mname, dtype, _, access, default) in enumerate(members):
+        rec.add_member(_var(mname, index, sub, dtype, access, default))
+    return rec
+
+
+def epos_object_dictionary(node_id: int) -> ObjectDictionary:
+    """The EPOS objects this project uses, for the driver's ``RemoteNode`` and the emulator.
+
+    Defaults are those of the rig's exported EPOS configuration (device type 0x00020192,
+    vendor 0xFB, product 0x62110000, software 0x2032, 5000/10000 mA current limits, maximum
+    speed 5950 rpm, TPDO 1 = position + current + statusword); the PDO communication and
+    mapping records are the standard CiA 301 ones (4 + 4, up to 8 entries).
+    """
+    od = ObjectDictionary()
+    od.node_id = node_id
+    od.add_object(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", 0x00020192))
+    od.add_object(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
+    od.add_object(_var("Producer heartbeat time", 0x1017, 0, dt.UNSIGNED16, "rw", 0))
+    od.add_object(_record("Identity", 0x1018, [
+        ("Number of entries", dt.UNSIGNED8, 0, "ro", 4),
+        ("Vendor ID", dt.UNSIGNED32, 0, "ro", 0x000000FB),
+        ("Product code", dt.UNSIGNED32, 0, "ro", 0x62110000),
+        ("Revision number", dt.UNSIGNED32, 0, "ro", 0x20320000),
+        ("Serial number", dt.UNSIGNED32, 0, "ro", 0)]))
+    for n in range(4):
+        od.add_object(_record(f"Receive PDO {n + 1} parameter", 0x1400 + n, [
+            ("Highest sub-index", dt.UNSIGNED8, 0, "ro", 2),
+            ("COB-ID", dt.UNSIGNED32, 0, "rw", 0x80000000 | (0x200 + 0x100 * n + node_id)),
+            ("Transmission type", dt.UNSIGNED8, 0, "rw", 255)]))
+        od.add_object(_mapping(f"Receive PDO {n + 1} mapping", 0x1600 + n))
+        od.add_object(_record(f"Transmit PDO {n + 1} parameter", 0x1800 + n, [
+            ("Highest sub-index", dt.UNSIGNED8, 0, "ro", 3),
+            ("COB-ID", dt.UNSIGNED32, 0, "rw", 0x80000000 | (0x180 + 0x100 * n + node_id)),
+            ("Transmission type", dt.UNSIGNED8, 0, "rw", 255),
+            ("Inhibit time", dt.UNSIGNED16, 0, "rw", 0)]))
+        od.add_object(_mapping(f"Transmit PDO {n + 1} mapping", 0x1A00 + n))
+    od.add_object(_record("Version numbers", 0x2003, [
+        ("Number of entries", dt.UNSIGNED8, 0, "ro", 2),
+        ("Software version", dt.UNSIGNED16, 0, "ro", 0x2032),
+        ("Hardware version", dt.UNSIGNED16, 0, "ro", 0x6211)]))
+    od.add_object(_var("Current mode setting value", 0x2030, 0, dt.INTEGER16, "rw", 0, True))
+    od.add_object(_var("Controlword", 0x6040, 0, dt.UNSIGNED16, "rw", 0, True))
+    od.add_object(_var("Statusword", 0x6041, 0, dt.UNSIGNED16, "ro", 0x0040, True))
+    od.add_object(_var("Modes of operation", 0x6060, 0, dt.INTEGER8, "rw", 1))
+    od.add_object(_var("Modes of operation display", 0x6061, 0, dt.INTEGER8, "ro", 1))
+    od.add_object(_var("Position actual value", 0x6064, 0, dt.INTEGER32, "ro", 0, True))
+    od.add_object(_var("Velocity actual value", 0x606C, 0, dt.INTEGER32, "ro", 0, True))
+    od.add_object(_var("Current actual value", 0x6078, 0, dt.INTEGER16, "ro", 0, True))
+    od.add_object(_record("Motor data", 0x6410, [
+        ("Number of entries", dt.UNSIGNED8, 0, "ro", 4),
+        ("Continuous current limit", dt.UNSIGNED16, 0, "rw", 5000),
+        ("Output current limit", dt.UNSIGNED16, 0, "rw", 10000),
+        ("Pole pair number", dt.UNSIGNED8, 0, "rw", 1),
+        ("Maximal speed in current mode", dt.UNSIGNED32, 0, "rw", 5950)]))
+    return od
+
+
+def _mapping(name: str, index: int) -> ODRecord:
+    arr = ODRecord(name, index)
+    arr.add_member(_var("Number of mapped objects", index, 0, dt.UNSIGNED8, "rw", 0))
+    for sub in range(1, 9):
+        arr.add_member(_var(f"Mapped object {sub}", index, sub, dt.UNSIGNED32, "rw", 0))
+    return arr
+
+
+@dataclass(frozen=True)
+class EposUnits:
+    """Unit conversion at the edge: drive units (qc, rpm, mA) to SI at the handler.
+
+    ``rad_per_qc = 2 pi / (cpr k_r)``; ``rad_s_per_rpm = 2 pi / (60 k_r)``.
+    """
+
+    rad_per_qc: float
+    rad_s_per_rpm: float
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> EposUnits:
+        rig = cfg.rig
+        cpr = rig.encoder_counts_per_rev
+        if cpr <= 0:
+            raise ValueError("the rig needs rig.encoder_counts_per_rev > 0 (quadrature counts)")
+        two_pi = 2.0 * 3.141592653589793
+        return cls(two_pi / (cpr * rig.gear_ratio), two_pi / (60.0 * rig.gear_ratio))
+
+    def angle(self, qc: int) -> float:
+        """Handler angle [rad] from the position actual value [qc, motor side]."""
+        return qc * self.rad_per_qc
+
+    def counts(self, angle_rad: float) -> int:
+        """Position [qc] of a handler angle [rad] (nearest count)."""
+        return round(angle_rad / self.rad_per_qc)
+
+    def velocity(self, rpm: int) -> float:
+        """Handler velocity [rad/s] from the velocity actual value [rpm, motor side]."""
+        return rpm * self.rad_s_per_rpm
+
+    def rpm(self, velocity_rad_s: float) -> int:
+        """Velocity actual value [rpm] of a handler velocity [rad/s] (nearest rpm)."""
+        return round(velocity_rad_s / self.rad_s_per_rpm)
+
+
+def milliamps(current_a: float) -> int:
+    """The current set value [mA, int16] nearest to ``current_a`` [A]."""
+    return max(-32768, min(32767, round(current_a * 1000.0)))
+
+
+@dataclass(frozen=True)
+class DriveSample:
+    """One cycle's TPDOs in SI: handler angle [rad], velocity [rad/s], current [A], status."""
+
+    position_qc: int
+    velocity_rpm: int
+    current_ma: int
+    statusword: int
+    received: float          #: time.monotonic() when the later of the two TPDOs arrived
+
+
+class EposDriver:
+    """The EPOS 24/5 on a ``canopen.Network``: start-up, cyclic exchange, safe stop.
+
+    Parameters
+    ----------
+    network : canopen.Network
+        Connected network (one notifier per bus; the sensor driver shares it).
+    cfg : Config
+        ``hardware.epos_node_id``, ``hardware.heartbeat_producer_ms``, the unit conversion.
+    sdo_timeout : float
+        SDO response timeout [s].
+
+    Notes
+    -----
+    Start-up (:meth:`configure`, then :meth:`enable`): NMT reset communication and wait for
+    the boot-up; SDO: 0x6060 = -3 (current mode), 0x1017 heartbeat, PDO mapping; NMT start;
+    CiA 402 through the controlword (fault reset if the drive reports a fault, shutdown
+    0x06, switch on 0x07, enable operation 0x0F), each step confirmed on the statusword.
+    Cycle: TPDO 1 and 2 after each SYNC, RPDO 1 with the current set value. Stop
+    (:meth:`safe_stop`): current set value 0 at once, then quick stop 0x02, then disable
+    voltage 0x00.
+    """
+
+    def __init__(self, network: canopen.Network, cfg: Config, sdo_timeout: float = 0.5) -> None:
+        hw = cfg.hardware
+        self.network, self.cfg, self.node_id = network, cfg, hw.epos_node_id
+        self.units = EposUnits.from_config(cfg)
+        self.node = canopen.RemoteNode(self.node_id, epos_object_dictionary(self.node_id))
+        self.node.sdo.RESPONSE_TIMEOUT = sdo_timeout
+        network.add_node(self.node)
+        self.rpdo_cob = 0x200 + self.node_id
+        self.tpdo1_cob, self.tpdo2_cob = 0x180 + self.node_id, 0x280 + self.node_id
+        self.cond = threading.Condition()
+        self._t1: tuple[int, int, int] | None = None
+        self._t2: int | None = None
+        self._cycle = 0                 # SYNCs sent; TPDOs are matched to the latest
+        self._got = [-1, -1]            # cycle of the latest TPDO 1 and TPDO 2
+        self.last_heartbeat: float | None = None
+        self.heartbeat_state: int | None = None
+        self.emergencies: list[int] = []
+        self.corrupt_frames = 0
+        self.controlword = CW_DISABLE_VOLTAGE
+        self.rx_error: BaseException | None = None
+        network.subscribe(0x700 + self.node_id, self._on_heartbeat)
+        network.subscribe(0x80 + self.node_id, self._on_emcy)
+
+    # -- receive path (notifier thread) -------------------------------------------------
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self.last_heartbeat = time.monotonic()
+        self.heartbeat_state = data[0] & 0x7F if data else None
+
+    def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) >= 2:
+            self.emergencies.append(int.from_bytes(data[:2], "little"))
+
+    def _on_tpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        try:
+            pos, cur, sw = TPDO1_FORMAT.unpack(bytes(data))
+        except Exception as exc:
+            self._receive_failed(exc)
+            return
+        with self.cond:
+            self._t1, self._got[0] = (pos, cur, sw), self._cycle
+            self.cond.notify_all()
+
+    def _on_tpdo2(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        try:
+            (rpm,) = TPDO2_FORMAT.unpack(bytes(data))
+        except Exception as exc:
+            self._receive_failed(exc)
+            return
+        with self.cond:
+            self._t2, self._got[1] = rpm, self._cycle
+            self.cond.notify_all()
+
+    def _receive_failed(self, exc: BaseException) -> None:
+        # a TPDO this driver cannot decode means its receive path is broken: canopen's
+        # listener would log the exception and drop the frame; the supervisor must stop
+        with self.cond:
+            if self.rx_error is None:
+                self.rx_error = exc
+            self.cond.notify_all()
+
+    # -- start-up -----------------------------------------------------------------------
+    def configure(self, boot_timeout: float = 2.0) -> None:
+        """NMT reset, current mode, heartbeat and PDO mapping over SDO, then NMT start."""
+        nmt = self.node.nmt
+        try:
+            nmt.send_command(0x82)                      # reset communication
+            nmt.wait_for_bootup(boot_timeout)
+            sdo = self.node.sdo
+            sdo[0x6060].raw = MODE_CURRENT              # written directly (see module notes)
+            sdo[0x1017].raw = self.cfg.hardware.heartbeat_producer_ms
+            self._map(self.node.tpdo[1], _TPDO1_MAP, trans_type=1)
+            self._map(self.node.tpdo[2], _TPDO2_MAP, trans_type=1)
+            self._map(self.node.rpdo[1], _RPDO1_MAP, trans_type=255)
+            for n in (3, 4):
+                self._disable(self.node.tpdo[n])
+            for n in (2, 3, 4):
+                self._disable(self.node.rpdo[n])
+            if sdo[0x6061].raw != MODE_CURRENT:
+                raise DriveError("the drive did not switch to current mode (0x6061 != -3)")
+        except (canopen.SdoCommunicationError, canopen.SdoAbortedError,
+                canopen.nmt.NmtError) as exc:
+            raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
+        self.network.subscribe(self.tpdo1_cob, self._on_tpdo1)
+        self.network.subscribe(self.tpdo2_cob, self._on_tpdo2)
+        nmt.send_command(0x01)                          # start remote node
+
+    @staticmethod
+    def _map(pdo: canopen.pdo.PdoMap, entries: tuple[tuple[int, int], ...],
+             trans_type: int) -> None:
+        pdo.read()
+        pdo.clear()
+        for index, bits in entries:
+            pdo.add_variable(index, 0, bits)
+        pdo.trans_type = trans_type
+        pdo.enabled = True
+        pdo.save()
+
+    @staticmethod
+    def _disable(pdo: canopen.pdo.PdoMap) -> None:
+        pdo.read()
+        pdo.enabled = False
+        pdo.save()
+
+    def statusword(self) -> int:
+        """The statusword read over SDO (start-up and checks; the cycle uses TPDO 1)."""
+        return int(self.node.sdo[0x6041].raw)
+
+    def _controlword_sdo(self, cw: int, want: str, timeout: float = 0.5) -> None:
+        self.controlword = cw
+        self.node.sdo[0x6040].raw = cw
+        end = time.monotonic() + timeout
+        while True:
+            state = statusword_state(self.statusword())
+            if state == want:
+                return
+            if time.monotonic() > end:
+                raise DriveError(f"controlword 0x{cw:02X}: drive in {state}, expected {want}")
+            time.sleep(0.001)
+
+    def enable(self) -> None:
+        """CiA 402 up to OPERATION ENABLED (fault reset first if the drive is in FAULT)."""
+        try:
+            if statusword_state(self.statusword()) == "FAULT":
+                self.node.sdo[0x6040].raw = CW_DISABLE_VOLTAGE
+                self._controlword_sdo(CW_FAULT_RESET, "SWITCH ON DISABLED")  # rising bit 7
+            self.command(0.0, CW_DISABLE_VOLTAGE)
+            self._controlword_sdo(CW_SHUTDOWN, "READY TO SWITCH ON")
+            self._controlword_sdo(CW_SWITCH_ON, "SWITCHED ON")
+            self._controlword_sdo(CW_ENABLE_OPERATION, "OPERATION ENABLED")
+        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+            raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
+
+    # -- cycle --------------------------------------------------------------------------
+    def send_raw(self, can_id: int, data: bytes) -> None:
+        """Send one frame on the bus (without ``Network.check``, which would raise a dead
+        receive thread's exception before a stop frame could go out)."""
+        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+        with self.network.send_lock:
+            self.network.bus.send(msg)
+
+    def begin_cycle(self) -> None:
+        """Mark the start of a cycle (just before its SYNC): older TPDOs no longer count."""
+        with self.cond:
+            self._cycle += 1
+
+    def wait_sample(self, deadline: float) -> DriveSample | None:
+        """This cycle's TPDO 1 and 2, or None if they are not in by ``deadline`` (monotonic)."""
+        with self.cond:
+            while self._got[0] != self._cycle or self._got[1] != self._cycle:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self.cond.wait(left):
+                    if self._got[0] != self._cycle or self._got[1] != self._cycle:
+                        return None
+            pos, cur, sw = self._t1
+            return DriveSample(pos, self._t2, cur, sw, time.monotonic())
+
+    def command(self, current_a: float, controlword: int | None = None) -> int:
+        """Send RPDO 1: current set value [A -> mA] and controlword; returns the mA sent."""
+        ma = milliamps(current_a)
+        if controlword is not None:
+            self.controlword = controlword
+        self.send_raw(self.rpdo_cob, RPDO1_FORMAT.pack(ma, self.controlword))
+        return ma
+
+    def safe_stop(self) -> None:
+        """Current set value 0 now, then quick stop, then disable voltage (all RPDO 1)."""
+        self.command(0.0)
+        self.command(0.0, CW_QUICK_STOP)
+        self.command(0.0, CW_DISABLE_VOLTAGE)
+
+    def shut_down(self) -> None:
+        """Orderly end of a movement: current 0, disable operation, shutdown (CiA 402)."""
+        self.command(0.0)
+        self.command(0.0, CW_DISABLE_OPERATION)
+        self.command(0.0, CW_SHUTDOWN)
+
+    def receive_error(self) -> BaseException | None:
+        """An exception in the receive path: a TPDO that failed to decode, or the one that
+        stopped the bus's receive thread (``can.Notifier``); None while all is well."""
+        if self.rx_error is not None:
+            return self.rx_error
+        notifier = self.network.notifier
+        return None if notifier is None else notifier.exception
+
+    def identity(self) -> dict[str, int]:
+        """Identity, firmware and current limits read over SDO (for ``rig check``)."""
+        sdo = self.node.sdo
+        return {"device_type": int(sdo[0x1000].raw), "vendor_id": int(sdo[0x1018][1].raw),
+                "product_code": int(sdo[0x1018][2].raw),
+                "revision": int(sdo[0x1018][3].raw),
+                "software_version": int(sdo[0x2003][1].raw),
+                "hardware_version": int(sdo[0x2003][2].raw),
+                "continuous_current_ma": int(sdo[0x6410][1].raw),
+                "output_current_ma": int(sdo[0x6410][2].raw)}

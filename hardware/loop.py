@@ -1,0 +1,257 @@
+"""The fixed-rate loop: a rig as a plant of the project's one per-tick loop.
+
+:class:`RigPlant` adapts a :class:`hardware.rig.Rig` to :class:`wristsim.engine.Plant`, so
+that :func:`wristsim.engine.closed_loop` runs the rig with the same
+:class:`wristsim.control.AdmittanceController` the simulator runs. At tick ``k``:
+
+1. ``sense(k)``: wait for the tick's slot ``t0 + k T`` (:class:`Pacer`; free-running: no
+   wait), read the rig (on CAN: SYNC and strain-gauge request out, the two TPDOs and two
+   sensor replies in by ``hardware.reply_deadline`` periods), update the task
+   (:class:`wristsim.task.Task`, the game's targets ``task.target_flexion/extension``) and
+   run the supervisor (:class:`hardware.supervisor.Supervisor`);
+2. the controller's step (in ``closed_loop``);
+3. ``actuate(k, torque)``: if the supervisor called a stop, the motor is stopped at once
+   (current set value 0, quick stop, disable) and the loop ends; if the task is over, an
+   orderly shut-down; else the motor current ``torque / k_t`` goes out.
+
+Every tick is recorded (time, angle, velocity, torque, measured and commanded current,
+measured period, flags) for the movement's CSV. Ctrl-C stops the motor the same way
+(``operator-abort``); any other exception too, and is raised again.
+
+Timing: the slot of tick ``k`` is fixed (no drift); ``jitter`` is the measured period less
+``T``; a cycle ``overruns`` when its work (slot wait excluded) takes longer than ``T``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.rig import FLAGS, Rig
+from hardware.supervisor import Supervisor
+from wristsim.config import Config
+from wristsim.control import AdmittanceController
+from wristsim.engine import closed_loop
+from wristsim.passivity import margin
+from wristsim.task import MovementMetrics, Task
+
+__all__ = ["MovementResult", "NonPassiveRefused", "Pacer", "RigPlant", "StartRefused",
+           "TimingStats", "run_movement"]
+
+
+class NonPassiveRefused(ValueError):
+    """The gains are not passive under the configured criterion: nothing was sent."""
+
+
+class StartRefused(RuntimeError):
+    """The handler is not at neutral (``hardware.start_tolerance``): nothing was sent."""
+
+
+@dataclass(frozen=True)
+class TimingStats:
+    """Measured loop timing [s]: period jitter percentiles and the overrun count."""
+
+    jitter_p50: float
+    jitter_p99: float
+    jitter_max: float
+    overruns: int
+    busy_p99: float           #: 99th percentile of the work per cycle [s]
+    n: int
+
+    @classmethod
+    def from_starts(cls, starts: NDArray[np.float64], busy: NDArray[np.float64],
+                    period: float) -> TimingStats:
+        if len(starts) < 2:
+            return cls(0.0, 0.0, 0.0, int(np.sum(busy > period)), 0.0, len(starts))
+        jitter = np.abs(np.diff(starts) - period)
+        return cls(float(np.percentile(jitter, 50)), float(np.percentile(jitter, 99)),
+                   float(jitter.max()), int(np.sum(busy > period)),
+                   float(np.percentile(busy, 99)), len(starts))
+
+
+class Pacer:
+    """Holds each tick to its slot ``t0 + k T`` (sleep, then spin the last 0.5 ms)."""
+
+    SPIN_S = 5e-4
+
+    def __init__(self, period: float, realtime: bool) -> None:
+        self.period, self.realtime = period, realtime
+        self.t0: float | None = None
+
+    def wait(self, k: int) -> float:
+        """Block until tick ``k``'s slot (realtime) and return the cycle's start time."""
+        now = time.perf_counter()
+        if self.t0 is None:
+            self.t0 = now
+            return now
+        if not self.realtime:
+            return now
+        slot = self.t0 + k * self.period
+        if slot - now > self.SPIN_S:
+            time.sleep(slot - now - self.SPIN_S)
+        while (now := time.perf_counter()) < slot:
+            pass
+        return now
+
+
+@dataclass
+class MovementResult:
+    """One movement on the rig: the task's metrics, why it stopped, every tick."""
+
+    B: float
+    K: float
+    metrics: MovementMetrics
+    stopped_by: str
+    stop_tick: int | None
+    rows: dict[str, NDArray]
+    timing: TimingStats
+    period: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.rows["t"])
+
+    def outcome_fields(self) -> dict:
+        """``tau_rms``, ``T_total``, ``unstable``, ``reason``, ``completed`` of the movement.
+
+        A supervisor stop keeps the task's timeout penalty (the task was still running) and
+        counts as unstable with the stop reason.
+        """
+        m = self.metrics
+        out = {"tau_rms": float(m.tau_rms[0]), "T_total": float(m.T_total[0]),
+               "unstable": bool(m.unstable[0]), "reason": str(m.reason[0]),
+               "completed": bool(m.completed[0])}
+        if self.stopped_by and not self.stopped_by.startswith("unstable:"):
+            out.update(unstable=True, reason=self.stopped_by, completed=False)
+        return out
+
+
+class RigPlant:
+    """A rig as a :class:`wristsim.engine.Plant` (see the module notes)."""
+
+    def __init__(self, cfg: Config, rig: Rig, task: Task, supervisor: Supervisor,
+                 pacer: Pacer, n_ticks: int) -> None:
+        self.cfg, self.rig, self.task, self.supervisor, self.pacer = (cfg, rig, task,
+                                                                      supervisor, pacer)
+        self.period, self.k_t = cfg.control.period, cfg.rig.torque_constant
+        self.deadline = cfg.hardware.reply_deadline * self.period
+        if not pacer.realtime:
+            # free-running (the emulator only): ticks are not wall time, so a reply is late
+            # only when it does not come at all
+            self.deadline = max(self.deadline, 0.5)
+        self.rows = {k: np.full(n_ticks, np.nan) for k in
+                     ("t", "q", "qvel", "tau", "current", "current_cmd", "dt", "busy")}
+        self.rows["flags"] = np.zeros(n_ticks, dtype=np.int64)
+        self.stopped_by, self.stop_tick = "", None
+        self._start = self._prev_start = 0.0
+        self._theta = self._tau = 0.0
+        self._n = 0
+
+    def sense(self, k: int) -> tuple[NDArray, NDArray]:
+        start = self.pacer.wait(k)
+        r = self.rig.read(k, time.monotonic() + self.deadline)
+        t = k * self.period
+        finite = all(math.isfinite(v) for v in (r.q, r.qvel, r.tau))
+        if finite:
+            self.task.update(t, np.array([r.q]), np.array([r.qvel]), np.array([r.tau]))
+            self._theta, self._tau = r.q, r.tau
+        reason = self.supervisor.check(r, self.task)
+        if reason and not self.stopped_by:
+            self.stopped_by, self.stop_tick = reason, k
+        rw = self.rows
+        flags = r.flags
+        if self.pacer.realtime and k > 0 and start - self.pacer.t0 - k * self.period \
+                >= self.period:
+            flags |= FLAGS["overrun"]                   # a whole slot late
+        for key, v in (("t", t), ("q", r.q), ("qvel", r.qvel), ("tau", r.tau),
+                       ("current", r.current), ("dt", start - self._start if k else 0.0)):
+            rw[key][k] = v
+        rw["flags"][k] = flags
+        self._start = start
+        self._n = k + 1
+        return np.array([self._theta]), np.array([self._tau])
+
+    def actuate(self, k: int, torque: NDArray) -> bool:
+        rw = self.rows
+        if self.stopped_by:
+            self.rig.safe_stop()
+            rw["current_cmd"][k] = 0.0
+            rw["flags"][k] |= FLAGS["stop"]
+            rw["busy"][k] = time.perf_counter() - self._start
+            return False
+        if not self.task.active[0]:
+            self.rig.shut_down()
+            rw["current_cmd"][k] = 0.0
+            rw["busy"][k] = time.perf_counter() - self._start
+            return False
+        rw["current_cmd"][k] = self.rig.command_current(k, float(torque[0]) / self.k_t)
+        rw["busy"][k] = time.perf_counter() - self._start
+        return True
+
+    def abort(self, reason: str) -> None:
+        """Stop the motor now (Ctrl-C, an exception) and record why."""
+        self.rig.safe_stop()
+        if not self.stopped_by:
+            self.stopped_by, self.stop_tick = reason, max(self._n - 1, 0)
+        if self._n:
+            self.rows["current_cmd"][self._n - 1] = 0.0
+            self.rows["flags"][self._n - 1] |= FLAGS["stop"]
+
+    def trimmed(self) -> dict[str, NDArray]:
+        return {k: v[:self._n] for k, v in self.rows.items()}
+
+
+def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
+                allow_non_passive: bool = False) -> float:
+    """The passivity margin of ``(B, K)``; raises :class:`NonPassiveRefused` if negative
+    (unless ``allow_non_passive``). Called before anything moves."""
+    crit = criterion or cfg.passivity.criterion
+    m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
+    if not m >= 0 and not allow_non_passive:
+        raise NonPassiveRefused(f"B = {B:g} Nms/rad, K = {K:g} Nm/rad is not passive under the "
+                                f"'{crit}' criterion (margin {m:.3g}): refused before any "
+                                "motion (--allow-non-passive overrides)")
+    return m
+
+
+def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
+                 realtime: bool, criterion: str | None = None,
+                 allow_non_passive: bool = False,
+                 targets: tuple[float, float] | None = None) -> MovementResult:
+    """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
+
+    The gains are checked against the passivity criterion and the handler's angle
+    ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive is enabled; then
+    :func:`wristsim.engine.closed_loop` runs the rig for at most ``task.timeout``.
+    ``targets`` (flexion, extension [rad]) are the game's targets: by default
+    ``task.target_flexion/target_extension``; the emulated rig shows its simulated
+    subject's own.
+    """
+    check_gains(cfg, B, K, criterion, allow_non_passive)
+    if abs(theta0) > cfg.hardware.start_tolerance:
+        raise StartRefused(f"the handler is at {theta0:.3f} rad: bring it within "
+                           f"{cfg.hardware.start_tolerance:g} rad of neutral to start")
+    period = cfg.control.period
+    n_ticks = int(np.ceil(cfg.task.timeout / period)) + 1
+    controller = AdmittanceController(cfg, B, K)
+    controller.reset(theta0)
+    task = Task(cfg, 1, None if targets is None else np.array([targets], dtype=float))
+    plant = RigPlant(cfg, rig, task, Supervisor(cfg), Pacer(period, realtime), n_ticks)
+    rig.enable()
+    try:
+        closed_loop(plant, controller, n_ticks)
+    except KeyboardInterrupt:
+        plant.abort("operator-abort")
+    except BaseException:
+        plant.abort("exception")
+        raise
+    rows = plant.trimmed()
+    starts = np.cumsum(rows["dt"])
+    timing = TimingStats.from_starts(starts, rows["busy"], period)
+    return MovementResult(float(B), float(K), task.metrics(), plant.stopped_by,
+                          plant.stop_tick, rows, timing, period)

@@ -1,0 +1,120 @@
+"""``wristsim rig optimize``: the optimizer's runner and ledger with the rig evaluator.
+
+One real movement per individual (:class:`hardware.evaluator.RigEvaluator`); the ledger
+(``ledger.sqlite``) and the movement CSVs (``logs/``) in the output folder. A run stopped
+at any point (operator, rig fault, killed process) continues in a later session with
+``--resume RUN_ID``: the runner reuses every movement the ledger holds and runs the rest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from hardware.emulator.faults import Fault
+from hardware.evaluator import RigEvaluator
+from hardware.loop import NonPassiveRefused, check_gains
+from hardware.session import RigSession
+from optim.ledger import LEDGER_NAME, Ledger
+from optim.report import progress_line
+from optim.runner import Run, drive, subject_record
+from wristsim.config import Config
+from wristsim.subjects import sample_subjects
+
+__all__ = ["HARDWARE_KEYS", "rig_optimize"]
+
+#: config keys a resumed rig session may change (the bus the rig is on today)
+HARDWARE_KEYS = ("interface", "channel")
+
+
+def _check_mode(cfg: Config, allow_non_passive: bool) -> None:
+    mode = cfg.optim.mode
+    if mode in ("unconstrained", "penalty") and not allow_non_passive:
+        raise NonPassiveRefused(f"mode {mode!r} may send controllers the "
+                                f"'{cfg.passivity.criterion}' criterion calls non-passive to "
+                                "the rig: refused without --allow-non-passive")
+    if mode == "fixed":
+        check_gains(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, None, allow_non_passive)
+
+
+def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = None,
+                 hardware: dict[str, Any] | None = None, population: str = "healthy",
+                 subject_seed: int = 1, patient: str = "", faults: Sequence[Fault] = (),
+                 allow_non_passive: bool = False, realtime: bool = True,
+                 prompt: Callable[[str], str] | None = None,
+                 progress: TextIO | None = None) -> int:
+    """Run (or resume) an optimization on the rig; return the run id.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder (the ledger and ``logs/``).
+    cfg : Config
+        Required for a new run; a resume uses the run's snapshot.
+    resume : int, optional
+        Run id to continue.
+    hardware : dict, optional
+        On resume: ``hardware.interface``/``channel`` of this session (recorded).
+    population, subject_seed : the emulated rig's simulated subject (and the ledger's
+        subject record; on a real rig ``patient`` labels the person).
+    faults, realtime : see :class:`hardware.session.RigSession`.
+    allow_non_passive : bool
+        Unconstrained search on the rig (recorded in the ledger).
+    prompt, progress : see :class:`hardware.evaluator.RigEvaluator`.
+
+    Raises
+    ------
+    hardware.evaluator.MovementAborted, hardware.evaluator.SessionStopped
+        The session ended before the run did (the ledger holds every scored movement).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    ledger = Ledger(out / LEDGER_NAME)
+    try:
+        if resume is None:
+            if cfg is None:
+                raise ValueError("a new run needs a config")
+            _check_mode(cfg, allow_non_passive)
+            subjects = sample_subjects(np.random.default_rng(subject_seed), 1, population)
+            record = subject_record(subjects, population, subject_seed, 0)
+            record["patient"] = patient
+            record["rig"] = True
+            run = Run.create(ledger, cfg, cfg.optim.mode, cfg.passivity.criterion,
+                             cfg.optim.seed, record)
+            if allow_non_passive:
+                ledger.event(run.run_id, "rig: --allow-non-passive: controllers the criterion "
+                             "calls non-passive may run on the rig")
+        else:
+            row = ledger.run(resume)
+            snapshot = Config.from_dict(row["config"])
+            changes = {f"hardware.{k}": v for k, v in (hardware or {}).items()
+                       if k in HARDWARE_KEYS and getattr(snapshot.hardware, k) != v}
+            cfg = snapshot.with_overrides(changes) if changes else snapshot
+            run = Run.resume(ledger, resume, cfg, force=bool(changes))
+            allow_non_passive = allow_non_passive or any(
+                e.startswith("rig: --allow-non-passive") for e in ledger.events(resume))
+            _check_mode(run.cfg, allow_non_passive)
+        label = run.subject_info.get("patient") or (
+            f"{run.subject_info['population']}#{run.subject_info['subject_seed']}")
+        ledger.event(run.run_id, f"rig session on {run.cfg.hardware.interface}:"
+                     f"{run.cfg.hardware.channel}")
+        with RigSession(run.cfg, faults, realtime) as session:
+            evaluator = RigEvaluator(session, out / "logs", run.mode, run.criterion,
+                                     allow_non_passive=allow_non_passive, prompt=prompt,
+                                     progress=progress, subject_label=label)
+
+            def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
+                if progress is not None:
+                    print(progress_line(rows, r.done_generations, r.generations),
+                          file=progress, flush=True)
+
+            try:
+                drive([run], evaluator, on_generation=on_generation)
+            except Exception as exc:
+                ledger.event(run.run_id, f"rig session stopped: {exc}")
+                raise
+        return run.run_id
+    finally:
+        ledger.close()

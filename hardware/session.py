@@ -1,0 +1,153 @@
+"""A session on the rig: the bus opened once, then one movement after another.
+
+:class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
+that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
+(:func:`hardware.movement_log.write_movement_log`) and measures how many periods a stop
+took on the bus. :func:`rig_optimize` is the rig's ``wristsim optimize``: the optimizer's
+runner and ledger (:mod:`optim.runner`, :mod:`optim.ledger`) with the rig evaluator
+(:class:`hardware.evaluator.RigEvaluator`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hardware.emulator.faults import Fault
+from hardware.loop import MovementResult, run_movement
+from hardware.movement_log import write_movement_log
+from hardware.rig import CanRig, SimRig
+from wristsim.config import Config
+from wristsim.noise import SeedLike
+from wristsim.subjects import Subjects
+
+__all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
+
+
+def stop_latency_periods(commands: Sequence[tuple[int, int, int]], onset_tick: int
+                         ) -> int | None:
+    """Periods from a fault's onset tick to a zero current set value on the bus.
+
+    ``commands`` are the ``(tick, mA, controlword)`` RPDO 1 frames in bus order. The stop is
+    the first zero-current frame after which no non-zero current follows; sent during tick
+    ``z``, it is on the bus before the SYNC of tick ``z + 1``: ``z - onset + 1`` periods.
+    None if no such frame.
+    """
+    z = None
+    for tick, ma, _ in commands:
+        if ma != 0:
+            z = None
+        elif z is None and tick >= onset_tick:
+            z = tick
+    return None if z is None else z - onset_tick + 1
+
+
+@dataclass
+class MovementRun:
+    """A movement's result with what the session adds: its log and the stop latency."""
+
+    result: MovementResult
+    log: Path
+    stop_latency_periods: int | None
+    margin: float
+
+
+class RigSession:
+    """The rig opened once for several movements (see the module notes).
+
+    Parameters
+    ----------
+    cfg : Config
+    faults : sequence of Fault
+        Injected by the emulated rig (``hardware.interface = "virtual"`` only).
+    realtime : bool
+        Pace the loop to ``control.rate_hz`` (always on a real rig); False lets the emulated
+        rig run as fast as it can (every tick still waits for all of its replies).
+    """
+
+    def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True
+                 ) -> None:
+        self.cfg, self.realtime = cfg, realtime
+        self.emulated = cfg.hardware.interface == "virtual"
+        if faults and not self.emulated:
+            raise ValueError("--fault is injected by the emulated rig: use --interface virtual")
+        if not self.emulated and not realtime:
+            raise ValueError("a real rig always runs paced to real time")
+        self.bench = None
+        if self.emulated:
+            from hardware.emulator import EmulatedRig
+
+            self.bench = EmulatedRig(cfg, list(faults))
+        self.rig = CanRig(cfg)
+        try:
+            self.rig.open()
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        self.rig.close()
+        if self.bench is not None:
+            self.bench.close()
+            self.bench = None
+
+    def __enter__(self) -> RigSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def movement(self, B: float, K: float, log: Path, meta: dict[str, Any], *,
+                 subject: Subjects | None = None,
+                 rng: np.random.Generator | Sequence[SeedLike] | None = None,
+                 criterion: str | None = None, allow_non_passive: bool = False
+                 ) -> MovementRun:
+        """Run one movement and write its CSV to ``log``.
+
+        On the emulated rig ``subject`` and ``rng`` make the simulated movement (the game
+        shows the subject's own targets); on the real rig they are ignored.
+        """
+        from hardware.loop import check_gains
+
+        cfg = self.cfg
+        m = check_gains(cfg, B, K, criterion, allow_non_passive)     # before anything moves
+        targets = None
+        start_tick = 0
+        if self.bench is not None:
+            if subject is None or rng is None:
+                raise ValueError("the emulated rig needs the simulated subject and its seed")
+            self.bench.attach(SimRig(cfg, subject, rng))
+            targets = (float(subject.target_flexion[0]), float(subject.target_extension[0]))
+            start_tick = self.bench.session_tick + 1
+        res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
+                           realtime=self.realtime, criterion=criterion,
+                           allow_non_passive=allow_non_passive, targets=targets)
+        latency = None
+        if res.stopped_by:
+            if self.bench is not None:
+                onset = start_tick + (res.stop_tick or 0)
+                for kind, tick in self.bench.faults.started.items():
+                    if kind != "heartbeat-loss" and tick >= start_tick:
+                        onset = min(onset, tick)
+                cmds = self.bench.recorder.current_commands(cfg.hardware.epos_node_id)
+                latency = stop_latency_periods(cmds, onset)
+            else:
+                # the loop sends the zero current in the tick that saw the fault
+                latency = 1
+        rows = res.rows
+        meta = {"B_y [Nms/rad]": float(B), "K_y [Nm/rad]": float(K),
+                "rate_hz": cfg.control.rate_hz, **meta,
+                "passive": bool(m >= 0), "stopped_by": res.stopped_by,
+                "source": "emulated-rig" if self.emulated else "rig",
+                "paced": "realtime" if self.realtime else "free-running",
+                "margin": m, "stop_latency_periods": latency,
+                "jitter_p99 [ms]": 1000.0 * res.timing.jitter_p99,
+                "overruns": res.timing.overruns}
+        write_movement_log(log, t=rows["t"], q=rows["q"], qvel=rows["qvel"], tau=rows["tau"],
+                           current=rows["current"], current_cmd=rows["current_cmd"],
+                           dt=rows["dt"], flags=rows["flags"], meta=meta)
+        return MovementRun(res, log, latency, m)
