@@ -6,6 +6,7 @@ configuration where it has them):
 =========  =====================================  ======  ==========================================
 index      object                                 type    use
 =========  =====================================  ======  ==========================================
+0x1016:01  consumer heartbeat time                u32     master id << 16 | ms, written at start-up
 0x1017     producer heartbeat time                u16 ms  written at start-up (0 in the rig's file)
 0x1018     identity (vendor 0xFB = Maxon)         u32     read by ``wristsim rig check``
 0x2003:01  software version (0x2032 on the rig)   u16     read by ``wristsim rig check``
@@ -139,6 +140,10 @@ def epos_object_dictionary(node_id: int) -> ObjectDictionary:
     od.node_id = node_id
     od.add_object(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", 0x00020192))
     od.add_object(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
+    od.add_object(_record("Consumer heartbeat time", 0x1016, [
+        ("Number of entries", dt.UNSIGNED8, 0, "ro", 2),
+        ("Consumer 1 heartbeat time", dt.UNSIGNED32, 0, "rw", 0),
+        ("Consumer 2 heartbeat time", dt.UNSIGNED32, 0, "rw", 0)]))
     od.add_object(_var("Producer heartbeat time", 0x1017, 0, dt.UNSIGNED16, "rw", 0))
     od.add_object(_record("Identity", 0x1018, [
         ("Number of entries", dt.UNSIGNED8, 0, "ro", 4),
@@ -254,7 +259,8 @@ class EposDriver:
     Notes
     -----
     Start-up (:meth:`configure`, then :meth:`enable`): NMT reset communication and wait for
-    the boot-up; SDO: 0x6060 = -3 (current mode), 0x1017 heartbeat, PDO mapping; NMT start;
+    the boot-up; SDO: 0x6060 = -3 (current mode), 0x1017 heartbeat, 0x1016 (the drive
+    watches this controller's heartbeat, which starts now), PDO mapping; NMT start;
     CiA 402 through the controlword (fault reset if the drive reports a fault, shutdown
     0x06, switch on 0x07, enable operation 0x0F), each step confirmed on the statusword.
     Cycle: TPDO 1 and 2 after each SYNC, RPDO 1 with the current set value. Stop
@@ -282,6 +288,7 @@ class EposDriver:
         self.corrupt_frames = 0
         self.controlword = CW_DISABLE_VOLTAGE
         self.rx_error: BaseException | None = None
+        self._hb_task = None
         network.subscribe(0x700 + self.node_id, self._on_heartbeat)
         network.subscribe(0x80 + self.node_id, self._on_emcy)
 
@@ -331,7 +338,11 @@ class EposDriver:
             nmt.wait_for_bootup(boot_timeout)
             sdo = self.node.sdo
             sdo[0x6060].raw = MODE_CURRENT              # written directly (see module notes)
-            sdo[0x1017].raw = self.cfg.hardware.heartbeat_producer_ms
+            hw = self.cfg.hardware
+            sdo[0x1017].raw = hw.heartbeat_producer_ms
+            # the drive watches this controller's heartbeat: if the controller dies (even
+            # SIGKILL), the drive faults and drops the current by itself
+            sdo[0x1016][1].raw = (hw.master_node_id << 16) | hw.heartbeat_consumer_ms
             self._map(self.node.tpdo[1], _TPDO1_MAP, trans_type=1)
             self._map(self.node.tpdo[2], _TPDO2_MAP, trans_type=1)
             self._map(self.node.rpdo[1], _RPDO1_MAP, trans_type=255)
@@ -346,7 +357,18 @@ class EposDriver:
             raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
         self.network.subscribe(self.tpdo1_cob, self._on_tpdo1)
         self.network.subscribe(self.tpdo2_cob, self._on_tpdo2)
+        hw = self.cfg.hardware
+        self.stop_heartbeat()
+        self._hb_task = self.network.send_periodic(0x700 + hw.master_node_id, [0x05],
+                                                   hw.heartbeat_producer_ms / 1000.0)
+        self.last_heartbeat = time.monotonic()
         nmt.send_command(0x01)                          # start remote node
+
+    def stop_heartbeat(self) -> None:
+        """Stop this controller's heartbeat (the drive then faults after its consumer time)."""
+        if self._hb_task is not None:
+            self._hb_task.stop()
+            self._hb_task = None
 
     @staticmethod
     def _map(pdo: canopen.pdo.PdoMap, entries: tuple[tuple[int, int], ...],

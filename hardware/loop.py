@@ -143,7 +143,7 @@ class RigPlant:
         if not pacer.realtime:
             # free-running (the emulator only): ticks are not wall time, so a reply is late
             # only when it does not come at all
-            self.deadline = max(self.deadline, 0.5)
+            self.deadline = max(self.deadline, 1.0)
         self.rows = {k: np.full(n_ticks, np.nan) for k in
                      ("t", "q", "qvel", "tau", "current", "current_cmd", "dt", "busy")}
         self.rows["flags"] = np.zeros(n_ticks, dtype=np.int64)

@@ -244,6 +244,7 @@ class CanRig:
             try:
                 if self.epos is not None:
                     self.epos.node.nmt.send_command(0x80)        # back to pre-operational
+                    self.epos.stop_heartbeat()
             except Exception:
                 pass
             net, self.network = self.network, None

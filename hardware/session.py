@@ -127,6 +127,8 @@ class RigSession:
                            realtime=self.realtime, criterion=criterion,
                            allow_non_passive=allow_non_passive, targets=targets)
         latency = None
+        if self.bench is not None:
+            self.rig.angle_now()     # an SDO round trip: the emulator has seen every frame
         if res.stopped_by:
             if self.bench is not None:
                 onset = start_tick + (res.stop_tick or 0)

@@ -195,10 +195,12 @@ class HardwareConfig:
     bitrate: int = _p("bit/s", 10_000, 1_000_000, doc="CAN bit rate")
     epos_node_id: int = _p("-", 1, 127, doc="CANopen node id of the EPOS drive")
     sensor_base_id: int = _p("-", 0, 0x7F, doc="ATI Net CAN base id: frames (base << 4) | op")
-    heartbeat_producer_ms: int = _p("ms", 1, 65535, doc="heartbeat period written to the "
-                                    "drive's 0x1017")
-    heartbeat_consumer_ms: float = _p("ms", 1.0, 65535.0, doc="no heartbeat for this long: "
-                                      "the drive is lost")
+    master_node_id: int = _p("-", 1, 127, doc="node id of this controller (its heartbeat)")
+    heartbeat_producer_ms: int = _p("ms", 1, 65535, doc="heartbeat period of the drive "
+                                    "(its 0x1017) and of this controller")
+    heartbeat_consumer_ms: int = _p("ms", 1, 65535, doc="no heartbeat for this long: the "
+                                    "drive is lost (here), this controller is lost (the "
+                                    "drive's 0x1016)")
     reply_deadline: float = _p("periods", 0.05, 1.0, doc="time after SYNC by which every reply "
                                "of the cycle must be in", lo_open=True)
     start_tolerance: float = _p("rad", 0.0, 1.0, doc="a movement starts only with the handler "

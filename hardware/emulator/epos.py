@@ -1,7 +1,9 @@
 """The emulated EPOS 24/5: a ``canopen.LocalNode`` with the objects the driver uses.
 
 It answers SDO with the object dictionary of :func:`hardware.epos.epos_object_dictionary`,
-follows NMT (boot-up after a reset, heartbeat from 0x1017 on its own clock), runs the CiA 402
+follows NMT (boot-up after a reset, heartbeat from 0x1017 on its own clock; it faults with
+EMCY 0x8130 when the master's heartbeat, watched through 0x1016:01, is overdue at a SYNC --
+the real drive watches it on its own clock), runs the CiA 402
 state machine on every controlword (SDO or RPDO), and on each SYNC while OPERATIONAL:
 
 1. holds the current set value of the last period through the drive's current loop (a
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from typing import TYPE_CHECKING
 
 import canopen
@@ -48,7 +51,7 @@ STATUSWORDS = {
 }
 _FORMATS = {0x2030: "h", 0x6040: "H", 0x6041: "H", 0x6064: "i", 0x606C: "i", 0x6078: "h",
             0x2062: "i", 0x6060: "b", 0x6061: "b"}
-_EMCY_OVERCURRENT = 0x2310
+_EMCY_HEARTBEAT = 0x8130         # CiA 301: life guard or heartbeat error
 
 
 def drive_lag_step(i0: float, i_set: float, period_s: float, tau_s: float
@@ -85,6 +88,8 @@ class EposEmulator:
         self.position_offset_qc = 0
         self._tpdos: list[tuple[int, struct.Struct, tuple[int, ...]]] = []
         self._rpdos: dict[int, tuple[struct.Struct, tuple[int, ...]]] = {}
+        self.master_id, self.master_timeout = 0, 0.0
+        self.master_heartbeat: float | None = None
         self.node.nmt.send_command(0x81)          # power-on: boot-up message
         self.node.nmt.send_command(0x80)          # then pre-operational
 
@@ -119,11 +124,10 @@ class EposEmulator:
             if s == "SWITCHED ON" and self.mode == MODE_CURRENT:
                 self._set_state("OPERATION ENABLED")
 
-    def fault(self) -> None:
-        """Enter FAULT: the bridge turns off and an EMCY frame goes out."""
+    def fault(self, code: int = 0x2310) -> None:
+        """Enter FAULT: the bridge turns off and an EMCY frame (``code``) goes out."""
         self._set_state("FAULT")
-        self.network.send_message(0x80 + self.node_id,
-                                  struct.pack("<HB5x", _EMCY_OVERCURRENT, 0x01))
+        self.network.send_message(0x80 + self.node_id, struct.pack("<HB5x", code, 0x01))
 
     @property
     def statusword(self) -> int:
@@ -171,6 +175,19 @@ class EposEmulator:
                 self._set_state("SWITCH ON DISABLED")
         elif cmd == 0x01:                           # start: PDOs as the master mapped them
             self._read_pdo_config()
+            consumer = int(self.node.sdo[0x1016][1].raw)
+            self.master_id, self.master_timeout = consumer >> 16, (consumer & 0xFFFF) / 1e3
+            self.master_heartbeat = None
+            if self.master_id:
+                self.network.subscribe(0x700 + self.master_id, self._on_master_heartbeat)
+
+    def _on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self.master_heartbeat = time.monotonic()
+
+    def master_lost(self) -> bool:
+        """Consumer heartbeat (0x1016:01): the master's heartbeat, once seen, is overdue."""
+        return (self.master_timeout > 0 and self.master_heartbeat is not None
+                and time.monotonic() - self.master_heartbeat > self.master_timeout)
 
     def _read_pdo_config(self) -> None:
         sdo = self.node.sdo
@@ -222,6 +239,8 @@ class EposEmulator:
         tick, faults = bench.session_tick, bench.faults
         if faults.onset("drive-fault", tick):
             self.fault()
+        elif self.master_lost() and self.state != "FAULT":
+            self.fault(_EMCY_HEARTBEAT)
         if faults.onset("heartbeat-loss", tick):
             self.node.nmt.stop_heartbeat()
         if faults.onset("encoder-jump", tick):

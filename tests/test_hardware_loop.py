@@ -1,0 +1,141 @@
+"""The rig loop on the project's one per-tick loop: SimRig, the emulated rig end to end, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hardware.emulator.epos import drive_lag_step
+from hardware.loop import NonPassiveRefused, StartRefused, run_movement
+from hardware.rig import SimRig
+from hardware.session import RigSession
+from wristsim.config import load_config
+from wristsim.sim import run_movements
+from wristsim.subjects import sample_subjects
+
+SEED = (7, 1, 0)
+#: The emulator shares one process (and two busy cores) with the master: a heartbeat thread
+#: starved for longer than the rig's 150 ms would trip either side's heartbeat watch, so the
+#: tests allow 500 ms (the heartbeat-loss test still checks the detection against it).
+HW = {"hardware.heartbeat_consumer_ms": 500}
+
+
+def _subject(seed: int = 1):
+    return sample_subjects(np.random.default_rng(seed), 1, "healthy")
+
+
+def _targets(subject) -> tuple[float, float]:
+    return float(subject.target_flexion[0]), float(subject.target_extension[0])
+
+
+def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
+    """closed_loop over RigPlant(SimRig) is run_movements: same plant, same controller."""
+    cfg = load_config(overrides={"task.timeout": 3.0, **HW})
+    subject = _subject()
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    ref = run_movements(cfg, B, K, subject, [SEED])
+    sim = SimRig(cfg, subject, [SEED])
+    res = run_movement(cfg, sim, B, K, theta0=sim.angle_now(), realtime=False,
+                       targets=_targets(subject))
+    got = sim.plant.result(np.array([B]), np.array([K]))
+    for key in ("tau_rms", "T_total", "t_end"):
+        assert getattr(got.metrics, key)[0] == getattr(ref.metrics, key)[0]
+    tr = ref.trace.movement(0)
+    n = len(tr["t"])                  # the trace's active ticks; the rig logs the end tick too
+    assert res.n_ticks == n + 1
+    np.testing.assert_array_equal(res.rows["tau"][:n], tr["tau_meas"])
+    # the commanded current is the controller's torque over k_t (the plant's record, x k_r)
+    np.testing.assert_allclose(res.rows["current_cmd"][:n] * cfg.rig.torque_constant
+                               * cfg.rig.gear_ratio, tr["tau_motor"], rtol=1e-12, atol=1e-15)
+    assert res.stopped_by == ""
+
+
+def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
+    """A full movement over CANopen against the emulated devices vs the direct simulator.
+
+    The two differ only at the bus: the sensor reports whole strain-gauge counts (each
+    torque sample off by at most the calibration's Tz rounding bound d_A), the drive takes
+    whole mA (motor torque off by at most 0.5 mA k_t, d_I = 0.5e-3 k_t k_r at the handler),
+    and the emulated current loop lags (first order, time constant tau_d: over a period it
+    delivers the impulse of a command step Delta i less Delta i tau_d (1 - e^(-T/tau_d)),
+    d_L = max |Delta i| k_t k_r tau_d / T). The encoder angle is the simulator's own
+    quantized angle, exactly. With d = d_A + d_I + d_L per tick, a stable loop keeps the
+    per-tick torque difference of the order of d: its RMS over the movement is asserted
+    below G d with a loop-gain allowance G = 3, and |Delta tau_rms| <= RMS(Delta tau)
+    (Minkowski). T_total is decided on the encoder angle in both (the rig's task on the
+    angle from the bus, the simulator's on the true angle, within half an encoder step):
+    equal within one period per target, 2 T.
+    """
+    cfg = load_config(overrides=HW)
+    subject = _subject()
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    ref = run_movements(cfg, B, K, subject, [SEED])
+    assert ref.metrics.completed[0]
+    meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "healthy#1",
+            "criterion": cfg.passivity.criterion}
+    with RigSession(cfg, realtime=False) as session:
+        run = session.movement(B, K, tmp_path / "m.csv", meta, subject=subject, rng=[SEED])
+        cal = session.rig.calibration
+    res = run.result
+    assert res.stopped_by == ""
+    f = res.outcome_fields()
+    assert f["completed"]
+    T = cfg.control.period
+    assert abs(f["T_total"] - ref.metrics.T_total[0]) <= 2 * T + 1e-9
+    rig = cfg.rig
+    d_a = cal.tz_rounding_bound
+    d_i = 0.5e-3 * rig.torque_constant * rig.gear_ratio
+    di = np.abs(np.diff(res.rows["current_cmd"]))
+    d_l = np.nanmax(di) * rig.torque_constant * rig.gear_ratio * cfg.hardware.drive_lag / T
+    d = d_a + d_i + d_l
+    tr = ref.trace.movement(0)
+    n = min(res.n_ticks, len(tr["t"]))
+    diff_rms = float(np.sqrt(np.mean((res.rows["tau"][:n] - tr["tau_meas"][:n]) ** 2)))
+    print(f"RMS torque difference {diff_rms:.3g} Nm; d_A {d_a:.3g}, d_I {d_i:.3g}, d_L {d_l:.3g} Nm; "
+          f"tau_rms {f['tau_rms']:.6f} vs {ref.metrics.tau_rms[0]:.6f} Nm")
+    assert diff_rms <= 3 * d, (diff_rms, d_a, d_i, d_l)
+    assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= diff_rms + 1e-12
+    assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= 3 * d
+
+
+def test_drive_lag_step_against_the_first_order_solution():
+    """Eq. (E1) against a fine integration of di/dt = (i_s - i)/tau."""
+    i0, i_s, T, tau = 0.3, -1.2, 0.01, 0.002
+    t = np.linspace(0.0, T, 200001)
+    i = i_s + (i0 - i_s) * np.exp(-t / tau)
+    mean, end = drive_lag_step(i0, i_s, T, tau)
+    assert end == pytest.approx(i[-1], rel=1e-12)
+    assert mean == pytest.approx(np.trapezoid(i, t) / T, rel=1e-8)
+    assert drive_lag_step(i0, i_s, T, 0.0) == (i_s, i_s)
+
+
+def test_non_passive_gains_are_refused_before_any_frame(tmp_path):
+    """No current set value, not even a start-up frame, for a non-passive controller."""
+    cfg = load_config(overrides=HW)
+    B, K = 1e-4, 1e-3                   # outside the sampled boundary
+    from wristsim.passivity import margin
+
+    assert float(margin(cfg, B, K)) < 0
+    subject = _subject()
+    meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "s",
+            "criterion": cfg.passivity.criterion}
+    with RigSession(cfg, realtime=False) as session:
+        n_before = len(session.bench.recorder.snapshot())
+        with pytest.raises(NonPassiveRefused):
+            session.movement(B, K, tmp_path / "m.csv", meta, subject=subject, rng=[SEED])
+        session.rig.angle_now()          # SDO round trip: every frame sent has been seen
+        frames = session.bench.recorder.snapshot()[n_before:]
+        rpdo = 0x200 + cfg.hardware.epos_node_id
+        assert not [f for f in frames if f.can_id == rpdo]
+        assert not [f for f in frames if f.can_id == 0x80]          # no SYNC either
+        assert session.bench.epos.state == "SWITCH ON DISABLED"
+    assert not (tmp_path / "m.csv").exists()
+
+
+def test_start_away_from_neutral_is_refused():
+    cfg = load_config(overrides={"hardware.start_tolerance": 0.01})
+    subject = _subject()
+    sim = SimRig(cfg, subject, [SEED])
+    with pytest.raises(StartRefused):
+        run_movement(cfg, sim, 0.5, 1.0, theta0=0.02, realtime=False)
+    assert sim.plant._ticks == 0
