@@ -225,6 +225,7 @@ class CanRig:
         """
         hw = self.cfg.hardware
         net = canopen.Network()
+        net.NOTIFIER_CYCLE = 0.05     # the receive thread's idle wake-up: a prompt disconnect
         net.connect(interface=hw.interface, channel=hw.channel, bitrate=hw.bitrate)
         self.network = net
         try:

@@ -86,6 +86,7 @@ class EmulatedRig:
         self.sim: SimRig | None = None
         self.faults = FaultSchedule(list(faults), cfg.control.period)
         self.network = canopen.Network()
+        self.network.NOTIFIER_CYCLE = 0.05
         self.recorder = FrameRecorder(self)
         self.network.listeners.append(self.recorder)
         self.network.connect(interface="virtual", channel=hw.channel, bitrate=hw.bitrate,
