@@ -43,7 +43,7 @@ def _controlwords(frames, node=NODE):
         if f.can_id == 0x600 + node and f.data[0] == 0x2B and f.data[1:3] == b"\x40\x60":
             out.append((f.tick, "sdo", struct.unpack_from("<H", f.data, 4)[0]))
         elif f.can_id == 0x200 + node:
-            ma, cw = struct.unpack("<hH", f.data)
+            _, cw = struct.unpack("<hH", f.data)
             out.append((f.tick, "rpdo", cw))
     return out
 

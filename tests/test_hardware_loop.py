@@ -1,4 +1,4 @@
-"""The rig loop on the project's one per-tick loop: SimRig, the emulated rig end to end, refusals."""
+"""The rig loop on the one per-tick loop: SimRig, the emulated rig end to end, refusals."""
 
 from __future__ import annotations
 
@@ -91,8 +91,8 @@ def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     tr = ref.trace.movement(0)
     n = min(res.n_ticks, len(tr["t"]))
     diff_rms = float(np.sqrt(np.mean((res.rows["tau"][:n] - tr["tau_meas"][:n]) ** 2)))
-    print(f"RMS torque difference {diff_rms:.3g} Nm; d_A {d_a:.3g}, d_I {d_i:.3g}, d_L {d_l:.3g} Nm; "
-          f"tau_rms {f['tau_rms']:.6f} vs {ref.metrics.tau_rms[0]:.6f} Nm")
+    print(f"RMS torque difference {diff_rms:.3g} Nm; d_A {d_a:.3g}, d_I {d_i:.3g}, "
+          f"d_L {d_l:.3g} Nm; tau_rms {f['tau_rms']:.6f} vs {ref.metrics.tau_rms[0]:.6f} Nm")
     assert diff_rms <= 3 * d, (diff_rms, d_a, d_i, d_l)
     assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= diff_rms + 1e-12
     assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= 3 * d
