@@ -1,7 +1,7 @@
 """The fixed-rate loop: a rig as a plant of the project's one per-tick loop.
 
-:class:`RigPlant` adapts a :class:`hardware.rig.Rig` to :class:`wristsim.engine.Plant`, so
-that :func:`wristsim.engine.closed_loop` runs the rig with the same
+:class:`RigPlant` adapts a :class:`hardware.rig.Rig` to :class:`wristsim.tick.Plant`, so
+that :func:`wristsim.tick.closed_loop` runs the rig with the same
 :class:`wristsim.control.AdmittanceController` the simulator runs. At tick ``k``:
 
 1. ``sense(k)``: wait for the tick's slot ``t0 + k T`` (:class:`Pacer`; free-running: no
@@ -35,9 +35,9 @@ from hardware.rig import FLAGS, Rig
 from hardware.supervisor import Supervisor
 from wristsim.config import Config
 from wristsim.control import AdmittanceController
-from wristsim.engine import closed_loop
 from wristsim.passivity import margin
 from wristsim.task import MovementMetrics, Task
+from wristsim.tick import closed_loop
 
 __all__ = ["MovementResult", "NonPassiveRefused", "Pacer", "RigPlant", "StartRefused",
            "TimingStats", "run_movement"]
@@ -132,7 +132,7 @@ class MovementResult:
 
 
 class RigPlant:
-    """A rig as a :class:`wristsim.engine.Plant` (see the module notes)."""
+    """A rig as a :class:`wristsim.tick.Plant` (see the module notes)."""
 
     def __init__(self, cfg: Config, rig: Rig, task: Task, supervisor: Supervisor,
                  pacer: Pacer, n_ticks: int) -> None:
@@ -227,7 +227,7 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
 
     The gains are checked against the passivity criterion and the handler's angle
     ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive is enabled; then
-    :func:`wristsim.engine.closed_loop` runs the rig for at most ``task.timeout``.
+    :func:`wristsim.tick.closed_loop` runs the rig for at most ``task.timeout``.
     ``targets`` (flexion, extension [rad]) are the game's targets: by default
     ``task.target_flexion/target_extension``; the emulated rig shows its simulated
     subject's own.

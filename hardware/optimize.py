@@ -19,7 +19,6 @@ from hardware.evaluator import RigEvaluator
 from hardware.loop import NonPassiveRefused, check_gains
 from hardware.session import RigSession
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.report import progress_line
 from optim.runner import Run, drive, subject_record
 from wristsim.config import Config
 from wristsim.subjects import sample_subjects
@@ -107,8 +106,11 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
 
             def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
                 if progress is not None:
-                    print(progress_line(rows, r.done_generations, r.generations),
-                          file=progress, flush=True)
+                    done = [x for x in rows if x["completed"]]
+                    best = min((x["tau_rms"] for x in done), default=float("nan"))
+                    print(f"generation {r.done_generations}/{r.generations} of run "
+                          f"{r.run_id} done: {len(rows)} movements, {len(done)} completed, "
+                          f"lowest tau_rms {best:.4f} Nm", file=progress, flush=True)
 
             try:
                 drive([run], evaluator, on_generation=on_generation)

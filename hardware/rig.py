@@ -4,7 +4,7 @@ A :class:`Rig` is sampled once per control tick (:meth:`Rig.read`: handler angle
 velocity [rad/s], interaction torque [Nm], measured motor current [A], status) and then
 commanded (:meth:`Rig.command_current`: motor current [A] to hold over the coming period).
 The fixed-rate loop (:mod:`hardware.loop`) turns a rig into a plant of the project's one
-per-tick loop, :func:`wristsim.engine.closed_loop`.
+per-tick loop, :func:`wristsim.tick.closed_loop`.
 
 - :class:`SimRig`: the simulated movement (:class:`wristsim.sim.MovementPlant`, one world,
   one subject) with an ideal drive. It is also what the emulated devices

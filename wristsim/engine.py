@@ -4,9 +4,10 @@ Every closed loop of the project has the same shape. At controller tick ``k`` (p
 ``T = 1/control.rate_hz``) the plant is sensed (encoder angle [rad], torque sample [Nm]), the
 one controller (:class:`wristsim.control.AdmittanceController`) turns both into a motor-side
 torque [Nm], and the plant holds that torque for one period (zero-order hold) while its
-physics advances. :func:`closed_loop` is that loop; the simulated movements
-(:class:`wristsim.sim.MovementPlant`), the imposed-motion energy probe
-(:mod:`wristsim.probe`) and the hardware loop are its plants.
+physics advances. :func:`closed_loop` (defined in :mod:`wristsim.tick`, which imports no
+MuJoCo, so that a rig host runs it without the simulator; re-exported here) is that loop;
+the simulated movements (:class:`wristsim.sim.MovementPlant`), the imposed-motion energy
+probe (:mod:`wristsim.probe`) and the hardware loop are its plants.
 
 :class:`SceneBatch` is the MuJoCo side shared by the simulator's plants: N worlds of one
 compiled scene in a :class:`mujoco.batch.Batch`, with named views and the two ways of
@@ -16,7 +17,6 @@ advancing one period (all inputs held, or per-substep inputs through ``rollout``
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -26,43 +26,11 @@ from numpy.typing import NDArray
 from wristsim.config import Config, ConfigError
 from wristsim.model import WristModel, build_model, set_subject_parameters
 from wristsim.subjects import Subjects
+from wristsim.tick import Controller, Plant, closed_loop
 
 __all__ = ["Controller", "Plant", "SceneBatch", "closed_loop", "substeps_per_tick"]
 
 FloatArray = NDArray[np.float64]
-
-
-class Controller(Protocol):
-    """Anything with the controller's tick: encoder angle and torque sample in, torque out."""
-
-    def step(self, theta: FloatArray, tau: FloatArray) -> FloatArray: ...
-
-
-class Plant(Protocol):
-    """What :func:`closed_loop` drives: sensed at each tick, then actuated for one period."""
-
-    def sense(self, k: int) -> tuple[FloatArray, FloatArray]:
-        """Encoder angle [rad] and torque sample [Nm] at tick ``k`` (time ``k T``)."""
-        ...
-
-    def actuate(self, k: int, torque: FloatArray) -> bool:
-        """Hold the motor-side torque [Nm] over ``[kT, (k+1)T)``; False when finished."""
-        ...
-
-
-def closed_loop(plant: Plant, controller: Controller, n_ticks: int) -> int:
-    """Run the sampled loop for at most ``n_ticks`` ticks; return the ticks run.
-
-    At tick ``k``: ``theta, tau = plant.sense(k)``; ``u = controller.step(theta, tau)``;
-    ``plant.actuate(k, u)`` holds ``u`` for one period (zero-order hold, eq. (C4)). The loop
-    stops after the first tick whose ``actuate`` returns False (the plant's physics is then not
-    advanced past that tick).
-    """
-    for k in range(n_ticks):
-        theta, tau = plant.sense(k)
-        if not plant.actuate(k, controller.step(theta, tau)):
-            return k + 1
-    return n_ticks
 
 
 def substeps_per_tick(cfg: Config) -> int:
