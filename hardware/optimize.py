@@ -69,13 +69,14 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
     hardware.evaluator.MovementAborted, hardware.evaluator.SessionStopped
         The session ended before the run did (the ledger holds every scored movement).
     """
+    if resume is None:
+        if cfg is None:
+            raise ValueError("a new run needs a config")
+        _check_mode(cfg, allow_non_passive)            # before anything is written
     out.mkdir(parents=True, exist_ok=True)
     ledger = Ledger(out / LEDGER_NAME)
     try:
         if resume is None:
-            if cfg is None:
-                raise ValueError("a new run needs a config")
-            _check_mode(cfg, allow_non_passive)
             subjects = sample_subjects(np.random.default_rng(subject_seed), 1, population)
             record = subject_record(subjects, population, subject_seed, 0)
             record["patient"] = patient
