@@ -4,7 +4,10 @@ point (``wristsim`` never imports ``hardware``).
 ``--interface socketcan --channel can0`` talks to the rig; ``--interface virtual`` runs the
 same CAN stack against the emulated rig (an EPOS and an ATI Net CAN emulator backed by the
 simulator) on python-can's virtual bus, where ``--fault KIND[@SECONDS]`` injects faults.
-Bad input: one ``error:`` line, exit status 2, nothing written. A rig that does not answer,
+On the virtual bus the loop is free-running by default (each tick as soon as all of its
+replies are in: the emulated devices share this process, and their physics cannot promise an
+answer within a real-time deadline); ``--realtime`` paces it. Bad input: one ``error:``
+line, exit status 2, nothing written. A rig that does not answer,
 or a session stopped before its run finished: an ``error:`` line and exit status 1.
 """
 
@@ -44,9 +47,12 @@ def _faults(args: argparse.Namespace, cfg: Config) -> list:
         raise UsageError(str(exc)) from None
     if faults and cfg.hardware.interface != "virtual":
         raise UsageError("--fault is injected by the emulated rig: use --interface virtual")
-    if args.free_run and cfg.hardware.interface != "virtual":
-        raise UsageError("--free-run is for the emulated rig (--interface virtual) only")
     return faults
+
+
+def _realtime(args: argparse.Namespace, cfg: Config) -> bool:
+    """A real rig always runs in real time; the emulated rig only with ``--realtime``."""
+    return cfg.hardware.interface != "virtual" or args.realtime
 
 
 def _prompt(args: argparse.Namespace):
@@ -94,7 +100,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
                               check_population(args.population))
     prompt = _prompt(args)
     try:
-        with RigSession(cfg, faults, realtime=not args.free_run) as session:
+        with RigSession(cfg, faults, realtime=_realtime(args, cfg)) as session:
             if prompt is not None and prompt("Handler at neutral? Enter starts the movement, "
                                              "q cancels: ").strip().lower().startswith("q"):
                 return _fail("cancelled by the operator before the movement")
@@ -159,18 +165,20 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             hardware = {k: getattr(args, k) for k in ("interface", "channel")
                         if getattr(args, k) is not None}
             base = _resumed_config(out, args)
-            faults = _faults(args, base.with_overrides(
-                {"hardware.interface": hardware.get("interface", base.hardware.interface)}))
+            session_cfg = base.with_overrides(
+                {"hardware.interface": hardware.get("interface", base.hardware.interface)})
+            faults = _faults(args, session_cfg)
         else:
             cfg = _config(args, extra)
             hardware = None
             faults = _faults(args, cfg)
+            session_cfg = cfg
             check_population(args.population)
         run_id = rig_optimize(out, cfg, resume=args.resume, hardware=hardware,
                               population=args.population, subject_seed=args.subject_seed,
                               patient=args.patient or "", faults=faults,
                               allow_non_passive=args.allow_non_passive,
-                              realtime=not args.free_run, prompt=_prompt(args),
+                              realtime=_realtime(args, session_cfg), prompt=_prompt(args),
                               progress=sys.stderr)
     except (NonPassiveRefused, NoPassivePoint, ConfigMismatch, ResumeError, LedgerError,
             ConfigError) as exc:
@@ -278,8 +286,10 @@ def _movement_options(p: argparse.ArgumentParser) -> None:
                    help="inject a fault on the emulated rig: sensor-silence, heartbeat-loss, "
                    "drive-fault, corrupt-frame, absurd-torque, encoder-jump, rx-exception "
                    "(SECONDS of movement time in the session, default 0.5; repeatable)")
-    p.add_argument("--free-run", action="store_true",
-                   help="emulated rig: run ticks as fast as the replies come, not in real time")
+    p.add_argument("--realtime", action="store_true",
+                   help="emulated rig: hold the ticks to real time (default there: free-running, "
+                   "each tick as soon as its replies are in; a real rig always runs in real "
+                   "time)")
     p.add_argument("--allow-non-passive", action="store_true",
                    help="let controllers the criterion calls non-passive move the rig")
     p.add_argument("--criterion", choices=("paper", "exact", "sampled"),

@@ -222,7 +222,8 @@ def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
 def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                  realtime: bool, criterion: str | None = None,
                  allow_non_passive: bool = False,
-                 targets: tuple[float, float] | None = None) -> MovementResult:
+                 targets: tuple[float, float] | None = None,
+                 supervisor: Supervisor | None = None) -> MovementResult:
     """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
 
     The gains are checked against the passivity criterion and the handler's angle
@@ -230,7 +231,8 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     :func:`wristsim.tick.closed_loop` runs the rig for at most ``task.timeout``.
     ``targets`` (flexion, extension [rad]) are the game's targets: by default
     ``task.target_flexion/target_extension``; the emulated rig shows its simulated
-    subject's own.
+    subject's own. ``supervisor`` defaults to :class:`hardware.supervisor.Supervisor`
+    (the loop benchmark passes one that only counts).
     """
     check_gains(cfg, B, K, criterion, allow_non_passive)
     if abs(theta0) > cfg.hardware.start_tolerance:
@@ -241,7 +243,8 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     controller = AdmittanceController(cfg, B, K)
     controller.reset(theta0)
     task = Task(cfg, 1, None if targets is None else np.array([targets], dtype=float))
-    plant = RigPlant(cfg, rig, task, Supervisor(cfg), Pacer(period, realtime), n_ticks)
+    plant = RigPlant(cfg, rig, task, supervisor or Supervisor(cfg), Pacer(period, realtime),
+                     n_ticks)
     rig.enable()
     try:
         closed_loop(plant, controller, n_ticks)

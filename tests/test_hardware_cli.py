@@ -18,7 +18,7 @@ from wristsim.cli import main
 
 #: short movements (the end-to-end tolerance test in test_hardware_loop runs a full one) and
 #: the heartbeat allowance of the other hardware tests (one process, two busy cores)
-FAST = ["--free-run", "--set", "task.timeout=0.4", "--set", "hardware.heartbeat_consumer_ms=500"]
+FAST = ["--set", "task.timeout=0.4", "--set", "hardware.heartbeat_consumer_ms=500"]
 
 
 def _wristsim(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -116,8 +116,7 @@ def test_rig_optimization_killed_mid_run_resumes_without_repeating_a_movement(tm
     args = ["rig", "optimize", "--interface", "virtual", "--auto", "--generations", "2",
             "--pop", "2", "--seed", "5", *FAST]
     # a resumed session takes the run's own config from the ledger (its snapshot)
-    resume = ["rig", "optimize", "--interface", "virtual", "--auto", "--free-run",
-              "--resume", "1"]
+    resume = ["rig", "optimize", "--interface", "virtual", "--auto", "--resume", "1"]
     code, _, err = _main(capsys, *args, "--out", str(tmp_path / "ref"))   # uninterrupted
     assert code == 0, err
     expected = [r[:7] for r in _rows(tmp_path / "ref" / "ledger.sqlite")]

@@ -84,6 +84,7 @@ class EmulatedRig:
         self.session_tick = -1            # SYNCs seen since the emulator started, less one
         self.movement_tick = -1           # SYNCs seen in the current movement, less one
         self.sim: SimRig | None = None
+        self.stepped = True               # the running period's physics is done
         self.faults = FaultSchedule(list(faults), cfg.control.period)
         self.network = canopen.Network()
         self.network.NOTIFIER_CYCLE = 0.05
@@ -98,6 +99,10 @@ class EmulatedRig:
         """Drive the devices from ``sim`` from the next SYNC on (one simulated movement)."""
         self.sim = sim
         self.movement_tick = -1
+        self.stepped = True
+        if sim is not None:                # the first tick's sample, ready for its SYNC
+            sim.sample(0)
+            self.movement_tick = 0
 
     def fault_onset_tick(self, kind: str) -> int | None:
         """Session tick at which an injected fault began (None if it has not)."""

@@ -4,15 +4,17 @@ It answers SDO with the object dictionary of :func:`hardware.epos.epos_object_di
 follows NMT (boot-up after a reset, heartbeat from 0x1017 on its own clock; it faults with
 EMCY 0x8130 when the master's heartbeat, watched through 0x1016:01, is overdue at a SYNC --
 the real drive watches it on its own clock), runs the CiA 402
-state machine on every controlword (SDO or RPDO), and on each SYNC while OPERATIONAL:
+state machine on every controlword (SDO or RPDO), and while OPERATIONAL:
 
-1. holds the current set value of the last period through the drive's current loop (a
-   first-order lag of time constant ``hardware.drive_lag``; the period mean of the lagged
-   current is what the simulated motor receives, its end value is the next "current actual"),
-   only in OPERATION ENABLED (otherwise the bridge is off: no current);
-2. samples the simulated rig (:class:`hardware.rig.SimRig`) for the new tick;
-3. sends every enabled synchronous TPDO with the objects the master mapped (a ``LocalNode``
-   sends no PDOs by itself).
+1. on the first RPDO after a SYNC (or at the next SYNC if none came) it holds the current
+   set value over the period through the drive's current loop (a first-order lag of time
+   constant ``hardware.drive_lag``; the period mean of the lagged current is what the
+   simulated motor receives, its end value the next "current actual"; no current unless
+   OPERATION ENABLED), steps the simulated rig (:class:`hardware.rig.SimRig`) one period and
+   samples the next tick -- during the master's wait for its next slot, so that the device
+   answers the SYNC at once;
+2. on each SYNC it sends every enabled synchronous TPDO with the objects the master mapped
+   (a ``LocalNode`` sends no PDOs by itself).
 
 Drive lag, eq. (E1): over a period T from ``i_0`` towards the set value ``i_s``,
 ``i(T) = i_s + (i_0 - i_s) e^{-T/tau}`` and the mean is
@@ -209,6 +211,26 @@ class EposEmulator:
                     self._rpdos[cob & 0x7FF] = (fmt, indices)
                     self.network.subscribe(cob & 0x7FF, self._on_rpdo)
 
+    def advance(self) -> None:
+        """Step the simulated rig over the running period with the current set value
+        through the current loop, eq. (E1), and sample the next tick (once per period)."""
+        bench = self.bench
+        driving = self.state == "OPERATION ENABLED"
+        i_set = self.current_set_ma / 1000.0 if driving else 0.0
+        if self.state in ("SWITCH ON DISABLED", "READY TO SWITCH ON", "FAULT"):
+            i_mean = i_end = 0.0                     # bridge off
+        else:
+            limit = self.node.sdo[0x6410][2].raw / 1000.0
+            i_set = max(-limit, min(limit, i_set))
+            i_mean, i_end = drive_lag_step(self.current_a, i_set, self.period, self.lag)
+        sim = bench.sim
+        if sim is not None and bench.movement_tick >= 0:
+            sim.apply(bench.movement_tick, i_mean)
+            bench.movement_tick += 1
+            sim.sample(bench.movement_tick)
+        self.current_a = i_end
+        bench.stepped = True
+
     def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if self.node.nmt.state != "OPERATIONAL" or can_id not in self._rpdos:
             return
@@ -220,6 +242,10 @@ class EposEmulator:
                 self.current_set_ma = value
             elif index == 0x6040:
                 self.apply_controlword(value)
+        if not self.bench.stepped:
+            # the period's command is in: step the physics now, while the master waits for
+            # the next slot, so that the next SYNC is answered at once
+            self.advance()
 
     # -- cycle --------------------------------------------------------------------------
     def _position_qc(self) -> int:
@@ -245,23 +271,14 @@ class EposEmulator:
             self.node.nmt.stop_heartbeat()
         if faults.onset("encoder-jump", tick):
             self.position_offset_qc += 1000
-        # 1. the last period, with the current set value held through the current loop
-        driving = self.state == "OPERATION ENABLED"
-        i_set = self.current_set_ma / 1000.0 if driving else 0.0
-        if self.state in ("SWITCH ON DISABLED", "READY TO SWITCH ON", "FAULT"):
-            i_mean = i_end = 0.0                     # bridge off
-        else:
-            limit = self.node.sdo[0x6410][2].raw / 1000.0
-            i_set = max(-limit, min(limit, i_set))
-            i_mean, i_end = drive_lag_step(self.current_a, i_set, self.period, self.lag)
+        if not bench.stepped:
+            self.advance()                            # no RPDO came: the held set value
         sim = bench.sim
-        if sim is not None:
-            if bench.movement_tick >= 0:
-                sim.apply(bench.movement_tick, i_mean)
-            bench.movement_tick += 1
-            sim.sample(bench.movement_tick)
-        self.current_a = i_end
-        # 2. the synchronous TPDOs
+        if sim is not None and bench.movement_tick < 0:
+            bench.movement_tick = 0
+            sim.sample(0)
+        bench.stepped = False                         # the new period runs
+        # the synchronous TPDOs
         if faults.onset("rx-exception", tick):
             self.network.send_message(0x180 + self.node_id, b"\x00\x00\x00")
             return
