@@ -151,8 +151,10 @@ class RigPlant:
         self._start = self._prev_start = 0.0
         self._theta = self._tau = 0.0
         self._n = 0
+        self._k = 0                         # the tick in progress
 
     def sense(self, k: int) -> tuple[NDArray, NDArray]:
+        self._k = k
         start = self.pacer.wait(k)
         r = self.rig.read(k, time.monotonic() + self.deadline)
         t = k * self.period
@@ -197,7 +199,7 @@ class RigPlant:
         """Stop the motor now (Ctrl-C, an exception) and record why."""
         self.rig.safe_stop()
         if not self.stopped_by:
-            self.stopped_by, self.stop_tick = reason, max(self._n - 1, 0)
+            self.stopped_by, self.stop_tick = reason, self._k
         if self._n:
             self.rows["current_cmd"][self._n - 1] = 0.0
             self.rows["flags"][self._n - 1] |= FLAGS["stop"]
