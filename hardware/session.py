@@ -3,9 +3,8 @@
 :class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
 that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
 (:func:`hardware.movement_log.write_movement_log`) and measures how many periods a stop
-took on the bus. :func:`rig_optimize` is the rig's ``wristsim optimize``: the optimizer's
-runner and ledger (:mod:`optim.runner`, :mod:`optim.ledger`) with the rig evaluator
-(:class:`hardware.evaluator.RigEvaluator`).
+took on the bus. The rig evaluator (:mod:`hardware.evaluator`) and ``wristsim rig
+optimize`` (:mod:`hardware.optimize`) run their movements through it.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 Run: ``python scripts/bench_loop.py [--seconds 2] [--rates 100 500 1000]``.
 
+0. The pacing alone: the same loop on a rig that answers at once (no bus): what the sleep and
+   spin of :class:`hardware.loop.Pacer` reach with this interpreter and machine load.
 1. The CAN stack alone: the fixed-rate loop (:func:`hardware.loop.run_movement`, paced to
    real time) against the emulated drive and sensor with no physics behind them (they answer
    from fixed values), for ``--seconds`` at each rate. Printed: period jitter ``|period - T|``
@@ -10,7 +12,7 @@ Run: ``python scripts/bench_loop.py [--seconds 2] [--rates 100 500 1000]``.
    ``hardware.reply_deadline``). The supervisor only counts here (nothing moves), so that a
    late reply is measured instead of ending the run.
 2. The whole emulated rig at 100 Hz: the same, with the simulated movement (MuJoCo, human
-   model, task) stepped by the emulated drive in the same process.
+   model, task) stepped by the emulated drive in the same process (supervisor counting).
 3. The bus load of one cycle (7 frames, worst-case bit stuffing) at 250 kbit/s (the rig's
    drive configuration) and 1 Mbit/s, and the rate at which the bus is full.
 
@@ -23,17 +25,14 @@ frame times of part 3.
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
 from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max_rate_hz
 from hardware.emulator import EmulatedRig
 from hardware.loop import run_movement
-from hardware.rig import CanRig
-from hardware.session import RigSession
+from hardware.rig import CanRig, RigReading, SimRig
 from hardware.supervisor import Supervisor
 from wristsim.config import load_config
 from wristsim.subjects import sample_subjects
@@ -53,6 +52,31 @@ class CountingSupervisor(Supervisor):
         return ""
 
 
+class StillRig:
+    """Measurement only: a rig that answers at once with the handler at rest (no bus)."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+
+    def open(self) -> None: ...
+    def close(self) -> None: ...
+    def enable(self) -> None: ...
+    def safe_stop(self) -> None: ...
+    def shut_down(self) -> None: ...
+
+    def angle_now(self) -> float:
+        return 0.0
+
+    def read(self, k: int, deadline: float) -> RigReading:
+        return RigReading(0.0, 0.0, 0.0, 0.0, 0x27, 0)
+
+    def command_current(self, k: int, current_a: float) -> float:
+        return current_a
+
+    def status(self) -> dict:
+        return {}
+
+
 def _row(label: str, res, period: float) -> str:
     t = res.timing
     incomplete = int(np.count_nonzero(res.rows["flags"] & 0b1111111))
@@ -68,7 +92,16 @@ def main() -> None:
     args = ap.parse_args()
     header = (f"{'loop':<28} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'p99/T':>8} "
               f"{'overruns':>9} {'busy99 ms':>9} {'incomp':>6} {'cycles':>7}")
-    print("1. CAN stack alone (emulated devices, no physics), paced to real time")
+    print("0. The pacing alone (a rig that answers at once, no bus), paced to real time")
+    print(header)
+    for rate in args.rates:
+        cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds})
+        res = run_movement(cfg, StillRig(cfg.control.period), cfg.optim.fixed_B,
+                           cfg.optim.fixed_K, theta0=0.0, realtime=True,
+                           allow_non_passive=True, supervisor=CountingSupervisor(cfg))
+        print(_row(f"{rate:g} Hz", res, cfg.control.period), flush=True)
+
+    print("\n1. CAN stack alone (emulated devices, no physics), paced to real time")
     print(header)
     for rate in args.rates:
         cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds,
@@ -92,17 +125,24 @@ def main() -> None:
     cfg = load_config(overrides={"task.timeout": max(args.seconds, 3.0),
                                  "hardware.heartbeat_consumer_ms": 500})
     subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
-    meta = {"mode": "bench", "generation": 0, "individual": 0, "subject": "healthy#1",
-            "criterion": cfg.passivity.criterion}
-    with tempfile.TemporaryDirectory() as tmp, RigSession(cfg, realtime=True) as session:
-        t0 = time.perf_counter()
-        run = session.movement(cfg.optim.fixed_B, cfg.optim.fixed_K, Path(tmp) / "m.csv", meta,
-                               subject=subject, rng=[(1,)])
-        wall = time.perf_counter() - t0
-    print(_row("100 Hz, emulated rig", run.result, cfg.control.period)
-          + (f"  stopped by {run.result.stopped_by}" if run.result.stopped_by else ""))
-    print(f"   {run.result.n_ticks} ticks in {wall:.2f} s wall "
-          f"({run.result.n_ticks * cfg.control.period / wall:.2f} x real time)")
+    with EmulatedRig(cfg) as bench:
+        rig = CanRig(cfg)
+        rig.open()
+        sup = CountingSupervisor(cfg)
+        try:
+            bench.attach(SimRig(cfg, subject, [(1,)]))
+            t0 = time.perf_counter()
+            res = run_movement(cfg, rig, cfg.optim.fixed_B, cfg.optim.fixed_K,
+                               theta0=rig.angle_now(), realtime=True, supervisor=sup,
+                               targets=(float(subject.target_flexion[0]),
+                                        float(subject.target_extension[0])))
+            wall = time.perf_counter() - t0
+        finally:
+            rig.close()
+    print(_row("100 Hz, emulated rig", res, cfg.control.period)
+          + (f"  would stop: {sup.counts}" if sup.counts else ""))
+    print(f"   {res.n_ticks} ticks in {wall:.2f} s wall "
+          f"({res.n_ticks * cfg.control.period / wall:.2f} x real time)")
 
     print("\n3. CAN bus budget of one cycle (worst-case bit stuffing; bits without stuffing)")
     for name, n in CYCLE_FRAMES:
