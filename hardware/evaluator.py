@@ -10,8 +10,8 @@ the ledger before the next movement starts.
 A movement stopped by a fault of the rig (:data:`hardware.supervisor.RIG_FAULTS`: bus,
 drive, sensor, operator abort) says nothing about the controller: it is not yielded;
 :class:`MovementAborted` is raised instead and the run continues, with that individual run
-again, when it is resumed. A stop the controller caused (limits, energy, instability) is
-scored as an unstable movement.
+again, when it is resumed (its log is kept as ``..._stoppedN.csv``). A stop the controller
+caused (limits, energy, instability) is scored as an unstable movement.
 """
 
 from __future__ import annotations
@@ -102,7 +102,12 @@ class RigEvaluator:
                       f"{f['T_total']:.2f} s {f['reason'] or 'completed'}{stop} "
                       f"log={log.name}", file=self.progress, flush=True)
             if res.stopped_by in RIG_FAULTS:
-                raise MovementAborted(req, res.stopped_by, log)
+                # keep the stopped movement's log: the re-run on resume writes its own
+                n = 1
+                while (kept := log.with_name(f"{log.stem}_stopped{n}.csv")).exists():
+                    n += 1
+                log.replace(kept)
+                raise MovementAborted(req, res.stopped_by, kept)
             rows = res.rows
             trace = {"t": rows["t"], "q": rows["q"], "qdot": rows["qvel"],
                      "tau_meas": rows["tau"], "current": rows["current"],

@@ -108,10 +108,11 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
             def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
                 if progress is not None:
                     done = [x for x in rows if x["completed"]]
-                    best = min((x["tau_rms"] for x in done), default=float("nan"))
+                    best = (f", lowest tau_rms {min(x['tau_rms'] for x in done):.4f} Nm"
+                            if done else "")
                     print(f"generation {r.done_generations}/{r.generations} of run "
-                          f"{r.run_id} done: {len(rows)} movements, {len(done)} completed, "
-                          f"lowest tau_rms {best:.4f} Nm", file=progress, flush=True)
+                          f"{r.run_id} done: {len(rows)} movements, {len(done)} completed"
+                          f"{best}", file=progress, flush=True)
 
             try:
                 drive([run], evaluator, on_generation=on_generation)

@@ -76,6 +76,7 @@ def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path
     assert info.value.reason == REASON[kind]
     assert (info.value.request.generation, info.value.request.individual) == (1, 1)
     assert _meta(info.value.log)["stopped_by"] == REASON[kind]
+    assert info.value.log.name == "run1_g01_i01_stopped1.csv"      # kept beside the re-run
     with sqlite3.connect(out / "ledger.sqlite") as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     with Ledger(out / "ledger.sqlite") as ledger:
@@ -89,6 +90,8 @@ def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path
         assert [(r["generation"], r["individual"]) for r in rows] == [(1, 0), (1, 1)]
         assert rows[0] == first[0]
         assert ledger.run(1)["status"] == "finished"
+    assert _meta(out / "logs" / "run1_g01_i01.csv")["stopped_by"] == ""
+    assert _meta(out / "logs" / "run1_g01_i01_stopped1.csv")["stopped_by"] == REASON[kind]
 
 
 def test_fault_option_parsing():
