@@ -228,11 +228,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             rig = session.rig
             status = rig.status()
             # a few SYNC cycles with the drive disabled: do the PDOs and replies come back?
+            # (the emulated devices are not held to the real-time deadline: see the notes)
+            wait = (hw.reply_deadline * cfg.control.period if hw.interface != "virtual"
+                    else 1.0)
             t_reply = []
             missing = 0
             for k in range(20):
                 t0 = time.monotonic()
-                r = rig.read(k, t0 + hw.reply_deadline * cfg.control.period)
+                r = rig.read(k, t0 + wait)
                 if r.flags:
                     missing += 1
                 t_reply.append(time.monotonic() - t0)

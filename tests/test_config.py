@@ -16,8 +16,9 @@ from wristsim.config import (
     parse_set_options,
 )
 
-DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml")
-SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim")
+DEFAULT_FILES = ("params/rig.toml", "params/task.toml", "params/optim.toml",
+                 "params/hardware.toml")
+SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim", "hardware")
 
 
 def _file_values() -> dict[str, dict]:

@@ -209,3 +209,13 @@ def test_ati_driver_flags_a_short_reply_as_corrupt():
             assert r is not None and r.corrupt
         finally:
             rig.close()
+
+
+def test_hardware_config_is_validated():
+    from wristsim.config import ConfigError
+
+    for key, value in (("hardware.torque_sign", 0), ("hardware.bitrate", 5_000_000),
+                       ("hardware.epos_node_id", 128), ("hardware.reply_deadline", 0.0),
+                       ("hardware.interface", 3)):
+        with pytest.raises(ConfigError, match=key.split(".")[1]):
+            load_config(overrides={key: value})
