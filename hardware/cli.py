@@ -67,11 +67,13 @@ def _prompt(args: argparse.Namespace):
 
 
 def _rig_errors():
+    import can
+
     from hardware.ati import SensorError
     from hardware.epos import DriveError
     from hardware.loop import StartRefused
 
-    return (DriveError, SensorError, StartRefused, OSError)
+    return (DriveError, SensorError, StartRefused, OSError, can.CanError)
 
 
 def _fail(message: str) -> int:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,7 +110,6 @@ class MovementResult:
     rows: dict[str, NDArray]
     timing: TimingStats
     period: float
-    extra: dict = field(default_factory=dict)
 
     @property
     def n_ticks(self) -> int:
@@ -169,7 +168,7 @@ class RigPlant:
         flags = r.flags
         if self.pacer.realtime and k > 0 and start - self.pacer.t0 - k * self.period \
                 >= self.period:
-            flags |= FLAGS["overrun"]                   # a whole slot late
+            flags |= FLAGS["late"]                      # a whole slot late
         for key, v in (("t", t), ("q", r.q), ("qvel", r.qvel), ("tau", r.tau),
                        ("current", r.current), ("dt", start - self._start if k else 0.0)):
             rw[key][k] = v

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+import can
 import canopen
 import numpy as np
 
@@ -32,6 +33,7 @@ from wristsim.subjects import Subjects
 
 __all__ = ["FLAGS", "CanRig", "Rig", "RigReading", "SimRig", "flag_names"]
 
+
 #: Bits of a cycle's ``flags`` (logged per row as an integer).
 FLAGS = {
     "drive-timeout": 1 << 0,       # TPDOs of the cycle not in by the deadline
@@ -41,7 +43,7 @@ FLAGS = {
     "drive-fault": 1 << 4,         # statusword FAULT (or not OPERATION ENABLED while moving)
     "heartbeat-timeout": 1 << 5,   # no drive heartbeat within hardware.heartbeat_consumer_ms
     "rx-exception": 1 << 6,        # the bus's receive thread died
-    "overrun": 1 << 7,             # the cycle started a period or more late
+    "late": 1 << 7,                # the cycle started a whole period after its slot
     "stop": 1 << 8,                # the supervisor stopped the motor at this tick
 }
 
@@ -226,7 +228,11 @@ class CanRig:
         hw = self.cfg.hardware
         net = canopen.Network()
         net.NOTIFIER_CYCLE = 0.05     # the receive thread's idle wake-up: a prompt disconnect
-        net.connect(interface=hw.interface, channel=hw.channel, bitrate=hw.bitrate)
+        try:
+            net.connect(interface=hw.interface, channel=hw.channel, bitrate=hw.bitrate)
+        except (OSError, ValueError, ImportError, can.CanError) as exc:
+            raise OSError(f"cannot open the CAN bus {hw.interface}:{hw.channel} at "
+                          f"{hw.bitrate} bit/s: {exc}") from None
         self.network = net
         try:
             self.epos = EposDriver(net, self.cfg)
