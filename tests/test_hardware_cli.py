@@ -82,11 +82,11 @@ def test_rig_commands_refuse_bad_input_with_one_error_line(tmp_path, capsys):
     assert not (tmp_path / "u" / "ledger.sqlite").exists()
 
 
-def test_rig_check_reports_both_devices_without_motion():
-    p = _wristsim("rig", "check", "--interface", "virtual", "--json",
-                  "--set", "hardware.heartbeat_consumer_ms=500")
-    assert p.returncode == 0, p.stderr
-    s = json.loads(p.stdout)
+def test_rig_check_reports_both_devices_without_motion(capsys):
+    code, out, err = _main(capsys, "rig", "check", "--interface", "virtual", "--json",
+                           "--set", "hardware.heartbeat_consumer_ms=500")
+    assert code == 0, err
+    s = json.loads(out)
     assert s["epos"]["vendor_id"] == 0xFB and s["epos"]["nmt_state"] == "OPERATIONAL"
     assert s["epos"]["cia402_state"] == "SWITCH ON DISABLED"          # never enabled
     assert s["epos"]["continuous_current_ma"] == 5000
