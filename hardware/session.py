@@ -19,7 +19,7 @@ import numpy as np
 from hardware.emulator.faults import Fault
 from hardware.loop import MovementResult, run_movement
 from hardware.movement_log import write_movement_log
-from hardware.rig import CanRig, SimRig
+from hardware.rig import FLAGS, CanRig, SimRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.subjects import Subjects
@@ -147,7 +147,8 @@ class RigSession:
                 "paced": "realtime" if self.realtime else "free-running",
                 "margin": m, "stop_latency_periods": latency,
                 "jitter_p99 [ms]": 1000.0 * res.timing.jitter_p99,
-                "overruns": res.timing.overruns}
+                "overruns": res.timing.overruns,
+                "flag bits": " ".join(f"{name}={bit}" for name, bit in FLAGS.items())}
         write_movement_log(log, t=rows["t"], q=rows["q"], qvel=rows["qvel"], tau=rows["tau"],
                            current=rows["current"], current_cmd=rows["current_cmd"],
                            dt=rows["dt"], flags=rows["flags"], meta=meta)

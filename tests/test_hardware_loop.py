@@ -50,6 +50,23 @@ def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
     assert res.stopped_by == ""
 
 
+def test_pacing_to_real_time_does_not_change_the_movement():
+    """The paced loop (sleep and spin to each slot) computes what the free-running one does;
+    only when each tick starts differs (no wall-clock time is asserted)."""
+    cfg = load_config(overrides={"task.timeout": 0.3})
+    subject = _subject()
+    runs = []
+    for realtime in (False, True):
+        sim = SimRig(cfg, subject, [SEED])
+        runs.append(run_movement(cfg, sim, 0.5, 1.0, theta0=sim.angle_now(),
+                                 realtime=realtime, targets=_targets(subject)))
+    free, paced = runs
+    assert paced.n_ticks == free.n_ticks == 31
+    for key in ("q", "qvel", "tau", "current_cmd"):
+        np.testing.assert_array_equal(paced.rows[key], free.rows[key])
+    assert paced.timing.n == 31
+
+
 def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     """A full movement over CANopen against the emulated devices vs the direct simulator.
 
