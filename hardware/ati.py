@@ -40,6 +40,8 @@ from numpy.typing import NDArray
 from wristsim.config import Config
 
 __all__ = [
+    "FORCE_UNITS_N",
+    "OP_ACTIVE_CAL",
     "OP_CALIBRATION",
     "OP_COUNTS",
     "OP_FIRMWARE",
@@ -47,6 +49,8 @@ __all__ = [
     "OP_READ_SG2",
     "OP_SERIAL",
     "OP_UNITS",
+    "SG_FIRST",
+    "SG_SECOND",
     "STATUS_ERROR",
     "TORQUE_UNITS_NM",
     "AtiDriver",

@@ -65,6 +65,7 @@ __all__ = [
     "EposDriver",
     "EposUnits",
     "epos_object_dictionary",
+    "milliamps",
     "statusword_state",
 ]
 
