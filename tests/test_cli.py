@@ -120,7 +120,8 @@ def test_passivity_verdicts_against_hand_derived_conditions(capsys):
     (row,) = json.loads(out)
     assert eq4 > 0 and row["passive"]
     # rounding of eq. 4's three products and two sums: a few EPS of its largest term
-    assert row["margin"] == pytest.approx(eq4, rel=0, abs=8 * EPS * (D + 0.05 * (J * P + D**2 * kr)))
+    terms = D + 0.05 * (J * P + D**2 * kr)
+    assert row["margin"] == pytest.approx(eq4, rel=0, abs=8 * EPS * terms)
     # the exact criterion of the default rig: a boundary in B alone, crossed by 1 % each way
     B_star = exact_boundary_B(CFG)
     argv = ["passivity", "--criterion", "exact", "--json"]
@@ -243,7 +244,7 @@ def test_probe_json_against_the_sampled_prediction(capsys):
 
 def test_probe_text(capsys):
     code, out, err = run(capsys, "probe", "--gains", "0.5", "1", "--seed", "3")
-    assert code == 0
+    assert code == 0 and "error" not in err          # stderr: the probe's progress
     lines = out.splitlines()
     assert lines[0].startswith("B = 0.5 Nms/rad, K = 1 Nm/rad: ")
     assert "absorbs energy at every probe frequency" in lines[0]
@@ -352,7 +353,7 @@ def test_optimize_out_creates_missing_parents(capsys, tmp_path):
 
 def _console_script() -> Path:
     script = Path(sys.executable).with_name("wristsim")
-    assert script.is_file(), f"the wristsim console script is not installed next to {sys.executable}"
+    assert script.is_file(), f"no wristsim console script next to {sys.executable}"
     return script
 
 
