@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
-from scipy import special
+from scipy import stats
 
 from wristsim.config import load_config
 from wristsim.subjects import (
@@ -46,27 +48,65 @@ def test_only_a_generator_is_accepted():
         sample_subjects(np.random.default_rng(0), 0)
 
 
+def scipy_truncated(dist):
+    """The truncated distribution as scipy.stats builds it, independent of the sampler.
+
+    Returns ``(frozen, to_variable)``: a lognormal is a truncated normal of ``log x``, so the
+    frozen distribution is over ``to_variable(x)``.
+    """
+    if dist.kind == "uniform":
+        return stats.uniform(dist.lo, dist.hi - dist.lo), lambda x: x
+    if dist.kind == "normal":
+        return stats.truncnorm((dist.lo - dist.loc) / dist.scale, (dist.hi - dist.loc) / dist.scale,
+                               loc=dist.loc, scale=dist.scale), lambda x: x
+    m, s = math.log(dist.loc), math.log(dist.scale)
+    return (stats.truncnorm((math.log(dist.lo) - m) / s, (math.log(dist.hi) - m) / s, loc=m,
+                            scale=s), np.log)
+
+
 @pytest.mark.parametrize("population", ["healthy", "impaired"])
-def test_samples_respect_bounds_and_medians(population):
+def test_samples_follow_the_truncated_distributions(population):
+    """Draws against scipy.stats' truncated distributions: bounds, median, whole CDF (KS)."""
     n = 20000
     pop = load_population(population)
     s = sample_subjects(np.random.default_rng(11), n, population)
     assert len(s) == n
-    # The fraction of draws below the truncated median is Binomial(n, 1/2)/n: its standard
+    # The fraction of draws below the true median is Binomial(n, 1/2)/n: its standard
     # deviation is 0.5/sqrt(n); 5 sigma gives a false-alarm rate below 1e-6 per parameter.
     tol = 5 * 0.5 / np.sqrt(n)
     for name, dist in pop.parameters.items():
         values = getattr(s, name)
         assert values.shape == (n,)
         assert np.all((values >= dist.lo) & (values <= dist.hi)), name
-        assert abs(np.mean(values < dist.nominal()) - 0.5) < tol, name
+        ref, var = scipy_truncated(dist)
+        assert abs(np.mean(var(values) < ref.median()) - 0.5) < tol, name
+        # Kolmogorov-Smirnov against the scipy CDF: false-alarm rate 1e-6 per parameter
+        assert stats.kstest(var(values), ref.cdf).pvalue > 1e-6, name
 
 
-def test_nominal_is_median_of_truncated_lognormal():
-    dist = load_population("healthy").parameters["grip_stiffness"]
-    z = lambda x: (np.log(x) - np.log(dist.loc)) / np.log(dist.scale)  # noqa: E731
-    p_lo, p_hi, p_mid = special.ndtr([z(dist.lo), z(dist.hi), z(dist.nominal())])
-    assert (p_mid - p_lo) == pytest.approx(p_hi - p_mid, rel=1e-12)
+@pytest.mark.parametrize("population", ["healthy", "impaired"])
+def test_nominal_is_the_median_of_the_truncated_distribution(population):
+    """``Distribution.nominal()`` against scipy.stats' median of the truncated distribution.
+
+    Both evaluate ``Phi^-1((Phi(a) + Phi(b)) / 2)`` in float64 (relative error of the
+    probability ~2 EPS); that moves the standardized median by ``2 EPS p / phi(z)`` and, for a
+    lognormal, the median by ``log(gsd)`` times that, relatively; 8 EPS per step covers the
+    few roundings of each side.
+    """
+    eps = np.finfo(float).eps
+    for name, dist in load_population(population).parameters.items():
+        ref, _ = scipy_truncated(dist)
+        if dist.kind == "uniform":
+            assert dist.nominal() == pytest.approx(ref.median(), rel=4 * eps), name
+            continue
+        loc, scale = ref.kwds["loc"], ref.kwds["scale"]
+        z = (ref.median() - loc) / scale
+        p = stats.norm.cdf(z)
+        dz_per_eps = max(p, 1 - p) / stats.norm.pdf(z)       # d z / (relative d p)
+        # relative change of the median per unit dz: scale / median (normal), log(gsd) (lognormal)
+        cond = dz_per_eps * (scale / abs(ref.median()) if dist.kind == "normal" else scale)
+        want = math.exp(ref.median()) if dist.kind == "lognormal" else ref.median()
+        assert dist.nominal() == pytest.approx(want, rel=8 * eps * (1 + cond)), name
 
 
 # Documented directions (models/README.md): impaired is stiffer, slower, weaker, noisier, with
