@@ -120,6 +120,14 @@ def my_d2(model, args, x):
     return d0 + d1 * x + d2 * x**2
 
 
+def horner_condition(coeffs, s):
+    """Condition number of evaluating a polynomial (highest power first) at ``s``:
+    ``sum_k |c_k| |s|^k / |p(s)|``."""
+    c = np.asarray(coeffs, dtype=float)
+    powers = np.abs(np.asarray(s))[..., None] ** np.arange(c.size - 1, -1, -1)
+    return (np.abs(c) * powers).sum(-1) / np.abs(np.polyval(c, s))
+
+
 def poly_roots(coeffs):
     """Roots of polynomials with coefficient arrays (..., n+1), highest first; NaN padded."""
     coeffs = np.asarray(coeffs, dtype=float)
@@ -188,13 +196,20 @@ def test_impedance_reduces_to_paper_eq2():
         num, den = np.asarray(Z.num_list[0][0]), np.asarray(Z.den_list[0][0])
         assert num.size == 4 and den.size == 4          # nothing cancelled
         scale = den[0] / den_eq2[0]
-        # minreal rebuilds the polynomials from their roots: relative error ~ a few 1e-15
-        # times the root conditioning; 1e-9 is generous yet far below any coefficient change
-        np.testing.assert_allclose(den / scale, den_eq2, rtol=1e-9, atol=1e-12 * K)
-        np.testing.assert_allclose(num / scale, num_eq2, rtol=1e-9)
-        want_poles = np.concatenate([[0.0], np.roots(den_eq2[:3])])
-        np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(want_poles),
-                                   rtol=1e-7, atol=1e-9)
+        # ``impedance`` multiplies the polynomials out (no cancellation, no root finding):
+        # with b = 0, J_h = 0 every coefficient here is a sum of at most two products of
+        # positive factors (J = k_r^2 J_rotor one more), on both sides, so each differs by at
+        # most ~4 roundings per side plus the scale's: 10 EPS. s Delta's constant term is an
+        # exact 0 on both sides. (Measured: identical.)
+        np.testing.assert_allclose(den / scale, den_eq2, rtol=10 * EPS, atol=0)
+        np.testing.assert_allclose(num / scale, num_eq2, rtol=10 * EPS, atol=0)
+        want_poles = np.sort_complex(np.concatenate([[0.0], np.roots(den_eq2[:3])]))
+        # a simple root r of p moves by EPS sum_k |c_k| |r|^k / |p'(r)| under a backward
+        # stable root finder (companion eigenvalues, both sides); 16 times that per root
+        c0, c1, c2 = den_eq2[:3]
+        r = want_poles
+        root_cond = EPS * (abs(c0) * abs(r)**2 + abs(c1) * abs(r) + abs(c2)) / abs(2 * c0 * r + c1)
+        assert np.all(np.abs(np.sort_complex(poles) - want_poles) <= 16 * root_cond)
 
 
 def _random_rigs(rng, n):
@@ -296,17 +311,25 @@ def test_exact_against_dense_frequency_sweep(form, der):
                         (a_abs * x_m**2 + b1_abs * x_m + c_abs) / d2_m)
     np.testing.assert_array_less(np.abs(margin - want), 1e3 * EPS * size + 1e-300)
 
-    # the python-control transfer function from ``impedance`` gives the same verdict. It
-    # went through ``ct.minreal`` whose default tolerance merges a pole and a zero closer
-    # than 1000 sqrt(EPS) |z| = 1.5e-5 |z|; that moves Z by at most ~1.5e-5 |Z| per merged
-    # pair (see test_impedance_has_no_spurious_cancellations), so its band is 5e-5 |Z|.
+    # the python-control transfer function from ``impedance`` (Z1's polynomials multiplied
+    # out, nothing cancelled) is the same rational function as the sympy-derived one, each
+    # evaluated in float64. Horner's rule on a degree-n polynomial errs by at most
+    # 2n EPS sum_k |c_k| |s|^k (complex arithmetic: twice that), i.e. 4n EPS kappa |p(s)| with
+    # the evaluation's condition number kappa = sum_k |c_k| |s|^k / |p(s)|; n <= 4 here, and a
+    # quotient adds the relative errors of its two polynomials. So the two values differ by
+    # at most 16 EPS (kappa of the four polynomials, summed) |Z| (measured: <= 1.5 EPS kappa).
     for i, tfs in z_tf.items():
         for j, tf in enumerate(tfs):
-            z_got = tf(1j * w[i, j])
-            assert np.all(np.abs(z_got - zc[i, j] - rig["Jh"][i] * 1j * w[i, j])
-                          <= 5e-5 * np.abs(z_got))
+            s_jw = 1j * w[i, j]
+            z_got = tf(s_jw)
+            kappa = (horner_condition(tf.num_list[0][0], s_jw)
+                     + horner_condition(tf.den_list[0][0], s_jw)
+                     + horner_condition(num_c[i, j], s_jw)
+                     + horner_condition(den_c[i, j], s_jw))
+            tol = 16 * EPS * kappa * np.abs(z_got)
+            assert np.all(np.abs(z_got - zc[i, j] - rig["Jh"][i] * s_jw) <= tol)
             k = z_got.real.argmin()
-            if abs(z_got.real[k]) > 5e-5 * abs(z_got[k]) and not band[i, j]:
+            if abs(z_got.real[k]) > tol[k] and not band[i, j]:
                 assert (z_got.real[k] >= 0) == passive[i, j]
 
 
