@@ -241,8 +241,10 @@ def test_encoder_quantizes_to_counts_at_the_handler():
     q = np.linspace(-1.0, 1.0, 100_003)
     theta, tau = sm.measure(q, np.zeros_like(q))
     counts = theta / step
-    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-9)
-    assert np.all(np.abs(theta - q) <= step / 2 * (1 + 1e-9))
+    # theta = n step, then theta / step: two roundings, so |counts - n| <= 2 EPS |n|; theta
+    # is q to the nearest count, up to its own rounding EPS |theta|
+    assert np.all(np.abs(counts - np.round(counts)) <= 2 * EPS * np.abs(counts))
+    assert np.all(np.abs(theta - q) <= step / 2 + 2 * EPS * (np.abs(q) + step))
     assert np.all(np.diff(theta) >= 0)                  # a staircase
     n_levels = np.unique(np.round(counts)).size
     assert abs(n_levels - 2.0 / step) <= 2
@@ -256,8 +258,11 @@ def test_torque_resolution_quantizes():
     sm = SensorModel(cfg, np.random.default_rng(0))
     tau = np.linspace(-0.5, 0.5, 10_001)
     _, meas = sm.measure(np.zeros_like(tau), tau)
-    np.testing.assert_allclose(meas / 0.01, np.round(meas / 0.01), rtol=0, atol=1e-9)
-    assert np.all(np.abs(meas - tau) <= 0.005 * (1 + 1e-9))
+    # meas = n 0.01, then meas / 0.01: two roundings (|.| <= 2 EPS |n|); meas is tau to the
+    # nearest 0.01 Nm up to the roundings of tau / 0.01 and of n 0.01
+    n = meas / 0.01
+    assert np.all(np.abs(n - np.round(n)) <= 2 * EPS * np.abs(n))
+    assert np.all(np.abs(meas - tau) <= 0.005 + 4 * EPS * (np.abs(tau) + 0.01))
 
 
 def test_torque_noise_comes_only_from_the_injected_generator():
