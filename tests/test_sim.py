@@ -30,6 +30,7 @@ from wristsim.subjects import Subjects, sample_subjects
 #: Seed of the default population used by the population tests and the table.
 SEED = 20240611
 LINEAR = {"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0}
+EPS = float(np.finfo(float).eps)
 
 
 def _linear_cfg(**overrides):
@@ -77,6 +78,28 @@ def _z_model(cfg, B, K, s, e_p=1.0, e_d=1.0):
     c_theta = P * e_p + D * s * e_d
     c_tau = c_theta * A if c.derivative_on == "error" else P * e_p * A
     return J_h * s + (J * s**2 + b * s + kr * c_theta) / (s * (1 + kr * c_tau))
+
+
+def _z_condition(cfg, B, K, Z, w):
+    """Summed condition numbers of evaluating ``Z(jw)`` both ways: ``sum |terms| / |sum|`` of
+    the transfer function's numerator and denominator (Horner) and of ``_z_model``'s two sums
+    (``J s^2 + b s + k_r C_theta`` and ``1 + k_r C_tau``)."""
+    s = 1j * w
+
+    def horner(c):
+        c = np.asarray(c, dtype=float)
+        powers = np.abs(s)[:, None] ** np.arange(c.size - 1, -1, -1)
+        return (np.abs(c) * powers).sum(-1) / np.abs(np.polyval(c, s))
+
+    rig, c = cfg.rig, cfg.control
+    J, b, kr = rig.reflected_rotor_inertia, rig.damping, rig.gear_ratio
+    A = 1 / (B * s + K) if c.admittance_form == "spring_damper" else s / (B * s + K)
+    c_theta = c.kp + c.kd * s
+    c_tau = c_theta * A if c.derivative_on == "error" else c.kp * A
+    top = J * s**2 + b * s + kr * c_theta
+    model = ((np.abs(J * s**2) + np.abs(b * s) + kr * (c.kp + np.abs(c.kd * s))) / np.abs(top)
+             + (1 + np.abs(kr * c_tau)) / np.abs(1 + kr * c_tau))
+    return horner(Z.num_list[0][0]) + horner(Z.den_list[0][0]) + model
 
 
 def _sensitivity(cfg, B, K, w):
@@ -197,7 +220,11 @@ def test_rig_frequency_response_matches_continuous_impedance():
     for (c, B, K), zs in zip(groups, z_sim, strict=True):
         Z, _ = passivity.impedance(c, B, K)
         z_ref = np.array([complex(Z(1j * x)) for x in w])
-        np.testing.assert_allclose(_z_model(c, B, K, 1j * w), z_ref, rtol=1e-9)
+        # two float64 evaluations of one rational function (impedance's multiplied-out
+        # polynomials, Horner; the block-diagram form above): each errs by a few EPS times
+        # its condition number; 16 EPS times their sum (measured: <= 2 EPS)
+        np.testing.assert_array_less(np.abs(_z_model(c, B, K, 1j * w) - z_ref),
+                                     16 * EPS * _z_condition(c, B, K, Z, w) * np.abs(z_ref))
         x = w * (c.control.delay_samples + 1) * c.control.period
         bound = x * _sensitivity(c, B, K, w) * (1 + x) + w * c.sim.timestep + 1e-3
         err = np.abs(zs - z_ref) / np.abs(z_ref)
