@@ -17,12 +17,13 @@ the repository root, and commit it with the change that explains it::
 Tolerance. Every movement's metrics are a deterministic function of its gains, subject and
 seeds: :func:`test_movements_do_not_depend_on_threads_or_batch_order` re-simulates
 a sample of the golden run's movements with two MuJoCo threads, in reversed batch order, and
-finds them identical to the last bit (measured: zero spread; so were a run in a separate process and
-in this one). What is left to floating point is the order in which the table pools at most
-``n = 10`` values into a mean and a standard deviation (numpy's summation): the mean's
+finds them identical to the last bit (measured: zero spread; so were the tables of a run in a
+separate process and of one in this process). What is left to floating point is the order in
+which the table pools at most ``n = 10`` values into a mean and a standard deviation (numpy's
+summation): the mean's
 rounding is at most ``n EPS |mean|`` and the standard deviation's (of deviations computed
 from that mean) at most ``2 n EPS |mean|`` in absolute terms. The tolerance is
-``4 n EPS max|mean|`` of each quantity, ~1e-15 Nm and ~1e-13 s; a change of behaviour that
+``4 n EPS max|mean|`` of each quantity, ~6e-16 Nm and ~5e-14 s; a change of behaviour that
 moves a single movement's torque by one part in 1e12 is caught.
 """
 
