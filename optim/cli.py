@@ -12,8 +12,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from optim.ledger import LEDGER_NAME, Ledger, LedgerError
-from optim.repair import NoPassivePoint, check_box_has_passive
-from optim.runner import ConfigMismatch, ResumeError
 from wristsim.cli import (
     UsageError,
     add_common_options,
@@ -24,6 +22,8 @@ from wristsim.cli import (
 )
 from wristsim.config import CRITERIA, MODES, REPAIRS, Config, ConfigError, parse_set_options
 
+# The optimizer's modules (pymoo, python-control, MuJoCo, Rerun) are imported inside the
+# commands: registering them must not slow down every other command's start.
 if TYPE_CHECKING:
     from optim.session import OptimizeResult
 
@@ -69,6 +69,8 @@ def _print_optimize(res: OptimizeResult) -> None:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
+    from optim.repair import NoPassivePoint, check_box_has_passive
+    from optim.runner import ConfigMismatch, ResumeError
     from optim.session import optimize
 
     try:
@@ -106,6 +108,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from optim.compare import compare
+    from optim.repair import NoPassivePoint, check_box_has_passive
+    from optim.runner import ConfigMismatch
 
     try:
         cfg = _config(args)

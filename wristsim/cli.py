@@ -18,8 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wristsim.config import Config, ConfigError, load_config, parse_set_options
-from wristsim.passivity import CRITERIA
+from wristsim.config import CRITERIA, Config, ConfigError, load_config, parse_set_options
 
 __all__ = ["UsageError", "add_common_options", "check_population", "config_from_args",
            "gain_pairs", "main", "prepare_out_dir", "prepare_out_file"]
