@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from wristsim.cli import UsageError, add_common_options, check_population, config_from_args
-from wristsim.config import Config, ConfigError
+from wristsim.config import CRITERIA, MODES, Config, ConfigError
 
 __all__ = ["register"]
 
@@ -297,7 +297,7 @@ def _movement_options(p: argparse.ArgumentParser) -> None:
                    "time)")
     p.add_argument("--allow-non-passive", action="store_true",
                    help="let controllers the criterion calls non-passive move the rig")
-    p.add_argument("--criterion", choices=("paper", "exact", "sampled"),
+    p.add_argument("--criterion", choices=CRITERIA,
                    help="passivity criterion; default passivity.criterion")
     p.add_argument("--population", default="healthy",
                    help="emulated rig: population of the simulated subject")
@@ -324,7 +324,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p = rsub.add_parser("optimize", help="NSGA-II on the rig, one movement per individual")
     _bus_options(p)
     _movement_options(p)
-    p.add_argument("--mode", choices=("fixed", "unconstrained", "constrained", "penalty"),
+    p.add_argument("--mode", choices=MODES,
                    help="default optim.mode (constrained)")
     p.add_argument("--generations", type=int)
     p.add_argument("--pop", type=int)

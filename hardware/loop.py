@@ -223,16 +223,14 @@ def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
 def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                  realtime: bool, criterion: str | None = None,
                  allow_non_passive: bool = False,
-                 targets: tuple[float, float] | None = None,
                  supervisor: Supervisor | None = None) -> MovementResult:
     """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
 
     The gains are checked against the passivity criterion and the handler's angle
     ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive is enabled; then
     :func:`wristsim.tick.closed_loop` runs the rig for at most ``task.timeout``.
-    ``targets`` (flexion, extension [rad]) are the game's targets: by default
-    ``task.target_flexion/target_extension``; the emulated rig shows its simulated
-    subject's own. ``supervisor`` defaults to :class:`hardware.supervisor.Supervisor`
+    The task's targets are the game's, ``task.target_flexion/target_extension``.
+    ``supervisor`` defaults to :class:`hardware.supervisor.Supervisor`
     (the loop benchmark passes one that only counts).
     """
     check_gains(cfg, B, K, criterion, allow_non_passive)
@@ -243,7 +241,7 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     n_ticks = int(np.ceil(cfg.task.timeout / period)) + 1
     controller = AdmittanceController(cfg, B, K)
     controller.reset(theta0)
-    task = Task(cfg, 1, None if targets is None else np.array([targets], dtype=float))
+    task = Task(cfg, 1)
     plant = RigPlant(cfg, rig, task, supervisor or Supervisor(cfg), Pacer(period, realtime),
                      n_ticks)
     rig.enable()

@@ -107,24 +107,23 @@ class RigSession:
                  ) -> MovementRun:
         """Run one movement and write its CSV to ``log``.
 
-        On the emulated rig ``subject`` and ``rng`` make the simulated movement (the game
-        shows the subject's own targets); on the real rig they are ignored.
+        On the emulated rig ``subject`` and ``rng`` make the simulated movement; on the real
+        rig they are ignored. The targets are the game's (``task.target_flexion`` and
+        ``task.target_extension``), the same for every subject.
         """
         from hardware.loop import check_gains
 
         cfg = self.cfg
         m = check_gains(cfg, B, K, criterion, allow_non_passive)     # before anything moves
-        targets = None
         start_tick = 0
         if self.bench is not None:
             if subject is None or rng is None:
                 raise ValueError("the emulated rig needs the simulated subject and its seed")
             self.bench.attach(SimRig(cfg, subject, rng))
-            targets = (float(subject.target_flexion[0]), float(subject.target_extension[0]))
             start_tick = self.bench.session_tick + 1
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
-                           allow_non_passive=allow_non_passive, targets=targets)
+                           allow_non_passive=allow_non_passive)
         latency = None
         if self.bench is not None:
             self.rig.angle_now()     # an SDO round trip: the emulator has seen every frame

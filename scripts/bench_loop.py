@@ -133,9 +133,7 @@ def main() -> None:
             bench.attach(SimRig(cfg, subject, [(1,)]))
             t0 = time.perf_counter()
             res = run_movement(cfg, rig, cfg.optim.fixed_B, cfg.optim.fixed_K,
-                               theta0=rig.angle_now(), realtime=True, supervisor=sup,
-                               targets=(float(subject.target_flexion[0]),
-                                        float(subject.target_extension[0])))
+                               theta0=rig.angle_now(), realtime=True, supervisor=sup)
             wall = time.perf_counter() - t0
         finally:
             rig.close()

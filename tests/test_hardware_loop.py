@@ -24,10 +24,6 @@ def _subject(seed: int = 1):
     return sample_subjects(np.random.default_rng(seed), 1, "healthy")
 
 
-def _targets(subject) -> tuple[float, float]:
-    return float(subject.target_flexion[0]), float(subject.target_extension[0])
-
-
 def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
     """closed_loop over RigPlant(SimRig) is run_movements: same plant, same controller."""
     cfg = load_config(overrides={"task.timeout": 3.0, **HW})
@@ -35,8 +31,7 @@ def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
     B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
     ref = run_movements(cfg, B, K, subject, [SEED])
     sim = SimRig(cfg, subject, [SEED])
-    res = run_movement(cfg, sim, B, K, theta0=sim.angle_now(), realtime=False,
-                       targets=_targets(subject))
+    res = run_movement(cfg, sim, B, K, theta0=sim.angle_now(), realtime=False)
     got = sim.plant.result(np.array([B]), np.array([K]))
     for key in ("tau_rms", "T_total", "t_end"):
         assert getattr(got.metrics, key)[0] == getattr(ref.metrics, key)[0]
@@ -59,7 +54,7 @@ def test_pacing_to_real_time_does_not_change_the_movement():
     for realtime in (False, True):
         sim = SimRig(cfg, subject, [SEED])
         runs.append(run_movement(cfg, sim, 0.5, 1.0, theta0=sim.angle_now(),
-                                 realtime=realtime, targets=_targets(subject)))
+                                 realtime=realtime))
     free, paced = runs
     assert paced.n_ticks == free.n_ticks == 31
     for key in ("q", "qvel", "tau", "current_cmd"):
