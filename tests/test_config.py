@@ -16,7 +16,7 @@ from wristsim.config import (
     parse_set_options,
 )
 
-SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim")
+SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim", "hardware")
 
 
 def _file_values() -> dict[str, dict]:

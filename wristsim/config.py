@@ -37,6 +37,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "ControlConfig",
+    "HardwareConfig",
     "OptimConfig",
     "PassivityConfig",
     "RigConfig",
@@ -51,7 +52,8 @@ __all__ = [
 MODELS_DIR = Path(str(resources.files("wristsim.models")))
 #: One parameter file per config section, ``models/params/<section>.toml``.
 DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
-                      ("rig", "control", "sensor", "passivity", "task", "sim", "optim"))
+                      ("rig", "control", "sensor", "passivity", "task", "sim", "optim",
+                       "hardware"))
 
 
 #: Passivity criteria (:mod:`wristsim.passivity`): eq. 4, the exact continuous condition,
@@ -194,6 +196,45 @@ class OptimConfig:
     seed: int = _p("-", 0, 2**32 - 1, doc="optimizer seed")
 
 
+@dataclass(frozen=True)
+class HardwareConfig:
+    """The real rig's CAN bus, its two devices and the safety supervisor's limits.
+
+    The SYNC period is the controller period (``control.rate_hz``): the loop produces one
+    SYNC per tick, so it has no key of its own here.
+    """
+
+    interface: str = _p("-", doc="python-can interface: socketcan on the rig, virtual here")
+    channel: str = _p("-", doc="python-can channel, e.g. can0")
+    bitrate: int = _p("bit/s", 10_000, 1_000_000, doc="CAN bit rate")
+    epos_node_id: int = _p("-", 1, 127, doc="CANopen node id of the EPOS drive")
+    sensor_base_id: int = _p("-", 0, 0x7F, doc="ATI Net CAN base id: frames (base << 4) | op")
+    master_node_id: int = _p("-", 1, 127, doc="node id of this controller (its heartbeat)")
+    heartbeat_producer_ms: int = _p("ms", 1, 65535, doc="heartbeat period of the drive "
+                                    "(its 0x1017) and of this controller")
+    heartbeat_consumer_ms: int = _p("ms", 1, 65535, doc="no heartbeat for this long: the "
+                                    "drive is lost (here), this controller is lost (the "
+                                    "drive's 0x1016)")
+    reply_deadline: float = _p("periods", 0.05, 1.0, doc="time after SYNC by which every reply "
+                               "of the cycle must be in", lo_open=True)
+    start_tolerance: float = _p("rad", 0.0, 1.0, doc="a movement starts only with the handler "
+                                "this close to neutral", lo_open=True)
+    range_limit: float = _p("rad", 0.0, 3.14, doc="supervisor: |q| above this stops the motor",
+                            lo_open=True)
+    velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="supervisor: |qvel| above this stops "
+                               "the motor", lo_open=True)
+    current_limit: float = _p("A", 0.0, 100.0, doc="supervisor: |measured current| above "
+                              "this stops the motor", lo_open=True)
+    torque_limit: float = _p("Nm", 0.0, 1000.0, doc="supervisor: |torque| above this is "
+                             "absurd (sensor or wiring fault)", lo_open=True)
+    encoder_jump: float = _p("rad", 0.0, 10.0, doc="supervisor: an angle step larger than "
+                             "this in one period is an encoder fault", lo_open=True)
+    torque_sign: int = _p("-", -1, 1, doc="sign of the sensor's Tz in the handler's "
+                          "convention (+1 or -1)")
+    drive_lag: float = _p("s", 0.0, 1.0, doc="emulated drive: time constant of the current "
+                          "loop, 0 = none")
+
+
 _SECTIONS: dict[str, type] = {
     "rig": RigConfig,
     "control": ControlConfig,
@@ -202,6 +243,7 @@ _SECTIONS: dict[str, type] = {
     "task": TaskConfig,
     "sim": SimConfig,
     "optim": OptimConfig,
+    "hardware": HardwareConfig,
 }
 
 
@@ -216,6 +258,7 @@ class Config:
     task: TaskConfig
     sim: SimConfig
     optim: OptimConfig
+    hardware: HardwareConfig
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested plain dict, the form a snapshot stores."""
@@ -296,6 +339,9 @@ def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
         sections[name] = cls(**kwargs)
     cfg = Config(**sections)
     o = cfg.optim
+    if cfg.hardware.torque_sign not in (-1, 1):
+        raise ConfigError(f"hardware.torque_sign = {cfg.hardware.torque_sign} ({source}): "
+                          "must be +1 or -1")
     if o.B_min >= o.B_max or o.K_min >= o.K_max:
         raise ConfigError(f"optim box is empty: B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, "
                           f"K in [{o.K_min:g}, {o.K_max:g}] Nm/rad ({source})")
@@ -345,7 +391,7 @@ def load_config(path: str | Path | None = None,
     ----------
     path : str or Path, optional
         A TOML file with any subset of the sections ``[rig]``, ``[control]``, ``[sensor]``,
-        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``.
+        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``, ``[hardware]``.
     overrides : mapping, optional
         Dotted keys, e.g. ``{"control.kp": 0.02}``; applied last.
 
