@@ -286,3 +286,28 @@ def test_bad_file_stops_the_command_unless_skip_bad(sim_logs, tmp_path, capsys):
     assert "skipped alice-08-set-2021/g00_i02_K100.00_B50.00.csv" in err
     logs, skipped = read_movement_logs(root, skip_bad=True)
     assert len(logs) == 1 and skipped[0][0].endswith("g00_i02_K100.00_B50.00.csv")
+
+
+def test_reads_what_the_hardware_loop_writes(sim_logs, tmp_path):
+    """The contract between the rig loop's writer and this reader (one format for both)."""
+    from hardware.movement_log import write_movement_log as hardware_write
+
+    log = sim_logs[3]
+    dt = log.period.copy()
+    dt[0] = np.nan                               # no period before the first tick
+    cmd = log.current_cmd.copy()
+    cmd[-1] = np.nan                             # the last tick's command never went out
+    meta = {k: log.metadata[k] for k in ("B_y [Nms/rad]", "K_y [Nm/rad]", "rate_hz", "mode",
+                                         "generation", "individual", "subject", "criterion",
+                                         "passive", "stopped_by", "source")}
+    meta["source"] = "emulated-rig"
+    path = hardware_write(tmp_path / "hw.csv", t=log.t, q=log.q, qvel=log.qvel, tau=log.tau,
+                          current=log.current, current_cmd=cmd, dt=dt, flags=log.flags,
+                          meta=meta)
+    back = read_movement_log(path)
+    np.testing.assert_array_equal(back.q, log.q)
+    np.testing.assert_array_equal(back.tau, log.tau)
+    np.testing.assert_allclose(back.current, log.current, rtol=2.5e-16, atol=0)
+    assert math.isnan(back.period[0]) and math.isnan(back.current_cmd[-1])
+    assert back.metadata["source"] == "emulated-rig"
+    assert (back.B_y, back.K_y) == (log.B_y, log.K_y)

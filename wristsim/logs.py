@@ -10,8 +10,8 @@ loop and by the simulator's synthetic logs)
     Leading ``# key: value`` lines, the first ``# format: wristsim-movement-log 1``, with at
     least the keys of :data:`REQUIRED_KEYS` (unknown keys are kept); then the header
     ``q [rad],qvel [rad/s],tau [Nm],i [mA],dt [ms],t [s],i_cmd [mA],flags`` and one row per
-    controller tick. ``i`` is the measured motor current, ``i_cmd`` the commanded one (empty
-    fields if unknown), ``flags`` an integer bit set.
+    controller tick. ``i`` is the measured motor current, ``i_cmd`` the commanded one, ``flags``
+    an integer bit set; ``dt`` and ``i_cmd`` may be empty or ``nan`` where unknown.
 The rig's game logs (one file per movement, sent back by the controller)
     Header ``q [rad],qvel [rad/s],tau [Nm],i [mA],dt [ms]``, optionally with an unnamed
     leading index column (the optimization runs' files). ``qvel`` is the drive's velocity
@@ -271,7 +271,8 @@ def _err(path: Path, line: int, msg: str) -> LogFormatError:
 
 def _parse_rows(path: Path, lines: list[str], first_line: int, ncol: int, *,
                 empty_ok: frozenset[int] = frozenset()) -> NDArray[np.float64]:
-    """Rows of ``ncol`` comma-separated numbers; ``NaN`` for empty fields in ``empty_ok``."""
+    """Rows of ``ncol`` comma-separated numbers; in the columns ``empty_ok`` an empty field
+    or ``nan`` (unknown) reads as ``NaN``, elsewhere every field must be a finite number."""
     if not empty_ok:
         try:  # fast path; on any complaint the row-by-row loop below finds the line
             out = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=float)
@@ -295,7 +296,7 @@ def _parse_rows(path: Path, lines: list[str], first_line: int, ncol: int, *,
                 v = float(cell)
             except ValueError:
                 raise _err(path, lineno, f"field {c + 1} is not a number: {cell!r}") from None
-            if not math.isfinite(v):
+            if not math.isfinite(v) and not (math.isnan(v) and c in empty_ok):
                 raise _err(path, lineno, f"field {c + 1} is not finite: {cell!r}")
             out[r, c] = v
     return out
@@ -354,7 +355,7 @@ def _read_wristsim(path: Path, lines: list[str]) -> MovementLog:
     rows = lines[k + 1:]
     if not rows:
         raise _err(path, k + 2, "no data rows")
-    a = _parse_rows(path, rows, k + 2, len(HEADER), empty_ok=frozenset({6}))
+    a = _parse_rows(path, rows, k + 2, len(HEADER), empty_ok=frozenset({4, 6}))
     if np.any(a[:, 7] != np.round(a[:, 7])):
         bad = int(np.flatnonzero(a[:, 7] != np.round(a[:, 7]))[0])
         raise _err(path, k + 2 + bad, "flags must be an integer")
