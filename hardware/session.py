@@ -2,9 +2,10 @@
 
 :class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
 that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
-(:func:`hardware.movement_log.write_movement_log`) and measures how many periods a stop
-took on the bus. The rig evaluator (:mod:`hardware.evaluator`) and ``wristsim rig
-optimize`` (:mod:`hardware.optimize`) run their movements through it.
+(:func:`wristsim.logs.write_movement_log`: the format the project's log reader reads) and
+measures how many periods a stop took on the bus. The rig evaluator
+(:mod:`hardware.evaluator`) and ``wristsim rig optimize`` (:mod:`hardware.optimize`) run
+their movements through it.
 """
 
 from __future__ import annotations
@@ -18,13 +19,20 @@ import numpy as np
 
 from hardware.emulator.faults import Fault
 from hardware.loop import MovementResult, run_movement
-from hardware.movement_log import write_movement_log
 from hardware.rig import FLAGS, CanRig, SimRig
 from wristsim.config import Config
+from wristsim.logs import MovementLog, write_movement_log
 from wristsim.noise import SeedLike
 from wristsim.subjects import Subjects
 
 __all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
+
+
+def _meta_text(v: object) -> str:
+    """A metadata value as the log's ``# key: value`` text (true/false, empty for None)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return "" if v is None else str(v)
 
 
 def stop_latency_periods(commands: Sequence[tuple[int, int, int]], onset_tick: int
@@ -148,7 +156,9 @@ class RigSession:
                 "jitter_p99 [ms]": 1000.0 * res.timing.jitter_p99,
                 "overruns": res.timing.overruns,
                 "flag bits": " ".join(f"{name}={bit}" for name, bit in FLAGS.items())}
-        write_movement_log(log, t=rows["t"], q=rows["q"], qvel=rows["qvel"], tau=rows["tau"],
-                           current=rows["current"], current_cmd=rows["current_cmd"],
-                           dt=rows["dt"], flags=rows["flags"], meta=meta)
+        write_movement_log(log, MovementLog(
+            t=rows["t"], q=rows["q"], qvel=rows["qvel"], tau=rows["tau"],
+            current=rows["current"], current_cmd=rows["current_cmd"], period=rows["dt"],
+            flags=np.asarray(rows["flags"], dtype=np.int64),
+            metadata={k: _meta_text(v) for k, v in meta.items()}))
         return MovementRun(res, log, latency, m)

@@ -11,6 +11,7 @@ and periods up to the rounding of the mA and ms unit conversion).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -288,22 +289,18 @@ def test_bad_file_stops_the_command_unless_skip_bad(sim_logs, tmp_path, capsys):
     assert len(logs) == 1 and skipped[0][0].endswith("g00_i02_K100.00_B50.00.csv")
 
 
-def test_reads_what_the_hardware_loop_writes(sim_logs, tmp_path):
-    """The contract between the rig loop's writer and this reader (one format for both)."""
-    from hardware.movement_log import write_movement_log as hardware_write
-
+def test_round_trips_what_the_rig_loop_emits(sim_logs, tmp_path):
+    """The rig loop writes through this writer: no period before the first tick and no
+    command after the last one (NaN), true/false metadata, its own source."""
     log = sim_logs[3]
     dt = log.period.copy()
     dt[0] = np.nan                               # no period before the first tick
     cmd = log.current_cmd.copy()
     cmd[-1] = np.nan                             # the last tick's command never went out
-    meta = {k: log.metadata[k] for k in ("B_y [Nms/rad]", "K_y [Nm/rad]", "rate_hz", "mode",
-                                         "generation", "individual", "subject", "criterion",
-                                         "passive", "stopped_by", "source")}
-    meta["source"] = "emulated-rig"
-    path = hardware_write(tmp_path / "hw.csv", t=log.t, q=log.q, qvel=log.qvel, tau=log.tau,
-                          current=log.current, current_cmd=cmd, dt=dt, flags=log.flags,
-                          meta=meta)
+    meta = {**log.metadata, "source": "emulated-rig", "passive": "true", "stopped_by": ""}
+    path = tmp_path / "hw.csv"
+    write_movement_log(path, dataclasses.replace(log, period=dt, current_cmd=cmd,
+                                                 metadata=meta))
     back = read_movement_log(path)
     np.testing.assert_array_equal(back.q, log.q)
     np.testing.assert_array_equal(back.tau, log.tau)
