@@ -1,6 +1,6 @@
 """Rerun logging (wristsim.viz): a recording written, finalized and read back.
 
-Uses ``rerun.chunk.RrdReader`` (rerun-sdk 0.41): ``recordings()`` / ``blueprints()`` list
+Uses ``rerun.chunk.RrdReader`` (rerun-sdk 0.46): ``recordings()`` / ``blueprints()`` list
 the stores, ``stream()`` yields ``Chunk`` objects (``entity_path``, ``is_static``,
 ``timeline_names``, ``to_record_batch()`` with one Arrow column per timeline and per
 component, e.g. ``"Scalars:scalars"``, ``"Points2D:positions"``).
@@ -8,7 +8,8 @@ component, e.g. ``"Scalars:scalars"``, ``"Points2D:positions"``).
 
 from __future__ import annotations
 
-import socket
+import math
+import re
 import urllib.request
 from collections import defaultdict
 from pathlib import Path
@@ -19,9 +20,21 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import Chunk, RrdReader
 
-from wristsim.viz import MOVEMENT_SERIES, RerunLogger, _listening
+from wristsim.rerun_server import listening
+from wristsim.viz import (
+    _BOX_H,
+    _BOX_W,
+    MOVEMENT_SERIES,
+    TIMELINE,
+    VIEWS,
+    RerunLogger,
+    _linear_ticks,
+    blueprint,
+)
 
 RUN = "runA"
+RUN_B = "runB"                                  # a second run with stiffer gains
+K_B = np.array([5.0, 500.0])                    # [Nm/rad]: widens the Z-width frame to 1000
 LENGTHS = [[50, 73, 61], [88, 40, 57]]          # samples per movement, 2 generations x 3
 UNSTABLE = [[False, True, False], [False, False, True]]
 PASSIVE = [[True, True, False], [True, True, True]]
@@ -57,6 +70,8 @@ def _write_run(viz: RerunLogger) -> dict[int, dict[str, np.ndarray]]:
             tr = _trace(n, 10 * g + i)
             traces[viz.log_movement(RUN, g, i, tr)] = tr
         viz.log_generation(RUN, g, *_gen_arrays(g), pareto_front=_front(g))
+    viz.log_generation(RUN_B, 0, [0.1, 0.2], K_B, [0.2, 0.25], [4.5, 4.0], [False, False],
+                       [True, True])
     return traces
 
 
@@ -110,13 +125,15 @@ def test_stores(recording):
         if "SeriesLines:visible_series" in rb.schema.names:
             defaults[c.entity_path.removesuffix("/defaults")] = tuple(
                 rb.column("SeriesLines:visible_series").to_pylist()[-1])
-    assert sorted(views.values()) == [
-        ("Z-width", "2D", "/zwidth"), ("angle [rad]", "TimeSeries", "/movement"),
-        ("objectives", "2D", "/objectives"), ("torque [Nm]", "TimeSeries", "/movement")]
+    assert sorted(views.values()) == sorted([
+        (VIEWS["zwidth"], "2D", "/zwidth"), (VIEWS["angle"], "TimeSeries", "/movement"),
+        (VIEWS["objectives"], "2D", "/objectives"),
+        (VIEWS["torque"], "TimeSeries", "/movement"),
+        (VIEWS["legend"], "TextDocument", "/legend")])
     shown = {views[p][0]: [s for s, v in zip(MOVEMENT_SERIES, vis, strict=True) if v]
              for p, vis in defaults.items()}
-    assert shown == {"angle [rad]": ["q", "target"],
-                     "torque [Nm]": ["tau_meas", "tau_motor", "tau_human"]}
+    assert shown == {VIEWS["angle"]: ["q", "target"],
+                     VIEWS["torque"]: ["tau_meas", "tau_motor", "tau_human"]}
 
 
 def test_entities_exist(recording):
@@ -234,8 +251,8 @@ def test_serve_headless_tee_and_connect(tmp_path):
         other.close()
     finally:
         viz.close()
-    assert viz._server is not None and viz._server.returncode is not None
-    assert not _listening(_port(viz.url)) and not _listening(_port(viz.grpc_url))
+    assert viz.server is not None and viz.server.process.returncode is not None
+    assert not listening(_port(viz.url)) and not listening(_port(viz.grpc_url))
     chunks = _chunks(path)                      # the tee'd file is complete
     n = sum(c.num_rows for c in chunks[f"/movement/{RUN}"] if not c.is_static)
     assert n == sum(len(tr["t"]) for tr in traces.values())
@@ -266,9 +283,156 @@ def test_bad_inputs():
     viz.close()
 
 
-def test_serve_reports_a_busy_port():
-    with socket.socket() as busy:
-        busy.bind(("127.0.0.1", 0))
-        busy.listen()
-        with pytest.raises(RuntimeError, match="Address already in use"):
-            RerunLogger(serve=True, web_port=busy.getsockname()[1])
+# -- what a user sees: timeline, axes, frame, hover read-outs ----------------------------------
+def _blueprint_column(path: Path, column: str) -> dict[str, list]:
+    """Latest value of a component per blueprint entity."""
+    reader = RrdReader(path)
+    (bp,) = reader.blueprints()
+    out = {}
+    for c in reader.stream(store=bp):
+        rb = c.to_record_batch()
+        if column in rb.schema.names:
+            out[c.entity_path] = rb.column(column).to_pylist()[-1]
+    return out
+
+
+def _static(chunks: list[Chunk], column: str) -> list:
+    """The static value of ``column`` last logged (static data is re-sent as frames grow)."""
+    values = [c.to_record_batch().column(column).to_pylist()[-1] for c in chunks
+              if c.is_static and column in c.to_record_batch().schema.names]
+    assert values, column
+    return values[-1]
+
+
+def test_viewer_opens_on_sim_time(recording):
+    # one time panel, on the movements' timeline: per-movement series read as curves there
+    assert TIMELINE == "sim_time"
+    assert list(_blueprint_column(recording[0], "TimePanelBlueprint:timeline").values()) == [
+        ["sim_time"]]
+    # the 2D planes are on sim_time too (at 0 s), so they are not empty on that timeline
+    chunks = _chunks(recording[0])
+    for entity in (f"/zwidth/{RUN}/evaluated", f"/objectives/{RUN}/pareto"):
+        times = [t for c in chunks[entity]
+                 for t in c.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()]
+        assert times and set(times) == {0}
+    for c in chunks[f"/movement/{RUN}"]:
+        assert c.is_static or "sim_time" in c.timeline_names
+
+
+def _ticks(chunks: dict[str, list[Chunk]], plane: str, axis: str) -> tuple[list[str], np.ndarray]:
+    labels = _static(chunks[f"/{plane}/axes/{axis}_ticks"], "Points2D:labels")
+    pos = np.array(_static(chunks[f"/{plane}/axes/{axis}_ticks"], "Points2D:positions"))
+    return labels, pos[:, 0 if axis == "x" else 1]
+
+
+def test_zwidth_decade_ticks(recording):
+    chunks = _chunks(recording[0])
+    # data: K 1..100 (boundaries, runA), 500 (runB) -> decades 1..1000;
+    # B 0.05..3 (points 0.05..1.6, boundaries 0.1..3) -> decades 0.01..10
+    x_labels, x = _ticks(chunks, "zwidth", "x")
+    y_labels, y = _ticks(chunks, "zwidth", "y")
+    assert x_labels == ["1", "10", "100", "1000"]
+    assert y_labels == ["0.01", "0.1", "1", "10"]
+    # each label sits at log10 of the value it names
+    np.testing.assert_allclose(10.0 ** x, [float(v) for v in x_labels], rtol=1e-6)
+    np.testing.assert_allclose(10.0 ** y, [float(v) for v in y_labels], rtol=1e-6)
+    # grid: one line per decade of each axis, spanning the frame; minor lines at 2..9 x
+    grid = [np.array(s) for s in _static(chunks["/zwidth/axes/grid"], "LineStrips2D:strips")]
+    vertical = sorted(float(s[0, 0]) for s in grid if s[0, 0] == s[1, 0])
+    np.testing.assert_allclose(vertical, [0, 1, 2, 3], atol=1e-6)
+    minor = [np.array(s) for s in _static(chunks["/zwidth/axes/minor_grid"],
+                                          "LineStrips2D:strips")]
+    minor_x = sorted(float(s[0, 0]) for s in minor if s[0, 0] == s[1, 0])
+    np.testing.assert_allclose(minor_x, np.log10([m * 10.0 ** k for k in range(3)
+                                                  for m in range(2, 10)]), atol=1e-6)
+    titles = _static(chunks["/zwidth/axes/titles"], "Points2D:labels")
+    assert any("K [Nm/rad]" in t for t in titles) and any("B [Nms/rad]" in t for t in titles)
+
+
+def test_objectives_linear_ticks(recording):
+    chunks = _chunks(recording[0])
+    # tau_rms 0.1..0.31 Nm: range 0.21 / 5 ticks -> step 0.05; T_total 3.5..6 s -> step 0.5
+    x_labels, x = _ticks(chunks, "objectives", "x")
+    y_labels, y = _ticks(chunks, "objectives", "y")
+    assert x_labels == ["0.10", "0.15", "0.20", "0.25", "0.30", "0.35"]
+    assert y_labels == ["3.5", "4.0", "4.5", "5.0", "5.5", "6.0"]
+    np.testing.assert_allclose(x, [float(v) for v in x_labels], atol=1e-9)
+    np.testing.assert_allclose(y, [float(v) for v in y_labels], atol=1e-9)
+    titles = _static(chunks["/objectives/axes/titles"], "Points2D:labels")
+    assert any("tau_rms [Nm]" in t for t in titles) and any("T_total [s]" in t for t in titles)
+
+
+def _transform(chunks: list[Chunk]) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array(_static(chunks, "Transform3D:translation")),
+            np.array(_static(chunks, "Transform3D:scale")))
+
+
+@pytest.mark.parametrize("plane", ["zwidth", "objectives"])
+def test_frame_maps_onto_the_view_box(recording, plane):
+    chunks = _chunks(recording[0])
+    t, s = _transform(chunks[f"/{plane}/axes"])
+    # every run shares the axes' transform, also the run logged before the frame grew
+    for run in (RUN, RUN_B):
+        t_run, s_run = _transform(chunks[f"/{plane}/{run}"])
+        np.testing.assert_array_equal(t_run, t)
+        np.testing.assert_array_equal(s_run, s)
+    _, x = _ticks(chunks, plane, "x")
+    _, y = _ticks(chunks, plane, "y")
+    # p_view = translation + scale * p: lower-left tick corner -> (0, 0), upper-right ->
+    # (W, -H) (y up: Rerun's 2D views draw +y downwards)
+    corners = np.array([[x[0], y[0], 0.0], [x[-1], y[-1], 0.0]])
+    np.testing.assert_allclose(t + s * corners, [[0, 0, 0], [_BOX_W, -_BOX_H, 0]], atol=1e-5)
+    # the blueprint's visual bounds hold the whole box
+    (bounds,) = [v for v in _blueprint_column(recording[0], "VisualBounds2D:range").values()
+                 if v is not None][:1]
+    (b,) = bounds
+    assert b["x_range"][0] < 0 < _BOX_W < b["x_range"][1]
+    assert b["y_range"][0] < -_BOX_H < 0 < b["y_range"][1]
+
+
+_LABEL = re.compile(r"gen (\d+): K (\S+) Nm/rad, B (\S+) Nms/rad, tau_rms (\S+) Nm, "
+                    r"T_total (\S+) s")
+
+
+def test_hover_labels_carry_gains_and_objectives(recording):
+    chunks = _chunks(recording[0])
+    for plane in ("zwidth", "objectives"):
+        labels = _latest(chunks[f"/{plane}/{RUN}/evaluated"], "Points2D:labels")
+        assert _latest(chunks[f"/{plane}/{RUN}/evaluated"], "Points2D:show_labels") == [False]
+        got = np.array([[float(v) for v in _LABEL.fullmatch(lab).groups()] for lab in labels])
+        want = np.concatenate([np.column_stack([np.full(3, g), *(_gen_arrays(g)[i]
+                                                                 for i in (1, 0, 2, 3))])
+                               for g in range(2)])
+        np.testing.assert_allclose(got, want, rtol=5e-3)   # 3 significant digits
+    pareto = _latest(chunks[f"/objectives/{RUN}/pareto"], "Points2D:labels")
+    front = _front(1)
+    front = front[np.argsort(front[:, 0])]
+    vals = np.array([[float(v) for v in re.findall(r"[-+0-9.e]+(?= (?:Nm|s))", lab)]
+                     for lab in pareto])
+    np.testing.assert_allclose(vals, front, rtol=5e-3)
+
+
+def test_blueprint_of_some_views():
+    bp = blueprint(["zwidth"], collapse_panels=True)
+    assert bp.collapse_panels
+    (view,) = bp.root_container.contents
+    assert view.name == VIEWS["zwidth"]
+    with pytest.raises(ValueError, match="unknown views"):
+        blueprint(["Z-width"])
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_linear_ticks_cover_with_round_steps(seed):
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-100, 100) * 10.0 ** rng.integers(-4, 3)
+    hi = lo + rng.uniform(1e-3, 10) * 10.0 ** rng.integers(-3, 3)
+    ticks = _linear_ticks(lo, hi)
+    v = np.array(ticks.major)
+    step = np.diff(v)
+    assert v[0] <= lo and v[-1] >= hi                       # covers the data
+    assert v[1] > lo and v[-2] < hi                         # and no more than one step more
+    np.testing.assert_allclose(step, step[0], rtol=1e-6)
+    mantissa = step[0] / 10.0 ** math.floor(math.log10(step[0]))
+    assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-6
+    assert 3 <= len(step) <= 11                             # about 5 steps
+    np.testing.assert_allclose([float(s) for s in ticks.labels], v, rtol=0, atol=step[0] / 10)

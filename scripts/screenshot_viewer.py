@@ -1,0 +1,127 @@
+"""Screenshots of the Rerun web viewer as a user sees it, redone from scratch.
+
+Runs a small optimization with the ``wristsim optimize`` command (its recording is what a
+user opens), serves that recording with the Rerun web viewer on 127.0.0.1
+(:class:`wristsim.rerun_server.RerunServer`), loads it in headless Chromium driven by
+Playwright, and saves PNGs into ``docs/``:
+
+- ``rerun_viewer.png``: the viewer as it opens (the recording's default blueprint, on the
+  ``sim_time`` timeline): angle and torque of every movement, the Z-width and objective
+  planes;
+- ``rerun_zwidth.png``, ``rerun_objectives.png``, ``rerun_angle.png``, ``rerun_torque.png``:
+  each view alone, full window (a one-view blueprint from
+  :meth:`wristsim.viz.RerunLogger.blueprint` is sent to the served viewer).
+
+Needs Debian's ``chromium`` (``apt-get install chromium``) and the ``viewer`` extra
+(``pip install -e ".[viewer]"``: Playwright; do not run ``playwright install``, the system
+browser is used). Not run in CI. The viewer needs about 30 s to load under the software
+rasterizer, so a run takes a few minutes.
+
+Usage::
+
+    python scripts/screenshot_viewer.py [--out docs] [--generations 4] [--pop 8] [--wait 75]
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import rerun as rr
+from rerun.chunk import RrdReader
+
+from wristsim.rerun_server import RerunServer
+from wristsim.viz import blueprint
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+WINDOW = {"width": 1600, "height": 1000}    # [CSS px]
+SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.VIEWS
+
+
+def _optimize(out: Path, generations: int, pop: int) -> Path:
+    """Run ``wristsim optimize`` into ``out``; the recording it wrote."""
+    exe = shutil.which("wristsim", path=str(Path(sys.executable).parent)) or "wristsim"
+    cmd = [exe, "optimize", "--generations", str(generations), "--pop", str(pop),
+           "--out", str(out)]
+    print("running", " ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True)
+    (rrd,) = sorted(out.glob("*.rrd"))
+    return rrd
+
+
+def _send_blueprint(grpc_url: str, recording_id: str, views: list[str] | None) -> None:
+    """Make a blueprint of some of the viewer's views active in every connected viewer.
+
+    The stream carries the served recording's id, so that the viewer keeps showing that
+    recording (blueprints go by application id, ``"wristsim"``).
+    """
+    stream = rr.RecordingStream("wristsim", recording_id=recording_id)
+    stream.set_sinks(rr.GrpcSink(grpc_url))
+    stream.send_blueprint(blueprint(views, collapse_panels=True), make_active=True)
+    stream.flush(timeout_sec=10)
+    stream.disconnect()
+
+
+def _screenshot(page, path: Path) -> None:
+    """The page as a PNG, through the DevTools protocol.
+
+    ``page.screenshot`` waits for the page's web fonts, which the viewer's canvas never
+    reports as loaded here (a 30 s timeout); ``Page.captureScreenshot`` does not wait.
+    """
+    cdp = page.context.new_cdp_session(page)
+    path.write_bytes(base64.b64decode(cdp.send("Page.captureScreenshot",
+                                               {"format": "png"})["data"]))
+    cdp.detach()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parents[1] / "docs",
+                        help="folder for the PNGs (default: the repository's docs/)")
+    parser.add_argument("--generations", type=int, default=4)
+    parser.add_argument("--pop", type=int, default=8)
+    parser.add_argument("--wait", type=float, default=75.0,
+                        help="seconds for the viewer to load before the first shot [s]")
+    args = parser.parse_args(argv)
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        print("error: playwright is missing: pip install -e '.[viewer]'", file=sys.stderr)
+        return 2
+    if not Path(CHROMIUM).is_file():
+        print(f"error: no {CHROMIUM}: apt-get install chromium", file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = _optimize(Path(tmp) / "run", args.generations, args.pop)
+        (recording,) = RrdReader(rrd).recordings()
+        with RerunServer(recordings=[rrd]) as server, sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                         args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport=WINDOW)
+            print("loading", server.url, flush=True)
+            page.goto(server.url)
+            time.sleep(args.wait)
+            shots = {"rerun_viewer.png": None} | {f"rerun_{k}.png": [k] for k in SINGLE_VIEWS}
+            for name, views in shots.items():
+                if views is not None:
+                    _send_blueprint(server.grpc_url, recording.recording_id, views)
+                    time.sleep(args.wait / 3)
+                path = args.out / name
+                _screenshot(page, path)
+                print("wrote", path, flush=True)
+            browser.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
