@@ -34,6 +34,8 @@ _log = logging.getLogger(__name__)
 _HOST = "127.0.0.1"
 _READY_TIMEOUT_S = 15.0     # [s] for the served viewer to start listening
 _STOP_TIMEOUT_S = 5.0       # [s] between SIGTERM and SIGKILL, and after SIGKILL
+# the CLI's log lines once it has bound the web port and the gRPC port (rerun-sdk 0.46)
+_READY_LINES = (b"Hosting a web-viewer at", b"Listening for gRPC connections on")
 
 
 def _free_port() -> int:
@@ -161,7 +163,7 @@ class RerunServer:
                                 stderr=subprocess.STDOUT)
         self.process = proc
         deadline = time.monotonic() + timeout_s
-        while not (listening(self.grpc_port) and listening(self.web_port)):
+        while not self._ready(log):
             if proc.poll() is not None or time.monotonic() > deadline:
                 if proc.poll() is None:
                     proc.kill()
@@ -176,6 +178,18 @@ class RerunServer:
         self._finalizer = weakref.finalize(self, _terminate, proc, log)
         _log.info("Rerun web viewer at %s", self.url)
         return self
+
+    def _ready(self, log: IO[bytes]) -> bool:
+        """The child says it bound both ports, and both accept connections.
+
+        Ports alone are not enough: another program may hold one of them (the child then
+        binds the other, fails and exits), so the child's own log lines count.
+        ``os.pread`` reads the log without moving the offset the child writes at.
+        """
+        text = os.pread(log.fileno(), 1 << 16, 0)
+        return (all(line in text for line in _READY_LINES)
+                and listening(self.grpc_port) and listening(self.web_port)
+                and self.process is not None and self.process.poll() is None)
 
     def stop(self) -> None:
         """Stop the child (SIGTERM, SIGKILL after 5 s) and reap it; idempotent."""
