@@ -14,12 +14,13 @@ Playwright, and saves PNGs into ``docs/``:
 
 Needs Debian's ``chromium`` (``apt-get install chromium``) and the ``viewer`` extra
 (``pip install -e ".[viewer]"``: Playwright; do not run ``playwright install``, the system
-browser is used). Not run in CI. The viewer needs about 30 s to load under the software
-rasterizer, so a run takes a few minutes.
+browser is used). Not run in CI. The viewer needs 30 s or more to load under the software
+rasterizer (each shot waits until the picture stops changing), so a run takes a few
+minutes.
 
 Usage::
 
-    python scripts/screenshot_viewer.py [--out docs] [--generations 4] [--pop 8] [--wait 75]
+    python scripts/screenshot_viewer.py [--out docs] [--generations 4] [--pop 8] [--wait 30]
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
                  "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDOW = {"width": 1600, "height": 1000}    # [CSS px]
+TOP_BAR_PX = 32                             # the viewer's top bar (latency counter) [CSS px]
 SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.VIEWS
 
 
@@ -71,16 +73,49 @@ def _send_blueprint(grpc_url: str, recording_id: str, views: list[str] | None) -
     stream.disconnect()
 
 
-def _screenshot(page, path: Path) -> None:
-    """The page as a PNG, through the DevTools protocol.
+def _capture(page, clip_top_px: int = 0) -> bytes:
+    """The page as PNG bytes, through the DevTools protocol, without its top ``clip_top_px``.
 
     ``page.screenshot`` waits for the page's web fonts, which the viewer's canvas never
     reports as loaded here (a 30 s timeout); ``Page.captureScreenshot`` does not wait.
     """
+    params: dict = {"format": "png"}
+    if clip_top_px:
+        params["clip"] = {"x": 0, "y": clip_top_px, "width": WINDOW["width"],
+                          "height": WINDOW["height"] - clip_top_px, "scale": 1}
     cdp = page.context.new_cdp_session(page)
-    path.write_bytes(base64.b64decode(cdp.send("Page.captureScreenshot",
-                                               {"format": "png"})["data"]))
-    cdp.detach()
+    try:
+        return base64.b64decode(cdp.send("Page.captureScreenshot", params)["data"])
+    finally:
+        cdp.detach()
+
+
+def _wait_until_still(page, min_s: float, max_s: float, before: bytes,
+                      period_s: float = 5.0) -> float:
+    """Wait until the viewer has drawn everything: two equal frames ``period_s`` apart.
+
+    The viewer ingests a recording progressively (slowly under the software rasterizer);
+    its top bar shows a changing latency, so it is left out of the comparison. A frame
+    equal to ``before`` (the page before the change waited for: the loading screen, the
+    previous layout) does not count as the end.
+
+    Returns
+    -------
+    float
+        Seconds waited [s].
+    """
+    t0 = time.monotonic()
+    time.sleep(min_s)
+    last = _capture(page, TOP_BAR_PX)
+    while time.monotonic() - t0 < max_s:
+        time.sleep(period_s)
+        frame = _capture(page, TOP_BAR_PX)
+        if frame == last != before:
+            break
+        last = frame
+    else:
+        print(f"warning: the viewer still changes after {max_s:.0f} s", file=sys.stderr)
+    return time.monotonic() - t0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,8 +124,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="folder for the PNGs (default: the repository's docs/)")
     parser.add_argument("--generations", type=int, default=4)
     parser.add_argument("--pop", type=int, default=8)
-    parser.add_argument("--wait", type=float, default=75.0,
-                        help="seconds for the viewer to load before the first shot [s]")
+    parser.add_argument("--wait", type=float, default=30.0,
+                        help="seconds for the viewer to load before it is watched for the "
+                             "end of its drawing [s]")
+    parser.add_argument("--max-wait", type=float, default=400.0,
+                        help="seconds after which a shot is taken anyway [s]")
     args = parser.parse_args(argv)
     try:
         from playwright.sync_api import sync_playwright
@@ -110,15 +148,18 @@ def main(argv: list[str] | None = None) -> int:
             page = browser.new_page(viewport=WINDOW)
             print("loading", server.url, flush=True)
             page.goto(server.url)
-            time.sleep(args.wait)
+            time.sleep(1.0)
+            before = _capture(page, TOP_BAR_PX)             # the loading screen
             shots = {"rerun_viewer.png": None} | {f"rerun_{k}.png": [k] for k in SINGLE_VIEWS}
             for name, views in shots.items():
                 if views is not None:
                     _send_blueprint(server.grpc_url, recording.recording_id, views)
-                    time.sleep(args.wait / 3)
+                waited = _wait_until_still(page, args.wait if views is None else 5.0,
+                                           args.max_wait, before)
+                before = _capture(page, TOP_BAR_PX)
                 path = args.out / name
-                _screenshot(page, path)
-                print("wrote", path, flush=True)
+                path.write_bytes(_capture(page))
+                print(f"wrote {path} (viewer still after {waited:.0f} s)", flush=True)
             browser.close()
     return 0
 

@@ -43,16 +43,17 @@ so the five series are the five instances of one ``Scalars`` entity, and the blu
 splits them into an angle view and a torque view with a view-level
 ``SeriesLines.visible_series`` default (hidden series stay listed, greyed, in each legend).
 
-The 2D planes: Rerun's 2D views have no axes of their own and keep one scale for both
-screen directions, while the planes' coordinates differ in range (decades of K and B;
-tenths of a newton-metre against tens of seconds). Each plane therefore has a *frame*, the
-tick range that covers everything logged into it so far (every run), and the static
-``Transform3D`` of ``<plane>/axes`` and of every ``<plane>/<run>`` maps that frame onto a
-fixed view box of ``_BOX_W`` x ``_BOX_H`` view units, with the second coordinate growing
-upwards (``y_up=True``; Rerun draws +y downwards). The grid, tick labels and axis titles
-are drawn in the plane's own coordinates under ``<plane>/axes``; all are re-sent (static)
-when the frame grows. The logged values are unchanged: positions and hover read-outs are in
-the plane's units (log10 for the Z-width plane).
+The 2D planes: Rerun's 2D views keep one scale for both screen directions and draw +y
+downwards; their optional rulers show the view's own coordinates, not log-scaled gains.
+The planes' coordinates differ in range (decades of K and of B; newton-metres against
+seconds). Each plane therefore has a *frame*, the tick range that covers everything logged
+into it so far (every run), and the static ``Transform3D`` of ``<plane>/axes`` and of every
+``<plane>/<run>`` maps that frame onto a fixed view box of 1.6 x 1.0 view units (the
+blueprint's visual bounds), with the second coordinate growing upwards (``y_up=True``).
+The grid, tick labels and axis titles are drawn in the plane's own coordinates under
+``<plane>/axes``; all are re-sent (static) when the frame grows. The logged values are
+unchanged: positions and hover read-outs are in the plane's units (log10 for the Z-width
+plane).
 """
 
 from __future__ import annotations
@@ -101,12 +102,11 @@ VIEWS: dict[str, str] = {
 
 #: What the marks of the 2D planes mean (the blueprint's "legend" text view, Markdown).
 LEGEND = (
-    "**Z-width** and **objectives** planes: dot colour = generation (first purple, last "
-    "yellow); large halo = the current generation (green: passive, orange: not passive); "
-    "red halo = unstable movement; white line = Pareto set; lines in the Z-width plane = "
-    "each passivity criterion's lowest passive damping B (passive above it). Hover a dot "
-    "for its gains and objectives. Time panel: `sim_time` shows every movement against "
-    "the time since its start; pick `generation` to step through the planes."
+    "Dot colour = generation (first purple, last yellow); large halo = current generation "
+    "(green: passive, orange: not passive); red halo = unstable; white line = Pareto set. "
+    "Z-width lines: each passivity criterion's lowest passive B (passive above it). Hover a "
+    "dot for its values. Time panel: `sim_time` for the movements, `generation` to step "
+    "through the planes."
 )
 
 _SERIES_COLORS = [(31, 119, 180), (127, 127, 127), (214, 39, 40), (44, 160, 44),
@@ -224,7 +224,7 @@ def _frame_for(plane: str, extent: NDArray[np.float64], y_up: bool) -> _Frame:
 def _point_label(g: int, b: float, k: float, tau: float, t_total: float) -> str:
     """Hover text of one evaluated individual."""
     return (f"gen {g}: K {k:.3g} Nm/rad, B {b:.3g} Nms/rad, "
-            f"tau_rms {tau:.3g} Nm, T_total {t_total:.3g} s")
+            f"tau_rms {tau:.3g} Nm, T_total {t_total:.2f} s")
 
 
 def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
@@ -279,7 +279,7 @@ def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(made["angle"], made["torque"]),
                        rrb.Vertical(made["zwidth"], made["objectives"], made["legend"],
-                                    row_shares=[10, 10, 3])),
+                                    row_shares=[10, 10, 3.5])),
         time_panel, collapse_panels=collapse_panels)
 
 
@@ -579,7 +579,7 @@ class RerunLogger:
                                         radii=rr.Radius.ui_points(1.0), draw_order=28.0),
                         rr.Points2D(front, colors=[_PARETO] * len(front),
                                     radii=rr.Radius.ui_points(4.5), draw_order=29.0,
-                                    labels=[f"Pareto: tau_rms {a:.3g} Nm, T_total {b:.3g} s"
+                                    labels=[f"Pareto: tau_rms {a:.3g} Nm, T_total {b:.2f} s"
                                             for a, b in front], show_labels=False),
                         strict=True)
         rec.reset_time()
