@@ -24,6 +24,7 @@ from wristsim.rerun_server import listening
 from wristsim.viz import (
     _BOX_H,
     _BOX_W,
+    LEGEND,
     MOVEMENT_SERIES,
     TIMELINE,
     VIEWS,
@@ -142,8 +143,13 @@ def test_entities_exist(recording):
     expected |= {f"/zwidth/{RUN}/boundary/{c}" for c in ("paper", "exact", "sampled")}
     expected |= {f"/{v}/{RUN}/{e}" for v in ("zwidth", "objectives")
                  for e in ("evaluated", "unstable", "current")}
-    expected |= {f"/objectives/{RUN}/pareto"}
+    expected |= {f"/objectives/{RUN}/pareto", "/legend"}
+    expected |= {f"/{v}/axes/{e}" for v in ("zwidth", "objectives")
+                 for e in ("grid", "minor_grid", "x_ticks", "y_ticks", "titles")}
     assert expected <= set(chunks)
+    (legend,) = chunks["/legend"]
+    assert legend.is_static
+    assert legend.to_record_batch().column("TextDocument:text").to_pylist() == [[LEGEND]]
 
 
 def test_movement_samples(recording):
