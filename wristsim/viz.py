@@ -9,10 +9,11 @@ recording, e.g. several runs compared side by side)::
     movement/<run>                       Scalars, 5 series per row: q, target [rad],
                                          tau_meas, tau_motor, tau_human [Nm];
                                          timelines sim_time, evaluation, generation
-    zwidth/axes                          static: Transform3D (the plane's frame -> view
-                                         box), grid (LineStrips2D at the decades of K
-                                         and B, lighter lines at 2..9 x each decade),
-                                         ticks and titles (Points2D with text labels)
+    zwidth/axes                          Transform3D (the plane's frame -> view box)
+    zwidth/axes/grid, .../minor_grid     LineStrips2D at the decades of K and B; lighter
+                                         ones at 2..9 x each decade
+    zwidth/axes/x_ticks, y_ticks, titles Points2D whose labels are the tick values and
+                                         the axis titles with units (all axes/ static)
     zwidth/<run>                         static Transform3D, the same as zwidth/axes
     zwidth/<run>/boundary/<criterion>    LineStrips2D (log10 K, log10 B), static
     zwidth/<run>/evaluated               Points2D, every individual so far, colour =
@@ -21,8 +22,8 @@ recording, e.g. several runs compared side by side)::
     zwidth/<run>/unstable                Points2D, red halo under the unstable ones
     zwidth/<run>/current                 Points2D, halo under the current generation
                                          (green: passive, orange: not passive)
-    objectives/axes, objectives/<run>    the same frame and grid, linear ticks at 1, 2 or 5
-                                         x 10^n in tau_rms [Nm] and T_total [s]
+    objectives/axes/..., objectives/<run>   the same, linear ticks at 1, 2 or 5 x 10^n
+                                         in tau_rms [Nm] and T_total [s] (minor_grid empty)
     objectives/<run>/evaluated|unstable|current   the same in the (tau_rms [Nm], T_total [s])
                                          plane
     objectives/<run>/pareto              LineStrips2D + Points2D, the caller's Pareto set
@@ -184,7 +185,7 @@ def _decade_ticks(lo: float, hi: float) -> _Ticks:
 
 def _linear_ticks(lo: float, hi: float, n: int = _N_TICKS) -> _Ticks:
     """Ticks at multiples of 1, 2 or 5 x 10^k covering ``[lo, hi]``, about ``n`` steps."""
-    if hi <= lo:                                 # one value: a unit-wide frame around it
+    if hi <= lo:                    # one value: a frame of +-50 % around it (+-0.5 around 0)
         half = 0.5 * (abs(lo) if lo != 0.0 else 1.0)
         lo, hi = lo - half, hi + half
     raw = (hi - lo) / n
@@ -228,7 +229,7 @@ def _point_label(g: int, b: float, k: float, tau: float, t_total: float) -> str:
 
 
 def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
-          collapse_panels: bool = False) -> rrb.Blueprint:
+              collapse_panels: bool = False) -> rrb.Blueprint:
     """The default layout, or a layout of some of its views only.
 
     Left: the movement as two time-series views, ``"angle"`` (q and target [rad]) and
