@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import io
 import shutil
 import subprocess
 import sys
@@ -34,11 +35,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import rerun as rr
+from PIL import Image
 from rerun.chunk import RrdReader
 
 from wristsim.rerun_server import RerunServer
-from wristsim.viz import blueprint
+from wristsim.viz import TIMELINE, blueprint
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
@@ -46,6 +49,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDOW = {"width": 1600, "height": 1000}    # [CSS px]
 TOP_BAR_PX = 32                             # the viewer's top bar (latency counter) [CSS px]
+PASSIVE_HALO_RGB = (0, 200, 80)             # wristsim.viz: current generation, passive
 SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.VIEWS
 
 
@@ -60,7 +64,8 @@ def _optimize(out: Path, generations: int, pop: int) -> Path:
     return rrd
 
 
-def _send_blueprint(grpc_url: str, recording_id: str, views: list[str] | None) -> None:
+def _send_blueprint(grpc_url: str, recording_id: str, views: list[str] | None,
+                    timeline: str = TIMELINE) -> None:
     """Make a blueprint of some of the viewer's views active in every connected viewer.
 
     The stream carries the served recording's id, so that the viewer keeps showing that
@@ -68,7 +73,8 @@ def _send_blueprint(grpc_url: str, recording_id: str, views: list[str] | None) -
     """
     stream = rr.RecordingStream("wristsim", recording_id=recording_id)
     stream.set_sinks(rr.GrpcSink(grpc_url))
-    stream.send_blueprint(blueprint(views, collapse_panels=True), make_active=True)
+    stream.send_blueprint(blueprint(views, collapse_panels=True, timeline=timeline),
+                          make_active=True)
     stream.flush(timeout_sec=10)
     stream.disconnect()
 
@@ -118,6 +124,33 @@ def _wait_until_still(page, min_s: float, max_s: float, before: bytes,
     return time.monotonic() - t0
 
 
+def _hover_a_current_point(page, png: bytes) -> tuple[int, int] | None:
+    """Move the mouse onto a dot of the current generation (found by its green halo).
+
+    Returns the pixel hovered [CSS px], or None when no halo of the passive colour is seen.
+    """
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    halo = (np.abs(rgb - np.array(PASSIVE_HALO_RGB)).max(axis=-1) < 12)
+    halo[:TOP_BAR_PX + 30] = False                      # not the title bar
+    rows, cols = np.nonzero(halo)
+    if rows.size == 0:
+        return None
+    # the blob around the halo pixel nearest to the picture's centre; its centroid
+    centre = np.array(halo.shape) / 2
+    i = int(np.argmin((rows - centre[0]) ** 2 + (cols - centre[1]) ** 2))
+    near = (rows - rows[i]) ** 2 + (cols - cols[i]) ** 2 < 15 ** 2
+    y, x = int(rows[near].mean()), int(cols[near].mean())
+    # approach in small steps and wiggle: the viewer redraws (and shows its tooltip) on
+    # pointer events only
+    page.mouse.move(x - 40, y - 40)
+    page.mouse.move(x, y, steps=10)
+    for dx in (1, -1) * 3:
+        time.sleep(0.5)
+        page.mouse.move(x + dx, y)
+    time.sleep(3.0)                 # still: the tooltip appears after a delay and fades in
+    return x, y
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parents[1] / "docs",
@@ -158,8 +191,18 @@ def main(argv: list[str] | None = None) -> int:
                                            args.max_wait, before)
                 before = _capture(page, TOP_BAR_PX)
                 path = args.out / name
-                path.write_bytes(_capture(page))
+                png = _capture(page)
+                path.write_bytes(png)
                 print(f"wrote {path} (viewer still after {waited:.0f} s)", flush=True)
+                if views == ["zwidth"]:                  # a hover read-out of one dot
+                    at = _hover_a_current_point(page, png)
+                    if at is None:
+                        print("warning: no passive halo seen, no hover shot", file=sys.stderr)
+                        continue
+                    hover = args.out / "rerun_zwidth_hover.png"
+                    hover.write_bytes(_capture(page))
+                    before = _capture(page, TOP_BAR_PX)
+                    print(f"wrote {hover} (mouse at {at} px)", flush=True)
             browser.close()
     return 0
 

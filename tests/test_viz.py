@@ -315,12 +315,14 @@ def test_viewer_opens_on_sim_time(recording):
     assert TIMELINE == "sim_time"
     assert list(_blueprint_column(recording[0], "TimePanelBlueprint:timeline").values()) == [
         ["sim_time"]]
-    # the 2D planes are on sim_time too (at 0 s), so they are not empty on that timeline
+    # the 2D planes are on sim_time too (generation g at g ns: one row per instant), so they
+    # show the latest generation on that timeline
     chunks = _chunks(recording[0])
     for entity in (f"/zwidth/{RUN}/evaluated", f"/objectives/{RUN}/pareto"):
-        times = [t for c in chunks[entity]
-                 for t in c.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()]
-        assert times and set(times) == {0}
+        rows = [(t, g) for c in chunks[entity] for t, g in zip(
+            c.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist(),
+            c.to_record_batch().column("generation").to_pylist(), strict=True)]
+        assert sorted(rows) == [(0, 0), (1, 1)]
     for c in chunks[f"/movement/{RUN}"]:
         assert c.is_static or "sim_time" in c.timeline_names
 
@@ -403,6 +405,8 @@ _LABEL = re.compile(r"gen (\d+): K (\S+) Nm/rad, B (\S+) Nms/rad, tau_rms (\S+) 
 def test_hover_labels_carry_gains_and_objectives(recording):
     chunks = _chunks(recording[0])
     for plane in ("zwidth", "objectives"):
+        current = _latest(chunks[f"/{plane}/{RUN}/current"], "Points2D:labels")
+        assert current == _latest(chunks[f"/{plane}/{RUN}/evaluated"], "Points2D:labels")[3:]
         labels = _latest(chunks[f"/{plane}/{RUN}/evaluated"], "Points2D:labels")
         assert _latest(chunks[f"/{plane}/{RUN}/evaluated"], "Points2D:show_labels") == [False]
         got = np.array([[float(v) for v in _LABEL.fullmatch(lab).groups()] for lab in labels])

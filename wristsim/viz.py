@@ -21,7 +21,8 @@ recording, e.g. several runs compared side by side)::
                                          and objectives
     zwidth/<run>/unstable                Points2D, red halo under the unstable ones
     zwidth/<run>/current                 Points2D, halo under the current generation
-                                         (green: passive, orange: not passive)
+                                         (green: passive, orange: not passive), the
+                                         same hover labels
     objectives/axes/..., objectives/<run>   the same, linear ticks at 1, 2 or 5 x 10^n
                                          in tau_rms [Nm] and T_total [s] (minor_grid empty)
     objectives/<run>/evaluated|unstable|current   the same in the (tau_rms [Nm], T_total [s])
@@ -34,8 +35,9 @@ recording, e.g. several runs compared side by side)::
 Timelines: the blueprint opens the viewer on ``sim_time``, where the angle and torque views
 plot every movement of the run against the time since its start (all movements overlay,
 each starts at 0 s). The 2D entities are logged on ``generation``, on ``evaluation`` (the
-last movement logged so far) and at ``sim_time`` 0 s, so that on ``sim_time`` the planes
-show the latest generation next to the movements; pick the ``generation`` timeline in the
+last movement logged so far) and on ``sim_time`` at ``generation`` nanoseconds (one
+distinct instant each, so that a hover read-out names one row), so that on ``sim_time`` the
+planes show the latest generation next to the movements; pick the ``generation`` timeline in the
 time panel to step through the planes generation by generation (Rerun cannot filter one
 timeline by another, so the movement views cannot follow the generation).
 
@@ -229,7 +231,7 @@ def _point_label(g: int, b: float, k: float, tau: float, t_total: float) -> str:
 
 
 def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
-              collapse_panels: bool = False) -> rrb.Blueprint:
+              collapse_panels: bool = False, timeline: str = TIMELINE) -> rrb.Blueprint:
     """The default layout, or a layout of some of its views only.
 
     Left: the movement as two time-series views, ``"angle"`` (q and target [rad]) and
@@ -248,6 +250,9 @@ def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
         As :class:`RerunLogger`'s: the 2D planes' second coordinate grows upwards.
     collapse_panels : bool
         Hide the blueprint and selection panels (the views get the whole window).
+    timeline : str
+        The time panel's timeline (default :data:`TIMELINE`; ``"generation"`` steps
+        through the planes).
 
     Returns
     -------
@@ -273,7 +278,7 @@ def blueprint(views: Sequence[str] | None = None, *, y_up: bool = True,
                                         visual_bounds=bounds),
         "legend": rrb.TextDocumentView(name=VIEWS["legend"], origin="/legend"),
     }
-    time_panel = rrb.TimePanel(timeline=TIMELINE, state="expanded")
+    time_panel = rrb.TimePanel(timeline=timeline, state="expanded")
     if views is not None:
         return rrb.Blueprint(rrb.Vertical(*(made[k] for k in views)), time_panel,
                              collapse_panels=collapse_panels)
@@ -493,7 +498,7 @@ class RerunLogger:
         """Add one generation to the Z-width and objective views.
 
         Logged on the ``generation`` timeline, on ``evaluation`` at the last movement
-        logged so far, and at ``sim_time`` 0 s (see the module docstring). Each call
+        logged so far, and at ``sim_time`` = ``generation`` ns (see the module docstring). Each call
         re-sends the whole history of the run, so at any point in time the views show every
         individual evaluated up to that generation.
 
@@ -557,7 +562,9 @@ class RerunLogger:
             rec.set_time("evaluation", sequence=self._n_evaluations - 1)
         else:
             rec.disable_timeline("evaluation")
-        rec.set_time(TIMELINE, duration=0.0)
+        # one distinct instant per generation (g ns): the latest generation shows at any
+        # cursor past the first microsecond, and a hover names one row, not "logged N times"
+        rec.set_time(TIMELINE, duration=np.timedelta64(generation, "ns"))
         for view, key, current in (("zwidth", "zw", zw), ("objectives", "obj", obj)):
             pts = np.concatenate(hist[key])
             ok = np.isfinite(pts).all(axis=1)
@@ -573,7 +580,8 @@ class RerunLogger:
             cur_ok = np.isfinite(current).all(axis=1)
             rec.log(f"{base}/current",
                     rr.Points2D(current[cur_ok], colors=current_colors[cur_ok],
-                                radii=rr.Radius.ui_points(8.5), draw_order=20.0), strict=True)
+                                radii=rr.Radius.ui_points(8.5), draw_order=20.0,
+                                labels=list(labels[cur_ok]), show_labels=False), strict=True)
             if view == "objectives" and front is not None:
                 rec.log(f"{base}/pareto",
                         rr.LineStrips2D([front] if len(front) >= 2 else [], colors=[_PARETO],
