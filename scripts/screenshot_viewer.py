@@ -9,8 +9,10 @@ Playwright, and saves PNGs into ``docs/``:
   ``sim_time`` timeline): angle and torque of every movement, the Z-width and objective
   planes;
 - ``rerun_zwidth.png``, ``rerun_objectives.png``, ``rerun_angle.png``, ``rerun_torque.png``:
-  each view alone, full window (a one-view blueprint from
-  :meth:`wristsim.viz.RerunLogger.blueprint` is sent to the served viewer).
+  each view alone, full window (a one-view blueprint from :func:`wristsim.viz.blueprint`
+  is sent to the served viewer);
+- ``rerun_zwidth_hover.png``: the Z-width view with the mouse on a dot of the last
+  generation (found by its green halo) and the viewer's read-out of its gains.
 
 Needs Debian's ``chromium`` (``apt-get install chromium``) and the ``viewer`` extra
 (``pip install -e ".[viewer]"``: Playwright; do not run ``playwright install``, the system
@@ -147,7 +149,6 @@ def _hover_a_current_point(page, png: bytes) -> tuple[int, int] | None:
     for dx in (1, -1) * 3:
         time.sleep(0.5)
         page.mouse.move(x + dx, y)
-    time.sleep(3.0)                 # still: the tooltip appears after a delay and fades in
     return x, y
 
 
@@ -199,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
                     if at is None:
                         print("warning: no passive halo seen, no hover shot", file=sys.stderr)
                         continue
+                    # until the tooltip has faded in (slow under a loaded software rasterizer)
+                    _wait_until_still(page, 1.0, args.max_wait, before, period_s=2.0)
                     hover = args.out / "rerun_zwidth_hover.png"
                     hover.write_bytes(_capture(page))
                     before = _capture(page, TOP_BAR_PX)
