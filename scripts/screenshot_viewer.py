@@ -204,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
                     _wait_until_still(page, 1.0, args.max_wait, before, period_s=2.0)
                     hover = args.out / "rerun_zwidth_hover.png"
                     hover.write_bytes(_capture(page))
+                    page.mouse.move(WINDOW["width"] - 2, WINDOW["height"] - 2)   # off the views
                     before = _capture(page, TOP_BAR_PX)
                     print(f"wrote {hover} (mouse at {at} px)", flush=True)
             browser.close()
