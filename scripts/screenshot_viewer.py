@@ -172,9 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(CHROMIUM).is_file():
         print(f"error: no {CHROMIUM}: apt-get install chromium", file=sys.stderr)
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        rrd = _optimize(Path(tmp) / "run", args.generations, args.pop)
+        try:
+            rrd = _optimize(Path(tmp) / "run", args.generations, args.pop)
+        except subprocess.CalledProcessError as err:    # optimize printed its own error line
+            print(f"error: wristsim optimize exited with status {err.returncode}",
+                  file=sys.stderr)
+            return 2
+        args.out.mkdir(parents=True, exist_ok=True)
         (recording,) = RrdReader(rrd).recordings()
         with RerunServer(recordings=[rrd]) as server, sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
