@@ -191,7 +191,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--rrd", metavar="PATH", help="Rerun recording (default: DIR/recording.rrd)")
     handlers["compare"] = cmd_compare
 
-    p = sub.add_parser("table1-ci", help="Table I pooled over compare folders (seeds), 95 % CIs")
+    p = sub.add_parser("table1-ci", help="Table I pooled over compare folders (seeds), 95 %% CIs")
     p.add_argument("dirs", nargs="+", metavar="DIR", help="wristsim compare output folders")
     p.add_argument("--json", action="store_true", help="print a JSON array")
     handlers["table1-ci"] = cmd_table1_ci

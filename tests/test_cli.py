@@ -374,3 +374,29 @@ def test_installed_console_script_from_another_folder(tmp_path, capsys):
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("error: --out z.jpg")
     assert list(tmp_path.iterdir()) == []
+
+
+def _subcommand_paths(parser, prefix=()):
+    """Every command path of an argparse parser (``("logs", "summary")``, ...)."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield (*prefix, name)
+                yield from _subcommand_paths(sub, (*prefix, name))
+
+
+def test_every_command_has_a_help_page(capsys):
+    """``--help`` of the program and of every (sub)command prints and exits 0 (argparse
+    formats help strings with %, so a stray % in any of them breaks the top-level help)."""
+    from wristsim.cli import _parser
+
+    parser, _ = _parser()
+    paths = [(), *_subcommand_paths(parser)]
+    assert ("rig", "trial") in paths and ("logs", "summary") in paths and ("compare",) in paths
+    for path in paths:
+        with pytest.raises(SystemExit) as info:
+            main([*path, "--help"])
+        assert info.value.code == 0, path
+        assert "usage: wristsim" in capsys.readouterr().out, path
