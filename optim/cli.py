@@ -162,3 +162,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--out", default="out/compare", metavar="DIR", help="output folder")
     p.add_argument("--rrd", metavar="PATH", help="Rerun recording (default: DIR/recording.rrd)")
     handlers["compare"] = cmd_compare
+
+    from optim.cli_sweep import register_sweep_commands
+
+    register_sweep_commands(sub, handlers)      # sweep, report, methods

@@ -5,6 +5,8 @@
 - :func:`generation_figure`: the paper's Fig. 6 for one or more modes (gains per generation,
   metrics per generation, last generation on the Z-width plot).
 - :func:`torque_figure`: the paper's Fig. 5 (mean and sd of the measured torque profiles).
+- :func:`bootstrap_mean_ci`: mean over subjects and its 95 % percentile-bootstrap interval;
+  :func:`ci_generation_figure` and :func:`ci_torque_figure`: Figs. 6 and 5 with CI bands.
 """
 
 from __future__ import annotations
@@ -16,14 +18,15 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 
 from optim.ledger import Ledger
 from wristsim.colors import CRITERION_COLORS, mpl
 from wristsim.config import Config
 from wristsim.passivity import boundary_curves
 
-__all__ = ["generation_figure", "generation_stats", "progress_line",
-           "torque_figure"]
+__all__ = ["bootstrap_mean_ci", "ci_generation_figure", "ci_torque_figure", "generation_figure",
+           "generation_stats", "progress_line", "torque_figure"]
 
 def generation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
     """Per generation: mean/sd of B, K, tau_rms, T_total; counts of non-passive, unstable."""
@@ -159,4 +162,97 @@ def torque_figure(ledger: Ledger, stages: Mapping[str, Sequence[tuple[int, int]]
         ax.text(0.02, 0.95, f"{Y.shape[0]} movements", transform=ax.transAxes, fontsize=7,
                 va="top")
     axes[0][0].set_ylabel("measured torque [Nm]")
+    fig.savefig(path, dpi=100)
+
+
+# -- confidence intervals over subjects (the at-scale report, optim.scale) ----------------
+
+def bootstrap_mean_ci(values: ArrayLike, rng: np.random.Generator, n_boot: int = 2000,
+                      level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over axis 0 and its percentile-bootstrap confidence interval.
+
+    The rows of ``values`` are the independent units (subjects): each resample draws
+    ``n`` rows with replacement (from ``rng``, the only randomness) and takes their mean
+    (NaN entries ignored, e.g. movements already ended in a torque profile); the interval is
+    the ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of the ``n_boot`` resampled
+    means (Efron & Tibshirani, *An Introduction to the Bootstrap*, 1993, eq. 13.5).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,) or (n, m)
+        One row per subject (any unit; the result has the same).
+    rng : numpy.random.Generator
+    n_boot : int
+    level : float
+
+    Returns
+    -------
+    mean, lo, hi : ndarray, shape () or (m,)
+    """
+    v = np.asarray(values, dtype=float)
+    if v.ndim not in (1, 2) or v.shape[0] < 1:
+        raise ValueError(f"bootstrap_mean_ci needs (n,) or (n, m) values, got {v.shape}")
+    if n_boot < 1:
+        raise ValueError("n_boot must be >= 1")
+    v2 = v.reshape(v.shape[0], -1)
+    n = v2.shape[0]
+    finite = np.isfinite(v2)
+    v0 = np.where(finite, v2, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = v0.sum(axis=0) / finite.sum(axis=0)
+        idx = rng.integers(0, n, size=(n_boot, n))
+        # counts of each row per resample: the resampled mean is a weighted mean
+        counts = np.zeros((n_boot, n))
+        np.add.at(counts, (np.repeat(np.arange(n_boot), n), idx.ravel()), 1.0)
+        boot = (counts @ v0) / (counts @ finite.astype(float))
+        alpha = (1.0 - level) / 2.0
+        lo = np.nanquantile(boot, alpha, axis=0) if n > 1 else mean.copy()
+        hi = np.nanquantile(boot, 1.0 - alpha, axis=0) if n > 1 else mean.copy()
+    shape = v.shape[1:]
+    return mean.reshape(shape), lo.reshape(shape), hi.reshape(shape)
+
+
+def ci_generation_figure(cfg: Config, curves: Mapping[str, Mapping[str, tuple]],
+                         path: str | Path, title: str = "") -> None:
+    """The paper's Fig. 6 over many subjects: per generation, mean over subjects with a 95 %
+    CI band, one line per stage family (``curves[label][metric] = (gen, mean, lo, hi)``,
+    metrics ``B`` [Nms/rad], ``K`` [Nm/rad], ``tau_rms`` [Nm], ``T_total`` [s])."""
+    fig = Figure(figsize=(16, 3.8), layout="constrained")
+    axes = fig.subplots(1, 4)
+    units = {"B": "$B_y$ [Nms/rad]", "K": "$K_y$ [Nm/rad]", "tau_rms": r"$\tau_{rms}$ [Nm]",
+             "T_total": "$T_{total}$ [s]"}
+    for ax, metric in zip(axes, units, strict=True):
+        for i, (label, c) in enumerate(curves.items()):
+            g, m, lo, hi = c[metric]
+            ax.plot(g, m, color=f"C{i}", marker="o", ms=3, label=label)
+            ax.fill_between(g, lo, hi, color=f"C{i}", alpha=0.25)
+        if metric in ("B", "K"):
+            ax.set_yscale("log")
+        ax.set_xlabel("generation")
+        ax.set_ylabel(units[metric])
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=100)
+
+
+def ci_torque_figure(panels: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                  np.ndarray, int]],
+                     path: str | Path, title: str = "") -> None:
+    """The paper's Fig. 5 over many subjects: per stage, the mean measured torque profile
+    [Nm] over subjects with its 95 % CI band (``panels[label] = (t, mean, lo, hi, n)``)."""
+    fig = Figure(figsize=(3.6 * max(len(panels), 1), 3.4), layout="constrained")
+    axes = fig.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)
+    for ax, (label, (t, m, lo, hi, n)) in zip(axes[0], panels.items(), strict=False):
+        ax.plot(t, m, color="k", lw=1.2)
+        ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.35)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+        ax.text(0.02, 0.95, f"{n} subjects, 95 % CI", transform=ax.transAxes, fontsize=7,
+                va="top")
+    axes[0][0].set_ylabel("measured torque [Nm]")
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=100)

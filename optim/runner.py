@@ -33,8 +33,13 @@ from wristsim.config import Config
 from wristsim.passivity import CRITERIA, margin
 from wristsim.subjects import Subjects
 
-__all__ = ["RUN_IDENTITY", "ConfigMismatch", "ResumeError", "Run", "UnsafeController", "drive",
-           "subject_record"]
+__all__ = ["RUN_IDENTITY", "AlgorithmFactory", "ConfigMismatch", "Lockstep", "ResumeError", "Run",
+           "UnsafeController", "drive", "subject_record"]
+
+#: Builds a set-up ask-and-tell algorithm and its problem: ``(cfg, mode, criterion, seed)``.
+#: The default is NSGA-II (:func:`optim.algorithm.make_algorithm`); other optimizers
+#: (:mod:`optim.methods`) offer the same ``ask`` / ``evaluator.eval`` / ``tell`` surface.
+AlgorithmFactory = Callable[[Config, str, str, int], tuple[Any, Any]]
 
 
 #: Config keys that define a run (stored in its ``runs`` row): never changed on resume.
@@ -97,7 +102,8 @@ class Run:
     Build with :meth:`create` or :meth:`resume`; :func:`drive` advances runs in lock-step.
     """
 
-    def __init__(self, ledger: Ledger, run_id: int, cfg: Config) -> None:
+    def __init__(self, ledger: Ledger, run_id: int, cfg: Config,
+                 factory: AlgorithmFactory | None = None) -> None:
         row = ledger.run(run_id)
         self.ledger, self.run_id, self.cfg = ledger, run_id, cfg
         self.mode, self.criterion, self.seed = row["mode"], row["criterion"], row["seed"]
@@ -112,8 +118,8 @@ class Run:
         if self.mode != "fixed":
             ckpt = ledger.latest_checkpoint(run_id)
             if ckpt is None:
-                self.algorithm, self.problem = make_algorithm(cfg, self.mode, self.criterion,
-                                                              self.seed)
+                make = make_algorithm if factory is None else factory
+                self.algorithm, self.problem = make(cfg, self.mode, self.criterion, self.seed)
                 ledger.save_checkpoint(run_id, 0, pickle.dumps(self.algorithm))
             else:
                 self.done_generations, blob = ckpt
@@ -139,8 +145,11 @@ class Run:
     # -- construction -------------------------------------------------------------------
     @classmethod
     def create(cls, ledger: Ledger, cfg: Config, mode: str, criterion: str, seed: int,
-               subject: dict[str, Any]) -> Run:
-        """Validate the mode, criterion and box, then insert a new run."""
+               subject: dict[str, Any], factory: AlgorithmFactory | None = None) -> Run:
+        """Validate the mode, criterion and box, then insert a new run.
+
+        ``factory`` builds the run's algorithm (default NSGA-II); a resume must pass the same.
+        """
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
         if criterion not in CRITERIA:
@@ -155,11 +164,12 @@ class Run:
                                                                           o.pop_size)
         run_id = ledger.create_run(mode, criterion, seed, subject, cfg.to_dict(),
                                    cfg.digest(), generations, pop)
-        return cls(ledger, run_id, cfg)
+        return cls(ledger, run_id, cfg, factory)
 
     @classmethod
     def resume(cls, ledger: Ledger, run_id: int, cfg: Config | None = None,
-               generations: int | None = None, force: bool = False) -> Run:
+               generations: int | None = None, force: bool = False,
+               factory: AlgorithmFactory | None = None) -> Run:
         """Reopen a run; refuse a config that differs from its snapshot unless ``force``.
 
         ``generations`` may raise the run's generation count (continue a finished run).
@@ -190,7 +200,7 @@ class Run:
                 ledger.event(run_id, f"generations {row['generations']} -> {generations}")
                 ledger.update_run(run_id, generations=generations, status="running")
         ledger.event(run_id, "resumed")
-        return cls(ledger, run_id, cfg)
+        return cls(ledger, run_id, cfg, factory)
 
     # -- state --------------------------------------------------------------------------
     @property
@@ -287,6 +297,43 @@ class Run:
         return rows
 
 
+class Lockstep:
+    """Runs advanced together: one request list per step, then every run's generation closed.
+
+    :func:`drive` runs the steps with one evaluator in this process; a sweep
+    (:mod:`optim.sweep`) holds many lock-steps and sends each step's requests to a worker.
+    """
+
+    def __init__(self, runs: Sequence[Run]) -> None:
+        self.runs = list(runs)
+        self._by_id = {r.run_id: r for r in self.runs}
+        self._active: list[Run] = []
+
+    @property
+    def finished(self) -> bool:
+        return all(r.finished for r in self.runs)
+
+    def requests(self) -> list[EvalRequest]:
+        """The missing movements of every unfinished run's next generation."""
+        self._active = [r for r in self.runs if not r.finished]
+        return [q for r in self._active for q in r.requests()]
+
+    def record(self, outcome: EvalOutcome) -> Run:
+        """Commit one outcome to its run's ledger; return the run."""
+        run = self._by_id[outcome.request.run_id]
+        run.record(outcome)
+        return run
+
+    def close(self, on_generation: Callable[[Run, list[dict[str, Any]]], None] | None = None
+              ) -> None:
+        """Close the step's generation of every run that was active in it."""
+        for r in self._active:
+            rows = r.close_generation()
+            if on_generation is not None:
+                on_generation(r, rows)
+        self._active = []
+
+
 def drive(runs: Sequence[Run], evaluator: Evaluator,
           on_generation: Callable[[Run, list[dict[str, Any]]], None] | None = None,
           on_outcome: Callable[[Run, EvalOutcome], None] | None = None) -> None:
@@ -296,18 +343,11 @@ def drive(runs: Sequence[Run], evaluator: Evaluator,
     evaluates them in one call to the evaluator (one MuJoCo batch in sim), commits each
     outcome as it arrives, then closes each run's generation.
     """
-    by_id = {r.run_id: r for r in runs}
-    while True:
-        active = [r for r in runs if not r.finished]
-        if not active:
-            return
-        requests = [q for r in active for q in r.requests()]
+    step = Lockstep(runs)
+    while not step.finished:
+        requests = step.requests()
         for outcome in evaluator.evaluate(requests):
-            run = by_id[outcome.request.run_id]
-            run.record(outcome)
+            run = step.record(outcome)
             if on_outcome is not None:
                 on_outcome(run, outcome)
-        for r in active:
-            rows = r.close_generation()
-            if on_generation is not None:
-                on_generation(r, rows)
+        step.close(on_generation)
