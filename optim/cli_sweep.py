@@ -119,11 +119,13 @@ def cmd_methods(args: argparse.Namespace) -> int:
 
     try:
         ex = _executor_args(args)
-        methods = _csv(args.methods) or METHODS
+        methods = tuple(dict.fromkeys(
+            n for m in (_csv(args.methods) or tuple(METHODS))
+            for n in (("optuna-nsga2", "optuna-tpe") if m == "optuna" else (m,))))
         unknown = [m for m in methods if m not in METHODS and m != "bo"]
         if unknown:
             raise UsageError(f"unknown method(s) {', '.join(unknown)}; known: "
-                             + ", ".join((*METHODS, "bo")))
+                             + ", ".join((*METHODS, "optuna", "bo")))
         if args.subjects < 1:
             raise UsageError("--subjects must be >= 1")
         if args.budget < 1:

@@ -120,13 +120,15 @@ class PassiveRandomSearch(_AskTell):
         """Random search learns nothing."""
 
 
-def _optuna_constraint(trial: Any) -> tuple[float]:
-    """Optuna's ``constraints_func``: ``G <= 0`` feasible (stored when the trial was asked)."""
-    return (float(trial.user_attrs["G"]),)
-
-
 class OptunaSearch(_AskTell):
     """Optuna's NSGA-II or TPE sampler over the search variables, passivity as a constraint.
+
+    Each trial carries the constraint ``G = -tanh(margin / scale) <= 0`` (Optuna's
+    ``Trial.set_constraint``; feasible when ``<= 0``), so both samplers rank refused trials
+    by their violation. The sampler is rebuilt at every generation from
+    ``SeedSequence((seed, generation))``: Optuna's samplers and studies do not pickle (locks),
+    its in-memory storage does, so the checkpoint holds the storage and a resumed run asks
+    exactly what an uninterrupted one asks.
 
     Parameters
     ----------
@@ -147,22 +149,47 @@ class OptunaSearch(_AskTell):
         import optuna
 
         super().__init__(cfg, criterion, seed)
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
-        if sampler == "nsga2":
-            s = optuna.samplers.NSGAIISampler(population_size=max(self.pop_size, 2), seed=seed,
-                                              constraints_func=_optuna_constraint)
-        elif sampler == "tpe":
-            s = optuna.samplers.TPESampler(seed=seed, multivariate=True,
-                                           n_startup_trials=self.pop_size,
-                                           constraints_func=_optuna_constraint)
-        else:
+        if sampler not in ("nsga2", "tpe"):
             raise ValueError(f"unknown Optuna sampler {sampler!r}")
-        self.study = optuna.create_study(directions=["minimize", "minimize"], sampler=s)
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.sampler_kind, self.seed = sampler, int(seed)
+        self.generation = 0
         self.refused = 0
+        self._storage = optuna.storages.InMemoryStorage()
+        self.study = optuna.create_study(directions=["minimize", "minimize"],
+                                         storage=self._storage,
+                                         sampler=self._sampler(0))
+        self._study_name = self.study.study_name
         self._asked: list[Any] = []
+
+    def _sampler(self, generation: int) -> Any:
+        import optuna
+
+        s = int(np.random.SeedSequence((self.seed, generation)).generate_state(1)[0])
+        if self.sampler_kind == "nsga2":
+            return optuna.samplers.NSGAIISampler(population_size=max(self.pop_size, 2), seed=s)
+        return optuna.samplers.TPESampler(seed=s, multivariate=True,
+                                          n_startup_trials=self.pop_size)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        if state["_asked"]:
+            raise RuntimeError("an Optuna generation is pickled only after it was told")
+        del state["study"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        import optuna
+
+        self.__dict__.update(state)
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.study = optuna.load_study(study_name=self._study_name, storage=self._storage,
+                                       sampler=self._sampler(self.generation))
 
     def ask(self) -> Population:
         xl, xu = self.space.xl, self.space.xu
+        self.generation += 1
+        self.study.sampler = self._sampler(self.generation)
         self._asked, X = [], []
         while len(self._asked) < self.pop_size:
             if self.proposals >= _MAX_PROPOSALS:
@@ -172,7 +199,7 @@ class OptunaSearch(_AskTell):
                           trial.suggest_float("x_K", xl[1], xu[1])])
             self.proposals += 1
             m = self._margin(x[None, :])
-            trial.set_user_attr("G", float(constraint_values(self.cfg, m)[0]))
+            trial.set_constraint("passivity", float(constraint_values(self.cfg, m)[0]))
             if m[0] < 0.0:
                 self.refused += 1       # refused before it is simulated
                 self.study.tell(trial, list(_REFUSED_OBJECTIVES))

@@ -6,6 +6,12 @@ instability stop, no timeout) that no other completed movement dominates in
 calls non-passive stay in it (an unconstrained run's best gains usually are non-passive);
 tables mark them. Penalized movements are left out: their objectives are penalties, not
 measurements.
+
+The **hypervolume** of a set of points is the area of the objective plane they dominate
+inside the box bounded by a reference point (Zitzler & Thiele 1998, the S metric); it is
+computed from the points' Pareto set (:func:`pareto_mask`), so it never disagrees with it.
+The **reference front** of a subject, against which optimizers are scored
+(:mod:`optim.compare_methods`), is :func:`pareto_front` of a dense grid of the passive region.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["pareto_front", "pareto_mask", "pareto_set"]
+__all__ = ["hypervolume", "hypervolume_curve", "pareto_front", "pareto_mask", "pareto_set"]
 
 
 def pareto_mask(F: ArrayLike) -> NDArray[np.bool_]:
@@ -70,3 +76,42 @@ def pareto_front(rows: Sequence[Mapping[str, Any]]) -> NDArray[np.float64]:
     """``(tau_rms [Nm], T_total [s])`` of :func:`pareto_set`, shape (p, 2)."""
     return np.array([[r["tau_rms"], r["T_total"]] for r in pareto_set(rows)],
                     dtype=float).reshape(-1, 2)
+
+
+def hypervolume(F: ArrayLike, ref: ArrayLike) -> float:
+    """Area dominated by the rows of ``F`` and bounded by ``ref`` (two objectives, minimized).
+
+    With the non-dominated points sorted by the first objective, ``f1_1 < f1_2 < ...`` (so
+    ``f2_1 > f2_2 > ...``), the area is ``sum_i (f1_{i+1} - f1_i) (r2 - f2_i)`` with
+    ``f1_{p+1} = r1``, after dropping points not strictly better than ``ref`` in both.
+
+    Parameters
+    ----------
+    F : array_like, shape (n, 2)
+        Objective values, e.g. ``(tau_rms [Nm], T_total [s])``; NaN rows are ignored.
+    ref : array_like, shape (2,)
+        Reference point (same units).
+
+    Returns
+    -------
+    float
+        In the product of the objectives' units (e.g. Nm s); 0 for no point inside.
+    """
+    F = np.asarray(F, dtype=float).reshape(-1, 2)
+    r = np.asarray(ref, dtype=float).reshape(2)
+    inside = np.all(F < r, axis=1) & ~np.isnan(F).any(axis=1)
+    P = F[inside]
+    if P.shape[0] == 0:
+        return 0.0
+    P = P[pareto_mask(P)]
+    P = np.unique(P, axis=0)                 # identical points count once
+    P = P[np.argsort(P[:, 0])]
+    f1_next = np.append(P[1:, 0], r[0])
+    return float(np.sum((f1_next - P[:, 0]) * (r[1] - P[:, 1])))
+
+
+def hypervolume_curve(F: ArrayLike, ref: ArrayLike) -> NDArray[np.float64]:
+    """Hypervolume of the first ``k`` rows of ``F`` for ``k = 1 .. n`` (rows in the order the
+    movements were run): an optimizer's progress against the movements it spent."""
+    F = np.asarray(F, dtype=float).reshape(-1, 2)
+    return np.array([hypervolume(F[:k], ref) for k in range(1, F.shape[0] + 1)])

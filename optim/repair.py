@@ -8,6 +8,8 @@ relative margin, keeping the search's information about ``K_y``.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 from pymoo.core.repair import Repair
 
@@ -26,12 +28,22 @@ class NoPassivePoint(ValueError):
     """The search box holds no gains that the criterion calls passive."""
 
 
+#: Passive fractions already computed, by everything that decides them (a sweep creates
+#: hundreds of runs of one config; the sampled criterion costs ~1 s per 64 x 64 grid).
+_PASSIVE_FRACTION: dict[tuple, float] = {}
+
+
 def check_box_has_passive(cfg: Config, criterion: str, n: int = 64) -> float:
     """Fraction of a log grid over the box that is passive; raise if it is zero."""
     o = cfg.optim
-    B = np.logspace(np.log10(o.B_min), np.log10(o.B_max), n)[None, :]
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), n)[:, None]
-    frac = float(np.mean(is_passive(cfg, B, K, criterion)))
+    physics = json.dumps({k: v for k, v in cfg.to_dict().items() if k != "optim"},
+                         sort_keys=True)
+    key = (physics, o.B_min, o.B_max, o.K_min, o.K_max, criterion, n)
+    frac = _PASSIVE_FRACTION.get(key)
+    if frac is None:
+        B = np.logspace(np.log10(o.B_min), np.log10(o.B_max), n)[None, :]
+        K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), n)[:, None]
+        frac = _PASSIVE_FRACTION[key] = float(np.mean(is_passive(cfg, B, K, criterion)))
     if frac == 0.0:
         raise NoPassivePoint(
             f"no gains in the box B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, K in "

@@ -228,7 +228,7 @@ def _fig5_panels(ledger: Ledger, spec: SweepSpec, rows: list[dict], pop: str,
         for e in sel:
             try:
                 tr = ledger.trace(e["run_id"], e["generation"], e["individual"])
-            except Exception:   # noqa: BLE001 - a sweep run with traces="none"
+            except Exception:
                 continue
             if t_grid is None:
                 T = float(tr["t"][1] - tr["t"][0]) if tr["t"].size > 1 else 0.01

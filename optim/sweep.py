@@ -307,7 +307,8 @@ class _Dask:
                                         processes=True, host="127.0.0.1",
                                         dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
-            self.name = f"Dask LocalCluster of {workers} workers at {self.cluster.scheduler_address}"
+            self.name = (f"Dask LocalCluster of {workers} workers at "
+                         f"{self.cluster.scheduler_address}")
         else:
             self.client = Client(scheduler)
             n = len(self.client.scheduler_info()["workers"])
@@ -332,7 +333,7 @@ class _Dask:
             h = self._futures.pop(f)
             try:
                 out.append((h, f.result(), None))
-            except Exception as exc:  # noqa: BLE001 - handed to the driver to decide
+            except Exception as exc:
                 out.append((h, None, exc))
         return out
 
@@ -458,7 +459,7 @@ def open_sweep(out: Path, spec: SweepSpec | None, cfg: Config | None, resume: bo
 def _fmt_time(seconds: float) -> str:
     if not math.isfinite(seconds):
         return "--:--"
-    s = int(round(seconds))
+    s = round(seconds)
     return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
 
 
