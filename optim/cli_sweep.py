@@ -102,13 +102,15 @@ def _report(src: Path, out: Path, n_boot: int) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from optim.sweep import SweepError
+
     try:
         src = Path(args.dir)
         if not (src / LEDGER_NAME).is_file():
             raise UsageError(f"{args.dir}: no {LEDGER_NAME} (run wristsim sweep --out DIR)")
         out = prepare_out_dir(args.out) if args.out else src
         _report(src, out, args.bootstrap)
-    except LedgerError as exc:
+    except (LedgerError, SweepError) as exc:
         raise UsageError(str(exc)) from None
     return 0
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -198,7 +199,7 @@ def bootstrap_mean_ci(values: ArrayLike, rng: np.random.Generator, n_boot: int =
     n = v2.shape[0]
     finite = np.isfinite(v2)
     v0 = np.where(finite, v2, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
         mean = v0.sum(axis=0) / finite.sum(axis=0)
         idx = rng.integers(0, n, size=(n_boot, n))
         # counts of each row per resample: the resampled mean is a weighted mean
@@ -206,6 +207,7 @@ def bootstrap_mean_ci(values: ArrayLike, rng: np.random.Generator, n_boot: int =
         np.add.at(counts, (np.repeat(np.arange(n_boot), n), idx.ravel()), 1.0)
         boot = (counts @ v0) / (counts @ finite.astype(float))
         alpha = (1.0 - level) / 2.0
+        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN columns stay NaN
         lo = np.nanquantile(boot, alpha, axis=0) if n > 1 else mean.copy()
         hi = np.nanquantile(boot, 1.0 - alpha, axis=0) if n > 1 else mean.copy()
     shape = v.shape[1:]

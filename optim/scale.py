@@ -19,6 +19,7 @@ Figures: Fig. 5 (mean measured torque profile per stage over subjects, CI band) 
 from __future__ import annotations
 
 import csv
+import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ import numpy as np
 
 from optim.ledger import LEDGER_NAME, Ledger
 from optim.report import bootstrap_mean_ci, ci_generation_figure, ci_torque_figure
-from optim.sweep import SweepSpec, sweep_runs
+from optim.sweep import SweepError, SweepSpec, sweep_runs
 from wristsim.config import CRITERIA, Config
 from wristsim.passivity import margin
 
@@ -41,7 +42,12 @@ def _load(ledger: Ledger) -> tuple[SweepSpec, Config, dict[int, dict], list[dict
     spec = SweepSpec(**json.loads(meta["spec"]))
     cfg = Config.from_dict(json.loads(meta["config"]))
     runs = sweep_runs(ledger)
-    rows = [e for e in ledger.evaluations() if e["run_id"] in runs]
+    # only subjects whose every run finished (a sweep stopped early reports whole subjects)
+    status = dict(ledger.db.execute("SELECT id, status FROM runs").fetchall())
+    incomplete = {(k["population"], k["subject"]) for rid, k in runs.items()
+                  if status.get(rid) != "finished"}
+    rows = [e for e in ledger.evaluations() if e["run_id"] in runs
+            and (runs[e["run_id"]]["population"], runs[e["run_id"]]["subject"]) not in incomplete]
     for e in rows:
         e.update({k: runs[e["run_id"]][k] for k in ("population", "subject", "seed", "mode",
                                                      "criterion", "optimizer")})
@@ -74,6 +80,10 @@ def _stage_rows(rows: list[dict], spec: SweepSpec, population: str, mode: str,
             and (crit is None or e["criterion"] == crit)]
 
 
+def _subjects(rows: list[dict], population: str) -> list[int]:
+    return sorted({e["subject"] for e in rows if e["population"] == population})
+
+
 def _per_subject(rows: list[dict], key: str, subjects: list[int]) -> np.ndarray:
     by: dict[int, list[float]] = defaultdict(list)
     for e in rows:
@@ -85,8 +95,8 @@ def table_rows(spec: SweepSpec, rows: list[dict], rng: np.random.Generator,
                n_boot: int = 2000) -> list[dict[str, Any]]:
     """Table I at scale: per population and stage, mean over subjects with 95 % CIs."""
     out = []
-    subjects = list(range(spec.subjects))
     for pop in spec.populations:
+        subjects = _subjects(rows, pop)
         fixed = _stage_rows(rows, spec, pop, "fixed", None, False)
         base = {k: _per_subject(fixed, k, subjects) for k in ("tau_rms", "T_total")}
         for label, mode, crit, last in sweep_stages(spec):
@@ -123,9 +133,9 @@ def rates_rows(spec: SweepSpec, cfg: Config, rows: list[dict], rng: np.random.Ge
     margins = _margins(cfg, nsga)
     for i, e in enumerate(nsga):
         e["_np"] = {c: bool(margins[c][i] < 0) for c in CRITERIA}
-    subjects = list(range(spec.subjects))
     out = []
     for pop in spec.populations:
+        subjects = _subjects(rows, pop)
         groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
         for e in nsga:
             if e["population"] == pop:
@@ -154,7 +164,10 @@ def _ci(m: float, lo: float, hi: float, fmt: str) -> str:
 
 
 def _table_md(rows: list[dict], spec: SweepSpec) -> str:
-    lines = [f"Table I at scale: {spec.subjects} simulated subjects per population, "
+    n = ", ".join(f"{p}: {max((r['subjects'] for r in rows if r['population'] == p), default=0)}"
+                  for p in spec.populations)
+    lines = [f"Table I at scale: simulated subjects with every run finished ({n}; the sweep "
+             f"specifies {spec.subjects} per population), "
              f"{spec.seeds} seed(s) each, {spec.generations} generations x {spec.pop} "
              "individuals; mean over subjects of each subject's stage mean, [95 % bootstrap "
              "CI]; change against the subject's own fixed benchmark.", "",
@@ -197,7 +210,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 def _fig6_curves(spec: SweepSpec, rows: list[dict], pop: str, rng: np.random.Generator,
                  n_boot: int) -> dict[str, dict[str, tuple]]:
     curves: dict[str, dict[str, tuple]] = {}
-    subjects = list(range(spec.subjects))
+    subjects = _subjects(rows, pop)
     gens = np.arange(1, spec.generations + 1)
     for mode, crit in [("unconstrained", None), *[("constrained", c) for c in spec.criteria],
                        *[("penalty", c) for c in spec.criteria]]:
@@ -236,7 +249,8 @@ def _fig5_panels(ledger: Ledger, spec: SweepSpec, rows: list[dict], pop: str,
             by[e["subject"]].append(np.interp(t_grid, tr["t"], tr["tau_meas"], right=np.nan))
         if not by:
             continue
-        with np.errstate(invalid="ignore"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # ticks after every movement
             per = np.array([np.nanmean(np.array(v), axis=0) for v in by.values()])
         m, lo, hi = bootstrap_mean_ci(per, rng, min(n_boot, 500))
         panels[label] = (t_grid, m, lo, hi, per.shape[0])
@@ -253,6 +267,8 @@ def write_report(src: Path, out: Path, n_boot: int = 2000, seed: int = 0) -> dic
     rng = np.random.default_rng(seed)
     with Ledger(src / LEDGER_NAME) as ledger:
         spec, cfg, _, rows = _load(ledger)
+        if not rows:
+            raise SweepError(f"{src}: no subject has finished all its runs yet")
         table = table_rows(spec, rows, rng, n_boot)
         rates = rates_rows(spec, cfg, rows, rng, n_boot)
         files = {"table1_ci.md": out / "table1_ci.md", "table1_ci.csv": out / "table1_ci.csv",
@@ -265,8 +281,9 @@ def write_report(src: Path, out: Path, n_boot: int = 2000, seed: int = 0) -> dic
             curves = _fig6_curves(spec, rows, pop, rng, n_boot)
             if curves:
                 p = files[f"fig6_{pop}"] = out / f"fig6_ci_{pop}.png"
-                ci_generation_figure(cfg, curves, p, f"{pop}: {spec.subjects} subjects, mean "
-                                     "over subjects per generation, 95 % bootstrap CI")
+                n = len(_subjects(rows, pop))
+                ci_generation_figure(cfg, curves, p, f"{pop}: {n} subjects, mean over "
+                                     "subjects per generation, 95 % bootstrap CI")
             panels = _fig5_panels(ledger, spec, rows, pop, rng, n_boot)
             if panels:
                 p = files[f"fig5_{pop}"] = out / f"fig5_ci_{pop}.png"

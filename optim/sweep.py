@@ -224,6 +224,7 @@ class _Inline:
 
     name = "in-process"
     slots = 1
+    restart_loses_all = False
 
     def __init__(self) -> None:
         self._todo: dict[int, tuple] = {}
@@ -250,7 +251,10 @@ class _Inline:
 
 
 class _LocalPool:
-    """A ``ProcessPoolExecutor`` of ``n`` spawned processes; rebuilt if a worker dies."""
+    """A ``ProcessPoolExecutor`` of ``n`` spawned processes; rebuilt if a worker dies (which
+    breaks the whole pool: every task in flight is lost)."""
+
+    restart_loses_all = True
 
     def __init__(self, n: int) -> None:
         import multiprocessing
@@ -294,6 +298,8 @@ class _Dask:
     Dask itself resubmits the tasks of a worker that dies; a task that keeps killing workers
     ends as ``KilledWorker``, which is treated as lost (resubmitted once more by the driver).
     """
+
+    restart_loses_all = False
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
         import logging
@@ -574,9 +580,28 @@ def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = Non
             while not g.finished:
                 reqs = g.requests()
                 if reqs:
-                    in_flight[executor.submit(sw.cfg, reqs, _keep_traces(sw.spec, reqs, runs))] = g
+                    try:
+                        handle = executor.submit(sw.cfg, reqs,
+                                                 _keep_traces(sw.spec, reqs, runs))
+                    except Exception as exc:
+                        if not executor.lost(exc):
+                            raise
+                        recover([g])
+                        return
+                    in_flight[handle] = g
                     return
                 g.close()           # a generation wholly in the ledger already (resume)
+
+        def recover(lost: list[Lockstep]) -> None:
+            """A worker died: its batch was not committed, so it is submitted again (with a
+            rebuilt local pool, so is every other batch that was in flight)."""
+            executor.restart()
+            redo = list(lost)
+            if executor.restart_loses_all:
+                redo += [gg for gg in in_flight.values() if gg not in redo]
+                in_flight.clear()
+            for gg in redo:
+                submit(gg)
 
         # at most two tasks per worker in flight, taken in run order: the sweep finishes
         # whole subjects one after another (a sweep stopped early has complete subjects)
@@ -592,19 +617,13 @@ def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = Non
             refill()
             while in_flight:
                 for handle, outcomes, exc in executor.wait_any():
+                    if handle not in in_flight:
+                        continue        # a task of a pool rebuilt since: already resubmitted
                     g = in_flight.pop(handle)
                     if exc is not None:
                         if not executor.lost(exc):
                             raise exc
-                        # a worker died: its batch was not committed; redo it (and, for a
-                        # rebuilt local pool, every other batch that was in flight)
-                        executor.restart()
-                        redo = [g, *in_flight.values()] if isinstance(executor, _LocalPool) \
-                            else [g]
-                        for h in [h for h, gg in in_flight.items() if gg in redo]:
-                            del in_flight[h]
-                        for gg in redo:
-                            submit(gg)
+                        recover([g])
                         continue
                     for o in outcomes:
                         g.record(o)

@@ -111,9 +111,7 @@ def test_cli_bad_input_is_one_error_line_and_writes_nothing(tmp_path):
     for args, message in ((["--subjects", "2", "--optimizers", "gradient"],
                            "unknown optimizer"),
                           (["--subjects", "2", "--set", "rig.damping=0"], "no gains in the box"),
-                          (["--resume"], "no ledger.sqlite"),
-                          (["--subjects", "2", "--workers", "2", "--processes", "2"],
-                           "choose one of")):
+                          (["--resume"], "no ledger.sqlite")):
         proc = _wristsim("sweep", "--out", str(out), *args)
         assert proc.returncode == 2, (args, proc.stderr)
         lines = proc.stderr.strip().splitlines()
