@@ -6,9 +6,10 @@ Run: ``python scripts/bench_sweep.py [--subjects 4] [--generations 2] [--out /tm
 1. A sweep of ``--subjects`` healthy subjects (fixed benchmark, unconstrained and constrained
    NSGA-II, ``--generations`` x 5 movements) in this process (one core): movements per second
    of the whole sweep (optimizers, ledger, Parquet included) and its physics steps per second
-   (every movement's ticks times the substeps per tick), against bare ``Batch.step`` of the
-   same scene replaying the same number of steps (64 worlds, no controller, no human, no
-   task): the ratio is the share of the bare physics rate the sweep achieves.
+   (every movement's ticks, from its duration, times the substeps per tick), against bare
+   ``Batch.step`` of the same scene replaying the recorded commands of 64 closed-loop
+   movements (``scripts/bench_sim.py``: the same physics, no controller, human or task): the
+   ratio is the share of the bare physics rate the sweep achieves.
 2. The same sweep on a Dask ``LocalCluster`` (127.0.0.1) of 1 and of 2 workers: movements per
    second and the scaling efficiency ``rate_2 / (2 rate_1)``.
 3. ``sim.timestep`` 0.5 ms against 1 ms on the same subjects, gains and noise seeds: the
@@ -21,6 +22,7 @@ On a machine shared with other work every rate is a lower bound; the ratios are 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import shutil
 import sqlite3
 import time
@@ -30,7 +32,7 @@ import numpy as np
 
 from optim.sweep import SweepSpec, run_sweep
 from wristsim.config import load_config
-from wristsim.engine import SceneBatch, substeps_per_tick
+from wristsim.engine import substeps_per_tick
 from wristsim.sim import run_movements
 from wristsim.subjects import sample_subjects
 
@@ -54,14 +56,16 @@ def _sweep_steps(out: Path, cfg) -> int:
     return int(sum(ticks) * n_sub)
 
 
-def _bare_steps_per_second(cfg, n: int = 64, ticks: int = 300) -> float:
+def _bare_steps_per_second(cfg, n: int = 64) -> float:
+    """Bare ``Batch.step`` replaying the commands of ``n`` closed-loop movements (the physics
+    of real movements, none of the Python work): ``scripts/bench_sim.py``'s replay."""
+    spec = importlib.util.spec_from_file_location("bench_sim",
+                                                  Path(__file__).with_name("bench_sim.py"))
+    bench_sim = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_sim)
     subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
-    scene = SceneBatch(cfg, "scene", n, subjects)
-    ids = np.arange(n)
-    t0 = time.perf_counter()
-    for _ in range(ticks):
-        scene.hold(ids)
-    return n * ticks * scene.n_sub / (time.perf_counter() - t0)
+    _, _, result = bench_sim.closed_loop(cfg, subjects, 1, 0.05, 0.05)
+    return bench_sim.replay_steps_per_second(cfg, subjects, result, 1)
 
 
 def _timestep(cfg, n: int) -> None:
