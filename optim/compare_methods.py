@@ -41,7 +41,7 @@ from optim.ledger import LEDGER_NAME, Ledger
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalRequest
 from optim.report import bootstrap_mean_ci
-from optim.sweep import SweepSpec, _executor, run_sweep, sweep_runs
+from optim.sweep import SweepSpec, make_executor, run_sweep, sweep_runs
 from wristsim.config import Config
 from wristsim.passivity import is_passive
 from wristsim.subjects import sample_subjects
@@ -248,7 +248,7 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
               progress=progress)
     rng = np.random.default_rng(boot_seed)
     with Ledger(out / LEDGER_NAME) as ledger:
-        executor = _executor(processes, workers, scheduler)
+        executor = make_executor(processes, workers, scheduler)
         try:
             _run_grid(ledger, spec.config(cfg), spec, criterion, grid, executor, progress)
         finally:

@@ -56,7 +56,8 @@ from wristsim.config import CRITERIA, MODES, Config
 from wristsim.subjects import known_populations, sample_subjects
 
 __all__ = ["PARQUET_COLUMNS", "PARQUET_NAME", "SweepError", "SweepResult", "SweepSpec",
-           "evaluate_batch", "export_parquet", "open_sweep", "run_sweep", "sweep_runs"]
+           "evaluate_batch", "export_parquet", "make_executor", "open_sweep", "run_sweep",
+           "sweep_runs"]
 
 PARQUET_NAME = "evaluations.parquet"
 
@@ -359,7 +360,10 @@ class _Dask:
             self.cluster.close()
 
 
-def _executor(processes: int | None, workers: int | None, scheduler: str | None):
+def make_executor(processes: int | None, workers: int | None, scheduler: str | None
+                  ) -> _Inline | _LocalPool | _Dask:
+    """Where tasks run: a Dask cluster (``workers`` or ``scheduler``), in this process
+    (``processes == 0``) or a local pool of ``processes`` (default: the machine's cores)."""
     if scheduler is not None or workers is not None:
         return _Dask(workers, scheduler)
     if processes == 0:
@@ -573,7 +577,7 @@ def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = Non
         bar = _Progress(progress, len(sw.runs), total, done0)
         groups = [Lockstep(sw.runs[i:i + sw.spec.group_runs])
                   for i in range(0, len(sw.runs), sw.spec.group_runs)]
-        executor = _executor(processes, workers, scheduler)
+        executor = make_executor(processes, workers, scheduler)
         in_flight: dict[int, Lockstep] = {}
 
         def submit(g: Lockstep) -> None:
