@@ -101,20 +101,18 @@ def test_bad_spec_is_refused(kwargs, message):
         SweepSpec(**kwargs)
 
 
-def _wristsim(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "wristsim", *args], capture_output=True,
-                          text=True, timeout=300)
+def test_cli_bad_input_is_one_error_line_and_writes_nothing(tmp_path, capsys):
+    from wristsim.cli import main
 
-
-def test_cli_bad_input_is_one_error_line_and_writes_nothing(tmp_path):
     out = tmp_path / "none"
     for args, message in ((["--subjects", "2", "--optimizers", "gradient"],
                            "unknown optimizer"),
                           (["--subjects", "2", "--set", "rig.damping=0"], "no gains in the box"),
-                          (["--resume"], "no ledger.sqlite")):
-        proc = _wristsim("sweep", "--out", str(out), *args)
-        assert proc.returncode == 2, (args, proc.stderr)
-        lines = proc.stderr.strip().splitlines()
+                          (["--resume"], "no ledger.sqlite"),
+                          (["--subjects", "2", "--workers", "2", "--processes", "2"],
+                           "choose one of")):
+        assert main(["sweep", "--out", str(out), *args]) == 2, args
+        lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
         assert not out.exists()
 
