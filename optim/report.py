@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike
 
 from optim.ledger import Ledger
@@ -230,6 +231,7 @@ def ci_generation_figure(cfg: Config, curves: Mapping[str, Mapping[str, tuple]],
             ax.fill_between(g, lo, hi, color=f"C{i}", alpha=0.25)
         if metric in ("B", "K"):
             ax.set_yscale("log")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("generation")
         ax.set_ylabel(units[metric])
         ax.grid(True, alpha=0.3)

@@ -91,9 +91,10 @@ class SweepSpec:
     Attributes
     ----------
     subjects : int
-        Subjects per population (the first ``subjects`` draws of
-        ``sample_subjects(default_rng(subject_seed), subjects, population)``, the same subjects
-        ``compare`` uses).
+        Subjects per population: ``sample_subjects(default_rng(subject_seed), subjects,
+        population)``, the subjects ``compare --subjects`` with the same count and seed draws
+        (the draw is field by field, so a sweep's first 3 subjects are not those of a
+        3-subject draw).
     populations : tuple of str
     subject_seed : int
     seeds : int
