@@ -195,3 +195,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("dirs", nargs="+", metavar="DIR", help="wristsim compare output folders")
     p.add_argument("--json", action="store_true", help="print a JSON array")
     handlers["table1-ci"] = cmd_table1_ci
+
+    from optim.cli_sweep import register_sweep_commands
+
+    register_sweep_commands(sub, handlers)      # sweep, report, methods
