@@ -11,8 +11,6 @@ import sys
 from pathlib import Path
 
 from optim.ledger import LEDGER_NAME, LedgerError
-from optim.repair import NoPassivePoint
-from optim.runner import ConfigMismatch, ResumeError
 from wristsim.cli import UsageError, add_common_options, config_from_args, prepare_out_dir
 from wristsim.config import ConfigError
 
@@ -60,6 +58,8 @@ def _executor_args(args: argparse.Namespace) -> dict:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from optim.repair import NoPassivePoint
+    from optim.runner import ConfigMismatch, ResumeError
     from optim.sweep import SweepError, run_sweep
 
     try:
@@ -117,6 +117,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_methods(args: argparse.Namespace) -> int:
     from optim.compare_methods import METHODS, methods_comparison
+    from optim.repair import NoPassivePoint
     from optim.sweep import SweepError
 
     try:
