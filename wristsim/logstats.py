@@ -1,6 +1,6 @@
 """Statistics of a folder of movement logs: the per-movement summary, Table I and Figs. 5-6.
 
-How the paper aggregated (worked out from its raw logs; ``docs/against-the-paper.md``)
+How the paper aggregated (worked out from its raw logs; the README, "Against the paper's data")
 -------------------------------------------------------------------------------------
 - ``tau_rms`` is the RMS of the logged interaction torque over the rows of a movement's file
   and ``T_total`` the file's duration (:attr:`wristsim.logs.MovementLog.tau_rms`,
