@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter, savgol_filter
 
+from wristsim.control import admittance_coefficients
 from wristsim.logs import RIG_GAIN_PERIOD_S, MovementLog
 
 __all__ = [
@@ -101,16 +102,20 @@ def log_gains(log: MovementLog, gain_map: str) -> tuple[float, float] | None:
 
 
 def _law(law: str, B: float, K: float, T: float) -> tuple[list[float], list[float]]:
-    a0, a1 = B + 0.5 * K * T, 0.5 * K * T - B
+    """``(b, a)`` of a candidate admittance law, normalized to ``a[0] = 1``.
+
+    The project's two forms come from the controller's own coefficients
+    (:func:`wristsim.control.admittance_coefficients`); ``rig-2021`` is the rig's Feb 2021
+    recursion, the same denominator with the torque term ``T tau_k`` of the current sample.
+    """
     if law == "rig-2021":
-        b = [T, 0.0]
-    elif law == "spring_damper":
-        b = [0.5 * T, 0.5 * T]
-    elif law == "paper":
-        b = [1.0, -1.0]
+        b0, b1, a0, a1 = admittance_coefficients("spring_damper", B, K, T)
+        b0, b1 = 2.0 * b0, 0.0 * b1                  # T tau_k instead of T/2 (tau_k + tau_{k-1})
+    elif law in ("spring_damper", "paper"):
+        b0, b1, a0, a1 = admittance_coefficients(law, B, K, T)
     else:
         raise ValueError(f"unknown admittance law {law!r}")
-    return [x / a0 for x in b], [1.0, a1 / a0]
+    return [float(b0 / a0), float(b1 / a0)], [1.0, float(a1 / a0)]
 
 
 def _nominal_period(log: MovementLog) -> float:
