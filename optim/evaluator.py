@@ -39,7 +39,9 @@ class SimEvaluator:
                                for name in Subjects.field_names()})
         res = run_movements(self.cfg, [r.B for r in requests], [r.K for r in requests],
                             subjects, [r.seed for r in requests], record=self.keep_traces,
-                            nthread=self.nthread)
+                            nthread=self.nthread,
+                            scatter_seeds=[r.seed if r.scatter_seed is None else r.scatter_seed
+                                           for r in requests])
         m = res.metrics
         for i, req in enumerate(requests):
             trace = None if res.trace is None else res.trace.movement(i)

@@ -31,6 +31,9 @@ class EvalRequest:
     K: float            #: admittance stiffness K_y [Nm/rad]
     seed: tuple[int, ...]  #: per-movement noise seed (run seed, generation, individual)
     subject: Subjects = field(repr=False)
+    #: seed of the subject's movement-to-movement scatter (default: ``seed``); the runner adds
+    #: the subject's identity, so subjects sharing the noise seeds still scatter independently
+    scatter_seed: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)

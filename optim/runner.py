@@ -29,6 +29,7 @@ from optim.ledger import Ledger, LedgerError
 from optim.protocol import EvalOutcome, EvalRequest, Evaluator
 from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
+from wristsim.adaptation import expected_stiffness
 from wristsim.config import Config
 from wristsim.passivity import CRITERIA, margin
 from wristsim.subjects import Subjects
@@ -213,6 +214,15 @@ class Run:
     def _margin(self, B: np.ndarray, K: np.ndarray) -> np.ndarray:
         return margin(self.cfg, B, K, self.criterion)
 
+    def _expected_stiffness(self, gen: int, K: np.ndarray) -> np.ndarray | None:
+        """The subject's expected robot stiffness for each individual of generation ``gen``
+        [Nm/rad] (:mod:`wristsim.adaptation`): the run is one session, its movements made in
+        (generation, individual) order; None without adaptation."""
+        if self.cfg.human.adaptation_rate == 0.0:
+            return None
+        before = [r["K"] for r in self.ledger.evaluations(self.run_id) if r["generation"] < gen]
+        return expected_stiffness(self.cfg, np.concatenate([before, K]))[len(before):]
+
     def requests(self) -> list[EvalRequest]:
         """The movements of the next generation that the ledger does not hold yet."""
         if self.finished:
@@ -241,6 +251,7 @@ class Run:
             self._pending = _Pending(gen, pop, B, K, self._margin(B, K))
         p = self._pending
         done = {r["individual"]: r for r in self.ledger.evaluations(self.run_id, gen)}
+        expected = self._expected_stiffness(gen, p.K)
         out = []
         for i, (b, k) in enumerate(zip(p.B, p.K, strict=True)):
             if i in done:
@@ -250,8 +261,14 @@ class Run:
                                       f"ledger holds B={r['B']:g}, K={r['K']:g} but the "
                                       f"optimizer state asks for B={b:g}, K={k:g}")
                 continue
+            subject = self.subject
+            if expected is not None:
+                subject = Subjects(**{**subject.to_dict(), "expected_stiffness": [expected[i]]})
+            who = (int(self.subject_info.get("subject_seed", 0)),
+                   int(self.subject_info.get("index", 0)))
             out.append(EvalRequest(self.run_id, gen, i, float(b), float(k),
-                                   (int(self.seed), gen, i), self.subject))
+                                   (int(self.seed), gen, i), subject,
+                                   scatter_seed=(int(self.seed), gen, i, *who)))
         if self.mode == "constrained" and out:
             m = p.margin[[r.individual for r in out]]
             if np.any(m < 0):

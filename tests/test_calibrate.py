@@ -16,11 +16,11 @@ import json
 import numpy as np
 import pytest
 
-from wristsim.calibrate import calibrate, measure_task, session_subjects, write_population
+from wristsim.calibrate import SETTLE, calibrate, measure_task, write_population
 from wristsim.cli import main
 from wristsim.config import MODELS_DIR, load_config
 from wristsim.logs import write_movement_log
-from wristsim.subjects import load_population
+from wristsim.subjects import load_population, sample_subjects
 from wristsim.synthetic import simulate_logs
 
 PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"
@@ -32,7 +32,8 @@ def truth():
     """12 benchmark movements of 4 ``healthy`` subjects at known task targets."""
     cfg = load_config(PRESET, overrides={"task.target_flexion": TRUE_FLEXION,
                                          "task.target_extension": TRUE_EXTENSION})
-    worlds, who = session_subjects("healthy", 4, 3, np.random.default_rng(5))
+    who = np.repeat(np.arange(4), 3)
+    worlds = sample_subjects(np.random.default_rng(5), 4, "healthy").take(who)
     logs = simulate_logs(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
                          list(range(len(worlds))))
     return cfg, "healthy", logs, [f"S{i}" for i in who]
@@ -49,7 +50,7 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path):
     assert result.task["target_flexion"] == pytest.approx(TRUE_FLEXION, abs=tol)
     assert result.task["target_extension"] == pytest.approx(TRUE_EXTENSION, abs=tol)
     # the measured plateaus themselves lie within the band of the targets they held
-    m = measure_task(logs, who, cfg.task.hold_time)
+    m = measure_task(logs, who)
     assert np.all(np.abs(m.flexion - TRUE_FLEXION) <= tol)
     out = tmp_path / "cal.toml"
     write_population(out, result, name="cal", provenance="test")
@@ -75,3 +76,30 @@ def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
     assert rows[0]["T_total_sim"] > 2 * load_config(PRESET).task.hold_time
     assert "scores" in json.loads(captured.err.strip().splitlines()[-1])
     assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_measure_task_recovers_the_hold(tmp_path):
+    """The extension hold measured from synthetic logs is the simulated task's hold.
+
+    With a band of half-width ``tol`` the hold timer starts when the hand comes within ``tol``
+    of the target and the measurement starts when it comes within :data:`SETTLE` of its
+    plateau; a hand that stops at the target is at most a few ticks apart between the two
+    (the last ``tol - SETTLE`` = 0.01 rad of a minimum-jerk approach of 0.45 rad over about
+    0.9 s takes ~0.03 s), so the measured hold lies in ``[H - 0.1 s, H + T]``, ``T`` the tick
+    (the log ends on the tick after the hold completes).
+    """
+    hold, tol = 1.35, 0.03
+    cfg = load_config(PRESET, overrides={"task.hold_time": hold, "task.tolerance": tol,
+                                         "task.target_flexion": TRUE_FLEXION,
+                                         "task.target_extension": TRUE_EXTENSION})
+    worlds = sample_subjects(np.random.default_rng(3), 6, "healthy")
+    logs = simulate_logs(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds, list(range(6)))
+    ok = [i for i, log in enumerate(logs) if log.metadata["reason"] == ""]
+    assert len(ok) >= 4
+    m = measure_task([logs[i] for i in ok], [f"S{i}" for i in ok])
+    T = cfg.control.period
+    assert np.all(m.hold_extension >= hold - 0.1), m.hold_extension
+    assert np.all(m.hold_extension <= hold + T + 1e-9), m.hold_extension
+    # the flexion dwell adds the subject's reaction to the extension target
+    assert SETTLE < tol
+    assert np.all(m.dwell_flexion >= hold - 0.1 + worlds.reaction_time[ok])

@@ -16,7 +16,8 @@ from wristsim.config import (
     parse_set_options,
 )
 
-SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim", "hardware")
+SECTIONS = ("rig", "control", "sensor", "passivity", "task", "sim", "optim", "hardware",
+            "human")
 
 
 def _file_values() -> dict[str, dict]:

@@ -8,7 +8,14 @@ import pytest
 from scipy import optimize
 
 from wristsim.config import load_config
-from wristsim.human import REFERENCE_AMPLITUDE, HumanModel, HumanOptions, minimum_jerk
+from wristsim.human import (
+    MIN_REACTION_TIME,
+    REFERENCE_AMPLITUDE,
+    SCATTER_DRAWS,
+    HumanModel,
+    HumanOptions,
+    minimum_jerk,
+)
 from wristsim.model import WristModel, build_model, set_subject_parameters
 from wristsim.subjects import Subjects, load_population, nominal_subjects, sample_subjects
 
@@ -219,3 +226,52 @@ def test_extreme_impaired_subject_is_stable_at_the_tick_rate():
     assert not any(warnings)
     assert qmax < CFG.rig.range_of_motion
     assert np.isfinite(reach)
+
+
+def test_movement_scatter_is_drawn_per_world_at_reset():
+    """Aim, reaction and duration of the first primary follow 1b. with the reset's draws.
+
+    The draws are the scatter generator's first ``3 * SCATTER_DRAWS`` normals per world in
+    (movement, kind) order; an independent generator with the same seed reproduces them, and
+    the plan must then be exactly the documented one (up to float rounding).
+    """
+    n = 5
+    subjects = _with(nominal_subjects(n=n), aim_gain=0.9, aim_scatter=0.04,
+                     reaction_scatter=0.05, duration_scatter=0.3)
+    human = HumanModel(subjects, np.random.default_rng(0),
+                       scatter_rng=np.random.default_rng(42))
+    z = np.random.default_rng(42).standard_normal((SCATTER_DRAWS, 3, n))[0]   # movement 0
+    human(0.0, np.zeros(n), np.zeros(n), TARGET, False)
+    onset = np.maximum(MIN_REACTION_TIME, subjects.reaction_time + 0.05 * z[1])
+    np.testing.assert_allclose(human._onset, onset, rtol=0, atol=1e-15)
+    human(1.0, np.zeros(n), np.zeros(n), TARGET, True)      # after every onset, no correction
+    aim = 0.9 * TARGET + 0.04 * z[0]
+    np.testing.assert_allclose(human._xe, aim, rtol=0, atol=1e-15)
+    o = human.options
+    duration = np.maximum(o.min_duration, subjects.movement_duration
+                          * (np.abs(aim) / REFERENCE_AMPLITUDE) ** o.duration_exponent
+                          * np.exp(0.3 * z[2]))
+    np.testing.assert_allclose(human._T, duration, rtol=1e-12)
+    assert np.all(human.primaries == 1)
+
+
+def test_movement_scatter_has_the_subjects_spread():
+    """Across 4000 worlds of one subject, the endpoints' sd is ``aim_scatter``.
+
+    The sample sd of n normal draws has relative sd ``1/sqrt(2 (n-1))`` = 1.1 %; 5 of those
+    bound a false alarm below 1e-6. Subjects without scatter draw nothing: their motor noise is
+    that of a model built without a scatter generator.
+    """
+    n = 4000
+    subjects = _with(nominal_subjects(n=n), aim_scatter=0.05)
+    human = HumanModel(subjects, np.random.default_rng(1), scatter_rng=np.random.default_rng(2))
+    human(0.0, np.zeros(n), np.zeros(n), TARGET, False)
+    human(1.0, np.zeros(n), np.zeros(n), TARGET, True)
+    assert abs(human._xe.std(ddof=1) / 0.05 - 1) < 5 / np.sqrt(2 * (n - 1))
+    assert abs(human._xe.mean() - TARGET) < 5 * 0.05 / np.sqrt(n)
+    plain = nominal_subjects(n=3)
+    a = HumanModel(plain, np.random.default_rng(7), scatter_rng=np.random.default_rng(8))
+    b = HumanModel(plain, np.random.default_rng(7))
+    for t in (0.0, 0.5, 1.0):
+        np.testing.assert_array_equal(a(t, np.zeros(3), np.zeros(3), TARGET, False),
+                                      b(t, np.zeros(3), np.zeros(3), TARGET, False))

@@ -370,3 +370,24 @@ def test_forced_resume_cannot_change_what_the_run_is(tmp_path):
         other = Config.from_dict(ledger.run(run.run_id)["config"]).with_overrides({key: value})
         with pytest.raises(ConfigMismatch, match=key.replace(".", r"\.")):
             Run.resume(ledger, run.run_id, other, force=True)
+
+
+def test_subjects_sharing_a_seed_scatter_independently(tmp_path):
+    """Runs of one ``compare`` share the optimizer seed, hence each individual's noise seed
+    (common random numbers); the movement-to-movement scatter is keyed by the subject too, so
+    two subjects with the same parameters but different identities make different movements
+    at the same gains and seed."""
+    cfg = load_config(overrides={"optim.generations": 1, "optim.pop_size": 2})
+    subjects = sample_subjects(np.random.default_rng(4), 1, "paper-2021")
+    assert subjects.has_scatter()
+    recs = [subject_record(subjects, "paper-2021", 4, 0),
+            {**subject_record(subjects, "paper-2021", 4, 0), "index": 1}]
+    with Ledger(tmp_path / "l") as ledger:
+        runs = [Run.create(ledger, cfg, "fixed", "sampled", 9, rec) for rec in recs]
+        reqs = [run.requests() for run in runs]
+    a, b = reqs[0][0], reqs[1][0]
+    assert a.seed == b.seed and a.scatter_seed != b.scatter_seed
+    out = list(SimEvaluator(cfg, keep_traces=False).evaluate([a, b]))
+    assert out[0].tau_rms != out[1].tau_rms
+    same = list(SimEvaluator(cfg, keep_traces=False).evaluate([a, a]))
+    assert same[0].tau_rms == same[1].tau_rms

@@ -316,14 +316,16 @@ def test_same_seed_same_metrics_and_traces():
     assert not np.array_equal(other.metrics.tau_rms, runs[0].metrics.tau_rms)
 
 
-def test_a_world_alone_equals_the_same_world_in_a_batch():
+@pytest.mark.parametrize("population", ["healthy", "paper-2021"])
+def test_a_world_alone_equals_the_same_world_in_a_batch(population):
     # With one seed per world, world i alone (N = 1, the same code path) reproduces world i of
     # an N-world batch exactly: metrics and its trace while it runs. Noise on (sensor and
-    # motor), encoder on.
+    # motor), encoder on; with paper-2021, the movement-to-movement scatter on too.
     cfg = load_config()
     assert cfg.sensor.noise_std > 0
-    subjects = sample_subjects(np.random.default_rng(SEED), 4, "healthy")
+    subjects = sample_subjects(np.random.default_rng(SEED), 4, population)
     assert np.all(subjects.noise_coefficient > 0)
+    assert subjects.has_scatter() == (population == "paper-2021")
     B, K = np.array([0.5, 3e-3, 1e-4, 0.05]), np.array([1.0, 1e-3, 1e-3, 0.3])
     seeds = [(SEED, 7, i) for i in range(4)]
     batch = run_movements(cfg, B, K, subjects, seeds)

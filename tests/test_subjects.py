@@ -36,9 +36,13 @@ def test_same_seed_same_subjects():
     a = sample_subjects(np.random.default_rng(7), 50, "impaired")
     b = sample_subjects(np.random.default_rng(7), 50, "impaired")
     c = sample_subjects(np.random.default_rng(8), 50, "impaired")
+    pop = load_population("impaired")
     for name in Subjects.field_names():
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-        assert not np.array_equal(getattr(a, name), getattr(c, name))
+        if pop.parameters[name].kind == "constant":  # no draw: the same for every seed
+            np.testing.assert_array_equal(getattr(c, name), pop.parameters[name].loc)
+        else:
+            assert not np.array_equal(getattr(a, name), getattr(c, name))
 
 
 def test_only_a_generator_is_accepted():
@@ -64,7 +68,7 @@ def scipy_truncated(dist):
                             scale=s), np.log)
 
 
-@pytest.mark.parametrize("population", ["healthy", "impaired"])
+@pytest.mark.parametrize("population", ["healthy", "impaired", "paper-2021"])
 def test_samples_follow_the_truncated_distributions(population):
     """Draws against scipy.stats' truncated distributions: bounds, median, whole CDF (KS)."""
     n = 20000
@@ -78,13 +82,16 @@ def test_samples_follow_the_truncated_distributions(population):
         values = getattr(s, name)
         assert values.shape == (n,)
         assert np.all((values >= dist.lo) & (values <= dist.hi)), name
+        if dist.kind == "constant":
+            assert np.all(values == dist.loc), name
+            continue
         ref, var = scipy_truncated(dist)
         assert abs(np.mean(var(values) < ref.median()) - 0.5) < tol, name
         # Kolmogorov-Smirnov against the scipy CDF: false-alarm rate 1e-6 per parameter
         assert stats.kstest(var(values), ref.cdf).pvalue > 1e-6, name
 
 
-@pytest.mark.parametrize("population", ["healthy", "impaired"])
+@pytest.mark.parametrize("population", ["healthy", "impaired", "paper-2021"])
 def test_nominal_is_the_median_of_the_truncated_distribution(population):
     """``Distribution.nominal()`` against scipy.stats' median of the truncated distribution.
 
@@ -95,6 +102,9 @@ def test_nominal_is_the_median_of_the_truncated_distribution(population):
     """
     eps = np.finfo(float).eps
     for name, dist in load_population(population).parameters.items():
+        if dist.kind == "constant":
+            assert dist.nominal() == dist.loc, name
+            continue
         ref, _ = scipy_truncated(dist)
         if dist.kind == "uniform":
             assert dist.nominal() == pytest.approx(ref.median(), rel=4 * eps), name

@@ -6,10 +6,20 @@ Task measured from the logs (:func:`measure_task`, per benchmark movement)
 - extension plateau: median angle over the last 0.5 s (the file ends in the extension hold);
 - reaction: time from the file's start (target onset) to 10 % of the flexion rise;
 - rise time: 10 % to 90 % of the flexion rise;
-- band half-width: the hold ends 2 s (``task.hold_time``) after the marker entered the band, so
-  the angle 2 s before the file's end is at the extension band's edge (band = that angle
-  minus the extension plateau), and the angle 2 s before the flexion plateau is left (the
-  first angle 0.02 rad below the peak after it) is at the flexion band's edge.
+- extension hold: the file's end minus the arrival at the extension plateau (the first angle
+  within :data:`SETTLE` of it after the flexion plateau is left, i.e. the first angle 0.02 rad
+  below the peak after it). If the marker enters the band as the hand arrives, this is the
+  game's hold by the log's own clock;
+- flexion dwell: the time from the arrival at the flexion plateau (within :data:`SETTLE`) until
+  it is left: the hold plus the reaction to the extension target, so ``dwell - hold`` checks the
+  hold against the measured reaction.
+
+On the paper's benchmark the extension hold is 1.345 s (median, p10-p90 1.25-1.77 s) and the
+flexion dwell 1.54 s, 0.19 s longer (the hand starts to leave before the 0.02 rad mark is
+passed, so the difference is less than the 0.32 s reaction). The paper says the target moves
+after 2 s; by the log's clock the hold is about 1.35 s, and a 2 s hold is contradicted by the
+files themselves: in 11 of the 30 benchmark movements the file ends less than 2 s after the
+hand has left the flexion plateau, and it can hardly have entered the extension band before.
 
 Calibration (:func:`calibrate`)
 -------------------------------
@@ -21,19 +31,29 @@ co-contraction, torque, noise) and sets, from the measurements above:
   ``task.target_extension``): ``s_a`` x the mean plateaus;
 - the timing: reaction time normal (mean ``s_t`` x the mean reaction), movement duration
   lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.6 of the
-  duration for the mean plateau's amplitude, matches the logged rise), both with the
-  between-subject spreads; within-subject scatter drawn per movement.
+  duration for the mean plateau's amplitude, matches the logged rise), each with the
+  between-subject spread of the subject means times ``s_h``;
+- where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject
+  geometric sd of the mean hold amplitude (flexion minus extension plateau) times ``s_g``;
+- the movement-to-movement scatter, the same for every subject (pooled within-subject sds of
+  the logs): ``aim_scatter`` = ``s_v s_a`` x the plateaus' sd (the logged subjects hold
+  anywhere in a wide band, and ``tau_rms`` follows the flexion plateau: r = 0.87 on the
+  benchmark), ``reaction_scatter`` and ``duration_scatter`` = ``s_w`` x the reaction's and
+  the log duration's sds.
 
-The logged subjects held anywhere inside a wide band; the simulated ones converge on the
-target, so the between-movement spread of ``tau_rms`` that the plateau scatter causes is not
-reproduced (reported, not tuned).
-
-The two scales ``s_a`` (amplitude; drives ``tau_rms`` through the robot's stiffness) and ``s_t``
-(timing; drives ``T_total`` beyond the two holds) are found by a multiplicative fixed-point
+The six scales (:data:`SCALES`, all 1 at the start) are found by a multiplicative fixed-point
 iteration on simulated benchmark sessions (``n_subjects`` x ``n_movements`` worlds, one batch
-per iteration) until the simulated means fall inside the logged 95 % CIs of the means. The
-result reports the simulated and logged means, CIs, between-movement and between-subject sds,
-and whether each spread is within a factor of 1.5 of the logged one.
+per iteration, the same random numbers in every iteration): ``s_a`` and ``s_t`` until the
+simulated means of ``tau_rms`` and ``T_total`` fall inside the logged 95 % CIs, the four
+spread scales until the simulated sds over movements and of the subject means lie within a
+factor of 1.5 of the logged ones (each moves by the ratio of logged to simulated sd while it is
+outside). The result reports all of them; a scale far from 1 marks a part of the model the logs
+do not support as measured.
+
+With ``human.adaptation_rate > 0`` each simulated subject's movements are one session: the
+``m``-th expects the stiffness :func:`wristsim.adaptation.expected_stiffness` gives after ``m``
+movements at the benchmark gains (the logged benchmark movements open their sessions). This is
+for sensitivity: compare the scales with and without it.
 
 The simulated movement starts at the neutral angle (the ``home`` keyframe), the logged one at
 the previous movement's extension plateau: the first reach is shorter in the simulation and the
@@ -44,7 +64,6 @@ from __future__ import annotations
 
 import math
 import sys
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,18 +72,20 @@ from typing import TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from wristsim.adaptation import expected_stiffness
 from wristsim.config import Config
 from wristsim.logs import MovementLog
 from wristsim.subjects import Subjects, load_population, sample_subjects
 
 __all__ = [
     "MIN_JERK_RISE_FRACTION",
+    "SCALES",
+    "SETTLE",
     "CalibrationResult",
     "TaskMeasurement",
+    "WithinSubject",
     "calibrate",
-    "load_within_subject",
     "measure_task",
-    "session_subjects",
     "write_population",
 ]
 
@@ -72,6 +93,9 @@ FloatArray = NDArray[np.float64]
 
 #: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration.
 MIN_JERK_RISE_FRACTION: float = 0.6
+#: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
+#: tremor, about 0.01 rad peak to peak in the logs).
+SETTLE: float = 0.02
 #: The human model's reference amplitude and duration exponent (wristsim.human defaults).
 _A_REF, _P = 0.8, 0.5
 
@@ -85,8 +109,8 @@ class TaskMeasurement:
     extension: FloatArray
     reaction: FloatArray
     rise: FloatArray
-    band_flexion: FloatArray
-    band_extension: FloatArray
+    hold_extension: FloatArray
+    dwell_flexion: FloatArray
     tau_rms: FloatArray
     T_total: FloatArray
 
@@ -101,11 +125,10 @@ class TaskMeasurement:
         return float(between), float(within)
 
 
-def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str],
-                 hold_time: float = 2.0) -> TaskMeasurement:
-    """Measure the task quantities of each movement (module docstring); ``hold_time`` [s]."""
-    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "band_flexion",
-                           "band_extension", "tau_rms", "T_total")}
+def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
+    """Measure the task quantities of each movement (module docstring), in rad and s."""
+    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "hold_extension",
+                           "dwell_flexion", "tau_rms", "T_total")}
     for log in logs:
         t, q = log.t, log.q
         peak = q.max()
@@ -120,10 +143,10 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str],
         i_peak = int(np.argmax(q))
         left = np.flatnonzero((t > t[i_peak]) & (q < peak - 0.02))
         t_left = t[left[0]] if left.size else t[-1]
-        out["band_flexion"].append(float(out["flexion"][-1]
-                                         - np.interp(t_left - hold_time, t, q)))
-        out["band_extension"].append(float(np.interp(t[-1] - hold_time, t, q)
-                                           - out["extension"][-1]))
+        at_ext = np.flatnonzero((t > t_left) & (np.abs(q - out["extension"][-1]) <= SETTLE))
+        out["hold_extension"].append(float(t[-1] - t[at_ext[0]]) if at_ext.size else math.nan)
+        at_flex = np.flatnonzero(np.abs(q - out["flexion"][-1]) <= SETTLE)
+        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]))
         out["tau_rms"].append(log.tau_rms)
         out["T_total"].append(log.T_total)
     return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
@@ -131,51 +154,12 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str],
 
 @dataclass(frozen=True)
 class WithinSubject:
-    """Per-movement scatter about a subject's own values."""
+    """Movement-to-movement scatter about a subject's own values, measured on the logs
+    (pooled within-subject sds)."""
 
-    target_sd: float           # rad, of the hold plateaus (reported; the game's targets are fixed)
+    aim_sd: float              # rad, of the hold plateaus (flexion and extension pooled)
     reaction_sd: float         # s
-    duration_gsd: float        # -, geometric sd of the movement duration
-
-
-def load_within_subject(path: str | Path) -> WithinSubject | None:
-    """The ``[within_subject]`` table of a population file, if it has one."""
-    p = Path(path)
-    if not p.is_file():
-        from wristsim.subjects import POPULATIONS_DIR
-
-        p = POPULATIONS_DIR / f"{path}.toml"
-    if not p.is_file():
-        return None
-    with p.open("rb") as fh:
-        table = tomllib.load(fh).get("within_subject")
-    if not table:
-        return None
-    return WithinSubject(target_sd=float(table["target_sd"]),
-                         reaction_sd=float(table["reaction_sd"]),
-                         duration_gsd=float(table["duration_gsd"]))
-
-
-def session_subjects(population: str | Path, n_subjects: int, n_movements: int,
-                     rng: np.random.Generator) -> tuple[Subjects, NDArray[np.int64]]:
-    """``n_subjects`` subjects, each repeated for ``n_movements`` movements with the
-    population's within-subject scatter (``[within_subject]``, if any) drawn per movement.
-
-    Returns the ``n_subjects * n_movements`` worlds' subjects and each world's subject index.
-    """
-    base = sample_subjects(rng, n_subjects, population)
-    idx = np.repeat(np.arange(n_subjects), n_movements)
-    worlds = base.take(idx)
-    within = load_within_subject(population)
-    if within is None:
-        return worlds, idx
-    d = worlds.to_dict()
-    n = idx.size
-    d["reaction_time"] = np.clip(d["reaction_time"] + within.reaction_sd
-                                 * rng.standard_normal(n), 0.02, 1.9)
-    d["movement_duration"] = np.clip(d["movement_duration"] * within.duration_gsd
-                                     ** rng.standard_normal(n), 0.06, 4.9)
-    return Subjects(**d), idx
+    duration_log_sd: float     # -, of log(movement duration)
 
 
 @dataclass
@@ -220,10 +204,33 @@ def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArr
     return out
 
 
-def _population_tables(base: str, m: TaskMeasurement, s_a: float, s_t: float) -> dict:
+#: The calibration's scales, all 1 at the start: ``s_a`` targets (tau_rms mean), ``s_t``
+#: timing (T_total mean), ``s_v`` within-subject aim scatter (tau_rms sd over movements),
+#: ``s_w`` within-subject timing scatter (T_total sd over movements), ``s_g`` between-subject
+#: aim spread (tau_rms sd of subject means), ``s_h`` between-subject timing spread (T_total sd
+#: of subject means).
+SCALES = ("s_a", "s_t", "s_v", "s_w", "s_g", "s_h")
+
+
+def _log_sd_between(x: FloatArray, who: NDArray) -> float:
+    subs = sorted(set(who.tolist()))
+    return float(np.std([np.log(x[who == s]).mean() for s in subs], ddof=1))
+
+
+def _durations(m: TaskMeasurement) -> FloatArray:
+    """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
+    duration whose 10-90 % rise is the logged one, scaled by eq. 2 of wristsim.human."""
+    amp = float(m.flexion.mean() - m.extension.mean())
+    return m.rise / MIN_JERK_RISE_FRACTION / (amp / _A_REF) ** _P
+
+
+def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
+                       sc: dict[str, float]) -> dict:
     pop = load_population(base)
     tables: dict[str, dict] = {}
     for name, dist in pop.parameters.items():
+        if dist.kind == "constant":
+            continue
         t = {"distribution": dist.kind}
         if dist.kind == "lognormal":
             t.update(median=dist.loc, gsd=dist.scale)
@@ -232,19 +239,27 @@ def _population_tables(base: str, m: TaskMeasurement, s_a: float, s_t: float) ->
         t["bounds"] = [dist.lo, dist.hi]
         tables[name] = t
     r_between, _ = m.by_subject("reaction")
-    r_mean = s_t * float(m.reaction.mean())
-    r_sd = max(r_between, 0.005)
+    r_mean = sc["s_t"] * float(m.reaction.mean())
+    r_sd = max(sc["s_h"] * r_between, 0.005)
     tables["reaction_time"] = {"distribution": "normal", "mean": r_mean, "sd": r_sd,
                                "bounds": [max(0.0, r_mean - 4 * r_sd), min(2.0, r_mean + 4 * r_sd)]}
-    amp = float(m.flexion.mean() - m.extension.mean())
-    duration = m.rise / MIN_JERK_RISE_FRACTION / (amp / _A_REF) ** _P
-    d_med = s_t * float(np.exp(np.mean(np.log(duration))))
-    subs = sorted(set(m.subject))
-    logs_by = [np.log(duration[m.subject == s]).mean() for s in subs]
-    gsd = float(np.exp(np.std(logs_by, ddof=1))) if len(subs) > 1 else 1.05
-    gsd = max(gsd, 1.02)
+    duration = _durations(m)
+    d_med = sc["s_t"] * float(np.exp(np.mean(np.log(duration))))
+    gsd = max(float(np.exp(sc["s_h"] * _log_sd_between(duration, m.subject))), 1.02)
     tables["movement_duration"] = {"distribution": "lognormal", "median": d_med, "gsd": gsd,
                                    "bounds": [max(0.05, d_med / gsd**4), min(5.0, d_med * gsd**4)]}
+    # between subjects: where each one habitually stops, from its mean hold amplitude
+    amp = m.flexion - m.extension
+    g_gsd = max(float(np.exp(sc["s_g"] * _log_sd_between(amp, m.subject))), 1.01)
+    tables["aim_gain"] = {"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
+                          "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]}
+    # within subjects, per movement: the same for every subject (pooled over the logged ones)
+    tables["aim_scatter"] = {"distribution": "constant",
+                             "value": min(0.5, sc["s_v"] * sc["s_a"] * within.aim_sd)}
+    tables["reaction_scatter"] = {"distribution": "constant",
+                                  "value": min(0.5, sc["s_w"] * within.reaction_sd)}
+    tables["duration_scatter"] = {"distribution": "constant",
+                                  "value": min(1.5, sc["s_w"] * within.duration_log_sd)}
     return tables
 
 
@@ -253,21 +268,21 @@ def _within(m: TaskMeasurement) -> WithinSubject:
     _, w_e = m.by_subject("extension")
     _, w_r = m.by_subject("reaction")
     subs = sorted(set(m.subject))
-    amp = float(m.flexion.mean() - m.extension.mean())
-    logd = np.log(m.rise / MIN_JERK_RISE_FRACTION / (amp / _A_REF) ** _P)
+    logd = np.log(_durations(m))
     w_d = np.sqrt(np.mean([logd[m.subject == s].var(ddof=1) for s in subs]))
-    return WithinSubject(target_sd=float(0.5 * (w_f + w_e)), reaction_sd=float(w_r),
-                         duration_gsd=float(np.exp(w_d)))
+    return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
+                         reaction_sd=float(w_r), duration_log_sd=float(w_d))
 
 
 def write_population(path: str | Path, result: CalibrationResult, *, name: str,
                      provenance: str) -> None:
-    """Write the calibrated population as a population TOML (plus ``[within_subject]``)."""
+    """Write the calibrated population as a population TOML."""
+    sc = result.scales
     lines = [f"# {provenance}",
              "# Written by `wristsim calibrate`; provenance in models/README.md.",
              "", f'name = "{name}"',
-             f'description = "calibrated on fixed-gain benchmark movements (scales s_a = '
-             f'{result.scales["s_a"]:.4f}, s_t = {result.scales["s_t"]:.4f})"', ""]
+             'description = "calibrated on fixed-gain benchmark movements (scales '
+             + ", ".join(f"{k} = {sc[k]:.4f}" for k in SCALES) + ')"', ""]
     for key, t in result.parameters.items():
         lines.append(f"[parameters.{key}]")
         for k, v in t.items():
@@ -279,14 +294,13 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
                 lines.append(f"{k} = {float(v)!r}")
         lines.append("")
     w = result.within
-    lines += ["# the task targets this population was calibrated with (config keys, not read "
+    lines += ["# measured within-subject sds (before the scales): "
+              f"plateau {w.aim_sd:.4f} rad, reaction {w.reaction_sd:.4f} s, "
+              f"log duration {w.duration_log_sd:.4f}",
+              "# the task targets this population was calibrated with (config keys, not read "
               "here):"]
     lines += [f"# task.{k} = {v!r}" for k, v in result.task.items()]
-    lines += ["","[within_subject]            # per-movement scatter about a subject's own values",
-              f"target_sd = {w.target_sd!r}          # rad",
-              f"reaction_sd = {w.reaction_sd!r}        # s",
-              f"duration_gsd = {w.duration_gsd!r}       # geometric sd of the duration", ""]
-    Path(path).write_text("\n".join(lines))
+    Path(path).write_text("\n".join(lines) + "\n")
 
 
 def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
@@ -316,40 +330,54 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
 
     from wristsim.sim import run_movements
 
-    m = measure_task(logs, subjects, cfg.task.hold_time)
+    m = measure_task(logs, subjects)
     within = _within(m)
-    s_a, s_t = 1.0, 1.0
+    sc = dict.fromkeys(SCALES, 1.0)
     holds = 2.0 * cfg.task.hold_time
     result = None
+    who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
-            tables = _population_tables(base, m, s_a, s_t)
-            task = {"target_flexion": s_a * float(m.flexion.mean()),
-                    "target_extension": s_a * float(m.extension.mean())}
+            tables = _population_tables(base, m, within, sc)
+            task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
+                    "target_extension": sc["s_a"] * float(m.extension.mean())}
             result = CalibrationResult(parameters=tables, task=task, within=within,
-                                       scales={"s_a": s_a, "s_t": s_t}, iterations=it, base=base)
+                                       scales=dict(sc), iterations=it, base=base)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
-            rng = np.random.default_rng(seed)
-            worlds, who = session_subjects(path, n_subjects, n_movements, rng)
+            # each subject repeated for its movements; the scatter is drawn per world
+            base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
+            worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
+            if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
+                k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
+                worlds = Subjects(**{**worlds.to_dict(),
+                                     "expected_stiffness": np.tile(k, n_subjects)})
             n = len(worlds)
             cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
             res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
                                 list(range(seed, seed + n)), record=False)
             tau, T = res.metrics.tau_rms, res.metrics.T_total
-            result.compare = _compare(m, tau, T, who.astype(str))
-            ok_tau = result.compare["tau_rms"]["mean_in_ci"]
-            ok_T = result.compare["T_total"]["mean_in_ci"]
+            result.compare = c = _compare(m, tau, T, who)
             if progress is not None:
-                print(f"calibrate {it}: s_a {s_a:.3f}, s_t {s_t:.3f}: tau_rms {tau.mean():.4f} "
-                      f"(logged {m.tau_rms.mean():.4f}), T_total {T.mean():.3f} s (logged "
-                      f"{m.T_total.mean():.3f})", file=progress)
-            if ok_tau and ok_T:
+                print(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
+                      + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
+                      f"T_total {T.mean():.3f} s (logged {m.T_total.mean():.3f})",
+                      file=progress)
+            if all(c[k]["mean_in_ci"] and c[k]["sd_movements_within_1.5x"]
+                   and c[k]["sd_subjects_within_1.5x"] for k in c):
                 result.passed = True
                 break
-            if not ok_tau:
-                s_a *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
-            if not ok_T:
-                s_t *= float(np.clip((m.T_total.mean() - holds) / max(T.mean() - holds, 0.1),
-                                     0.5, 2.0))
+            ct, cT = c["tau_rms"], c["T_total"]
+            if not ct["mean_in_ci"]:
+                sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
+            if not cT["mean_in_ci"]:
+                sc["s_t"] *= float(np.clip((m.T_total.mean() - holds)
+                                           / max(T.mean() - holds, 0.1), 0.5, 2.0))
+            # spreads: move each scale by the ratio of logged to simulated sd (a spread
+            # grows about linearly with the scatter that causes it)
+            for key, cc, sd in (("s_v", ct, "sd_movements"), ("s_w", cT, "sd_movements"),
+                                ("s_g", ct, "sd_subjects"), ("s_h", cT, "sd_subjects")):
+                if not cc[f"{sd}_within_1.5x"]:
+                    ratio = cc[f"logged_{sd}"] / max(cc[f"sim_{sd}"], 1e-9)
+                    sc[key] *= float(np.clip(ratio, 0.5, 2.0))
     return result

@@ -53,7 +53,13 @@ MODELS_DIR = Path(str(resources.files("wristsim.models")))
 #: One parameter file per config section, ``models/params/<section>.toml``.
 DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
                       ("rig", "control", "sensor", "passivity", "task", "sim", "optim",
-                       "hardware"))
+                       "hardware", "human"))
+
+#: Sections added after snapshots were first stored, and what a snapshot that predates one
+#: gets: its shipped defaults (models/params/<section>.toml), which must reproduce the
+#: behaviour before the section existed (``[hardware]`` does not act on a simulation;
+#: ``[human]`` ships with adaptation off). Any other missing section or key is an error.
+ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
 
 
 #: Passivity criteria (:mod:`wristsim.passivity`): eq. 4, the exact continuous condition,
@@ -235,6 +241,22 @@ class HardwareConfig:
                           "loop, 0 = none")
 
 
+@dataclass(frozen=True)
+class HumanConfig:
+    """The simulated subjects' motor adaptation across a session (:mod:`wristsim.adaptation`).
+
+    A single-state trial-by-trial learner of the robot's stiffness, ``k_{m+1} = a k_m
+    + b (k_robot,m - k_m)`` (Thoroughman & Shadmehr 2000; Smith et al. 2006): ``b`` the
+    learning rate, ``a`` the retention. ``b = 0`` is no adaptation (the subject's internal
+    model never includes the robot).
+    """
+
+    adaptation_rate: float = _p("-", 0.0, 1.0, doc="trial-by-trial learning rate b of the "
+                                "robot's stiffness, 0 = no adaptation")
+    adaptation_retention: float = _p("-", 0.0, 1.0, doc="trial-by-trial retention a of the "
+                                     "learned stiffness")
+
+
 _SECTIONS: dict[str, type] = {
     "rig": RigConfig,
     "control": ControlConfig,
@@ -244,6 +266,7 @@ _SECTIONS: dict[str, type] = {
     "sim": SimConfig,
     "optim": OptimConfig,
     "hardware": HardwareConfig,
+    "human": HumanConfig,
 }
 
 
@@ -259,6 +282,7 @@ class Config:
     sim: SimConfig
     optim: OptimConfig
     hardware: HardwareConfig
+    human: HumanConfig
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested plain dict, the form a snapshot stores."""
@@ -283,7 +307,18 @@ class Config:
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Mapping[str, Any]]) -> Config:
-        """Validate a nested dict of every section and key (e.g. a stored snapshot)."""
+        """Validate a nested dict of every section and key (e.g. a stored snapshot).
+
+        A snapshot stored before a section of :data:`ADDED_SECTIONS` existed gets that
+        section's shipped defaults; every other section and key must be present.
+        """
+        missing = [name for name in ADDED_SECTIONS if name not in raw]
+        if missing:
+            shipped: dict[str, dict[str, Any]] = {}
+            for name in missing:
+                rel = f"params/{name}.toml"
+                _merge(shipped, _read_toml(MODELS_DIR / rel), rel)
+            raw = {**raw, **shipped}
         return _build(raw, source="snapshot")
 
 
@@ -391,7 +426,7 @@ def load_config(path: str | Path | None = None,
     ----------
     path : str or Path, optional
         A TOML file with any subset of the sections ``[rig]``, ``[control]``, ``[sensor]``,
-        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``, ``[hardware]``.
+        ``[passivity]``, ``[task]``, ``[sim]``, ``[optim]``, ``[hardware]``, ``[human]``.
     overrides : mapping, optional
         Dotted keys, e.g. ``{"control.kp": 0.02}``; applied last.
 

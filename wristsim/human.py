@@ -8,6 +8,13 @@ Model
 -----
 1. **Reaction.** When a world's target changes, a primary movement starts ``reaction_time``
    later (exactly; the onset is not rounded to the tick).
+1b. **Movement-to-movement scatter.** A subject does not repeat itself: the ``m``-th primary
+   movement of a world aims at ``aim_gain target + aim_scatter z_1``, starts after
+   ``max(RT_min, reaction_time + reaction_scatter z_2)`` and lasts ``exp(duration_scatter z_3)``
+   times eq. 2's duration, with ``z`` standard normal draws made for the world at
+   :meth:`HumanModel.reset` (from the scatter stream, so the motor noise does not change and a
+   world's draws do not depend on the others). The aim may lie anywhere in the band, or
+   outside it (then the visual corrections of 4. bring the marker in).
 2. **Planning.** A movement is a minimum-jerk trajectory [1]_ of the *virtual trajectory*
    ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (1) below,
    lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. 2; ``T_move`` is
@@ -15,13 +22,15 @@ Model
 3. **Tracking.** The muscle torque is feedforward through the subject's internal model of its
    own hand and passive wrist plus impedance feedback about the plan (eq. 3) [2]_:
 
-   ``tau = (J_hand + J_load) xdd + k_w x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
+   ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
 
    with ``K_c, B_c`` the co-contraction stiffness and damping, at full strength (``g = 1``)
    from the onset of the first movement while a target is shown (movements, corrections and
    holds alike: a stiffness that dropped after each movement would shift the equilibrium and
    throw the marker out of the band), at ``rest_cocontraction`` before it and while no target
-   is shown. ``J_load`` is the load inertia the subject expects from the robot (0 = naive).
+   is shown. ``J_load`` is the load inertia the subject expects from the robot (0 = naive),
+   ``k_exp`` the robot stiffness it expects (the subject's ``expected_stiffness``, 0 = naive;
+   learned across a session by :mod:`wristsim.adaptation`).
 4. **Visual corrections.** When the marker has been outside the target band for
    ``visual_delay`` and the last movement ended at least ``visual_delay`` ago, a corrective
    submovement is planned from the current virtual state; its endpoint moves by the error
@@ -41,7 +50,7 @@ Equations
 (2) ``T(A) = max(T_min, T_move (|A| / A_ref)^p)``, ``A`` the planned amplitude (for a correction,
 the visual error).
 
-(3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + k_w x + b_w xd
+(3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd
 + g(t) (K_c (x - q) + B_c (xd - qd))] (1 + c n))``.
 
 References
@@ -64,7 +73,9 @@ from wristsim.noise import WorldNoise
 from wristsim.subjects import Subjects
 
 __all__ = [
+    "MIN_REACTION_TIME",
     "REFERENCE_AMPLITUDE",
+    "SCATTER_DRAWS",
     "HumanModel",
     "HumanOptions",
     "minimum_jerk",
@@ -73,6 +84,12 @@ __all__ = [
 #: Amplitude whose planned duration is the subject's ``movement_duration`` [rad] (the paper's
 #: 0.8 rad flexion target reached from the neutral position).
 REFERENCE_AMPLITUDE: float = 0.8
+#: Shortest reaction time a scattered draw may give [s] (a visual reaction faster than this
+#: is an anticipation, not a reaction).
+MIN_REACTION_TIME: float = 0.05
+#: Primary movements per world whose scatter is drawn at reset; the draws repeat after that
+#: (a movement of the task makes two).
+SCATTER_DRAWS: int = 16
 
 
 @dataclass(frozen=True)
@@ -153,9 +170,12 @@ class HumanModel:
     subjects : Subjects
         One entry per world.
     rng : numpy.random.Generator or wristsim.noise.WorldNoise
-        The only source of randomness (motor noise); a :class:`~wristsim.noise.WorldNoise`
-        gives each world its own stream.
+        The source of the motor noise; a :class:`~wristsim.noise.WorldNoise` gives each world
+        its own stream.
     options : HumanOptions, optional
+    scatter_rng : numpy.random.Generator or wristsim.noise.WorldNoise, optional
+        The source of the movement-to-movement scatter (1b.), drawn only if the subjects have
+        any; default ``rng``.
 
     Notes
     -----
@@ -166,13 +186,19 @@ class HumanModel:
     scene); call the model faster (it is rate-independent) for stiffer subjects.
     """
 
-    def __init__(self, subjects: Subjects, rng: np.random.Generator,
-                 options: HumanOptions | None = None) -> None:
-        if not isinstance(rng, np.random.Generator | WorldNoise):
-            raise TypeError("rng must be a numpy.random.Generator or a WorldNoise, got "
-                            f"{type(rng).__name__}")
+    def __init__(self, subjects: Subjects, rng: np.random.Generator | WorldNoise,
+                 options: HumanOptions | None = None,
+                 scatter_rng: np.random.Generator | WorldNoise | None = None) -> None:
+        for name, g in (("rng", rng), ("scatter_rng", scatter_rng)):
+            if not isinstance(g, np.random.Generator | WorldNoise) and g is not None:
+                raise TypeError(f"{name} must be a numpy.random.Generator or a WorldNoise, got "
+                                f"{type(g).__name__}")
+        if rng is None:
+            raise TypeError("rng must be a numpy.random.Generator or a WorldNoise, got None")
         self.subjects = subjects
         self.rng = rng
+        self.scatter_rng = rng if scatter_rng is None else scatter_rng
+        self._scatter = subjects.has_scatter()
         self.options = options or HumanOptions()
         self.n = len(subjects)
         self.reset()
@@ -198,6 +224,13 @@ class HumanModel:
         self._t_last = np.full(n, np.nan)
         #: Corrective submovements made so far, per world.
         self.corrections = np.zeros(n, dtype=int)
+        #: Primary movements started so far, per world.
+        self.primaries = np.zeros(n, dtype=int)
+        self._z = np.zeros((3, SCATTER_DRAWS, n))        # aim, reaction, duration draws
+        if self._scatter:
+            for k in range(SCATTER_DRAWS):
+                for j in range(3):
+                    self._z[j, k] = self.scatter_rng.standard_normal(n)
 
     def plan(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The virtual trajectory ``x, xd, xdd`` at time ``t`` [rad, rad/s, rad/s^2]."""
@@ -210,13 +243,18 @@ class HumanModel:
         return np.maximum(o.min_duration, scaled)
 
     def _replan(self, sel: np.ndarray, t_start: np.ndarray, x_end: np.ndarray,
-                amplitude: np.ndarray) -> None:
+                amplitude: np.ndarray, duration_factor: np.ndarray | float = 1.0) -> None:
         x, xd, xdd = minimum_jerk(t_start, self._t0[sel], self._T[sel], self._x0[sel],
                                   self._v0[sel], self._a0[sel], self._xe[sel])
         self._t0[sel] = t_start
         self._x0[sel], self._v0[sel], self._a0[sel] = x, xd, xdd
         self._xe[sel] = x_end
-        self._T[sel] = self._duration(amplitude, sel)
+        self._T[sel] = np.maximum(self.options.min_duration,
+                                  self._duration(amplitude, sel) * duration_factor)
+
+    def _draws(self, sel: np.ndarray) -> np.ndarray:
+        """The scatter draws ``(3, len(sel))`` of each selected world's next primary."""
+        return self._z[:, self.primaries[sel] % SCATTER_DRAWS, sel]
 
     # -- evaluation ----------------------------------------------------------------------
     def __call__(self, t: np.ndarray | float, q: np.ndarray, qd: np.ndarray,
@@ -256,7 +294,11 @@ class HumanModel:
         shown = ~np.isnan(target)
         changed = shown & ~(target == self._target)
         self._target = np.where(shown, target, np.nan)
-        self._onset[changed] = t[changed] + s.reaction_time[changed]
+        reaction = s.reaction_time[changed]
+        if self._scatter:
+            reaction = np.maximum(MIN_REACTION_TIME, reaction + s.reaction_scatter[changed]
+                                  * self._draws(np.flatnonzero(changed))[1])
+        self._onset[changed] = t[changed] + reaction
         self._onset[~shown] = np.inf
 
         # 2. start primary movements whose onset has come, from the plan's state at the onset
@@ -265,9 +307,15 @@ class HumanModel:
             onset = self._onset[start]
             x_on = minimum_jerk(onset, self._t0[start], self._T[start], self._x0[start],
                                 self._v0[start], self._a0[start], self._xe[start])[0]
-            self._replan(start, onset, self._target[start], self._target[start] - x_on)
+            aim, factor = self._target[start], 1.0
+            if self._scatter:
+                z = self._draws(start)
+                aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
+                factor = np.exp(s.duration_scatter[start] * z[2])
+            self._replan(start, onset, aim, aim - x_on, factor)
             self._onset[start] = np.inf
             self._moved[start] = True
+            self.primaries[start] += 1
 
         # 3. visual corrections
         out = shown & ~in_band
@@ -286,7 +334,8 @@ class HumanModel:
         # 4. feedforward + co-contraction impedance about the plan
         x, xd, xdd = self.plan(t)
         g = np.where(self._moved & shown, 1.0, o.rest_cocontraction)
-        tau = ((s.hand_inertia + o.load_inertia) * xdd + s.wrist_stiffness * x
+        tau = ((s.hand_inertia + o.load_inertia) * xdd
+               + (s.wrist_stiffness + s.expected_stiffness) * x
                + s.wrist_damping * xd
                + g * (s.cocontraction_stiffness * (x - q) + s.cocontraction_damping * (xd - qd)))
 

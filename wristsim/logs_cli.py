@@ -280,12 +280,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                 f"{len(set(who))} subjects")
     from wristsim.calibrate import measure_task
 
-    m = measure_task(bench, who, cfg.task.hold_time)
+    m = measure_task(bench, who)
     task = {name: {"median": float(np.median(getattr(m, name))),
                    "p10": float(np.percentile(getattr(m, name), 10)),
                    "p90": float(np.percentile(getattr(m, name), 90))}
-            for name in ("flexion", "extension", "reaction", "rise", "band_flexion",
-                         "band_extension")}
+            for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
+                         "dwell_flexion")}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
               "task_measured": task,
               "scales": result.scales, "task_calibrated": result.task,
@@ -395,8 +395,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="population file to write")
     p.add_argument("--base", default="healthy", help="population whose body parameters are kept")
-    p.add_argument("--subjects", type=int, default=10, help="simulated subjects")
-    p.add_argument("--movements", type=int, default=5, help="simulated movements per subject")
+    p.add_argument("--subjects", type=int, default=20, help="simulated subjects")
+    p.add_argument("--movements", type=int, default=10, help="simulated movements per subject")
     p.add_argument("--seed", type=int, default=0, help="seed of subjects and noise")
     p.add_argument("--benchmark-movements", metavar="FIRST:LAST",
                    help="only these movement numbers of the benchmark sessions")

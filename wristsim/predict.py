@@ -46,12 +46,12 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
                   *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
                   progress: TextIO | None = sys.stderr) -> Prediction:
     """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics."""
-    from wristsim.calibrate import session_subjects
     from wristsim.sim import run_movements
+    from wristsim.subjects import sample_subjects
 
     B = np.asarray(B, dtype=float)
     K = np.asarray(K, dtype=float)
-    subjects, _ = session_subjects(population, n_subjects, 1, np.random.default_rng(seed))
+    subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
     n_pairs = B.size
     gi = np.repeat(np.arange(n_pairs), n_subjects)
     si = np.tile(np.arange(n_subjects), n_pairs)

@@ -121,12 +121,18 @@ class MovementPlant:
     subjects : Subjects
         One subject per world.
     rng : numpy.random.Generator or sequence of seeds
-        The only randomness (sensor noise, motor noise), split into independent per-world
-        streams (:func:`wristsim.noise.world_streams`).
+        The only randomness (sensor noise, motor noise, the subjects' movement-to-movement
+        scatter), split into independent per-world streams
+        (:func:`wristsim.noise.world_streams`).
     record : bool
         Keep the per-tick :class:`Trace`.
     nthread : int
     human_options : HumanOptions, optional
+    scatter_seeds : sequence of seeds, optional
+        One per world for the movement-to-movement scatter alone (the third stream of
+        :func:`~wristsim.noise.world_streams` of these seeds); default: that of ``rng``. The
+        optimizer keys it by subject too, so subjects who share the noise seeds (common random
+        numbers) still scatter independently.
 
     Attributes
     ----------
@@ -138,14 +144,19 @@ class MovementPlant:
 
     def __init__(self, cfg: Config, subjects: Subjects,
                  rng: np.random.Generator | Sequence[SeedLike], *, record: bool = True,
-                 nthread: int = 1, human_options: HumanOptions | None = None) -> None:
+                 nthread: int = 1, human_options: HumanOptions | None = None,
+                 scatter_seeds: Sequence[SeedLike] | None = None) -> None:
         n = len(subjects)
         self.n, self.period, self.kr = n, cfg.control.period, cfg.rig.gear_ratio
         self.scene = SceneBatch(cfg, "scene", n, subjects, nthread)
         idx, qpos = self.scene.idx, self.scene.qpos
-        rng_sensor, rng_human = world_streams(rng, n, 2)
+        # a third stream for the movement-to-movement scatter: spawned children are indexed,
+        # so the sensor and motor noise are those of two streams
+        rng_sensor, rng_human, rng_scatter = world_streams(rng, n, 3)
+        if scatter_seeds is not None:
+            rng_scatter = world_streams(scatter_seeds, n, 3)[2]
         self.sensors = SensorModel(cfg, rng_sensor)
-        self.human = HumanModel(subjects, rng_human, human_options)
+        self.human = HumanModel(subjects, rng_human, human_options, scatter_rng=rng_scatter)
         self.task = Task(cfg, n)            # the game shows every subject the same targets
         self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
         self.human.reset(idx.wrist_angle(qpos))
@@ -203,8 +214,8 @@ class MovementPlant:
 
 def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
                   rng: np.random.Generator | Sequence[SeedLike], *, record: bool = True,
-                  nthread: int = 1,
-                  human_options: HumanOptions | None = None) -> TrialResult:
+                  nthread: int = 1, human_options: HumanOptions | None = None,
+                  scatter_seeds: Sequence[SeedLike] | None = None) -> TrialResult:
     """Simulate one movement per world (subject ``i`` with gains ``B[i], K[i]``).
 
     Parameters
@@ -223,6 +234,8 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
     nthread : int
         Threads of the MuJoCo batch (results do not depend on it).
     human_options : HumanOptions, optional
+    scatter_seeds : sequence of seeds, optional
+        Per-world seeds of the movement-to-movement scatter alone (see :class:`MovementPlant`).
 
     Returns
     -------
@@ -237,7 +250,7 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
     if len(subjects) != n:
         raise ValueError(f"{len(subjects)} subjects for {n} worlds")
     plant = MovementPlant(cfg, subjects, rng, record=record, nthread=nthread,
-                          human_options=human_options)
+                          human_options=human_options, scatter_seeds=scatter_seeds)
     controller = AdmittanceController(cfg, B, K)
     controller.reset(plant.theta0)
     closed_loop(plant, controller, plant.n_ticks)

@@ -1,9 +1,11 @@
 """Subject populations: per-world human parameters, sampled from documented distributions.
 
 A population is a TOML file ``models/populations/<name>.toml`` (provenance of every range in
-``models/README.md``). Each parameter has one distribution truncated to documented bounds;
-:func:`sample_subjects` draws :class:`Subjects`, a struct of arrays with one entry per world,
-using only the :class:`numpy.random.Generator` it is given.
+``models/README.md``). Each parameter has one distribution truncated to documented bounds, or a
+constant; the four within-subject parameters (``aim_gain`` and the ``*_scatter``) may be left
+out, and then take their no-scatter defaults. :func:`sample_subjects` draws :class:`Subjects`,
+a struct of arrays with one entry per world, using only the :class:`numpy.random.Generator`
+it is given.
 
 The MuJoCo side of a subject (hand inertia, grip and wrist impedance) is written into a model or
 a batch by :func:`wristsim.model.set_subject_parameters`; the rest drives the human motor model
@@ -46,16 +48,17 @@ __all__ = [
 ]
 
 POPULATIONS_DIR = MODELS_DIR / "populations"
-DISTRIBUTIONS = ("lognormal", "normal", "uniform")
+DISTRIBUTIONS = ("lognormal", "normal", "uniform", "constant")
 
 
 class PopulationError(ValueError):
     """A population name, file, distribution or parameter is not allowed."""
 
 
-def _m(unit: str, lo: float, hi: float) -> dict[str, Any]:
-    """Metadata of a Subjects field: unit and physically admissible range [lo, hi]."""
-    return {"unit": unit, "lo": lo, "hi": hi}
+def _m(unit: str, lo: float, hi: float, default: float | None = None) -> dict[str, Any]:
+    """Metadata of a Subjects field: unit, physically admissible range [lo, hi] and, for an
+    optional field, the value it takes when left out."""
+    return {"unit": unit, "lo": lo, "hi": hi, "default": default}
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,6 +96,27 @@ class Subjects:
     noise_coefficient : ndarray
         Signal-dependent motor noise: std of the muscle torque noise divided by the
         magnitude of the commanded torque [-] ([2]_).
+    aim_gain : ndarray
+        The subject's habitual endpoint as a multiple of the shown target angle [-] (1 = the
+        target's centre; a subject who stops early inside the band has < 1).
+    aim_scatter : ndarray
+        Standard deviation of the endpoint about ``aim_gain * target``, drawn per movement
+        [rad] (where inside the band this movement stops).
+    reaction_scatter : ndarray
+        Standard deviation of the reaction time about ``reaction_time``, drawn per movement
+        [s].
+    duration_scatter : ndarray
+        Standard deviation of the log of the planned duration about ``movement_duration``'s,
+        drawn per movement [-] (``exp(duration_scatter)`` is the geometric sd).
+
+    expected_stiffness : ndarray
+        Stiffness of the robot the subject's internal model expects, compensated by
+        feedforward [Nm/rad] (0 = naive). Not a trait: a session's adaptation
+        (:mod:`wristsim.adaptation`) sets it per movement; populations leave it out.
+
+    ``aim_gain`` and the three scatters are the within-subject, movement-to-movement
+    variability (:mod:`wristsim.human` draws them at each target); they default to 1, 0, 0, 0
+    (no scatter), which is what a population file that does not name them gets.
 
     The movement's targets are not a subject's: the rig's game shows the same targets to
     everyone (``task.target_flexion``, ``task.target_extension``).
@@ -110,11 +134,20 @@ class Subjects:
     visual_delay: np.ndarray = field(metadata=_m("s", 0.0, 1.0))
     max_torque: np.ndarray = field(metadata=_m("Nm", 1e-3, 100.0))
     noise_coefficient: np.ndarray = field(metadata=_m("-", 0.0, 1.0))
+    aim_gain: np.ndarray | None = field(default=None, metadata=_m("-", 0.2, 3.0, 1.0))
+    aim_scatter: np.ndarray | None = field(default=None, metadata=_m("rad", 0.0, 0.5, 0.0))
+    reaction_scatter: np.ndarray | None = field(default=None, metadata=_m("s", 0.0, 0.5, 0.0))
+    duration_scatter: np.ndarray | None = field(default=None, metadata=_m("-", 0.0, 1.5, 0.0))
+    expected_stiffness: np.ndarray | None = field(default=None,
+                                                  metadata=_m("Nm/rad", 0.0, 100.0, 0.0))
 
     def __post_init__(self) -> None:
         n = None
         for f in dataclasses.fields(self):
-            value = np.array(getattr(self, f.name), dtype=float, ndmin=1)
+            raw = getattr(self, f.name)
+            if raw is None:  # an optional field left out: its default for every world
+                raw = np.full(n, f.metadata["default"])
+            value = np.array(raw, dtype=float, ndmin=1)
             if value.ndim != 1:
                 raise PopulationError(f"Subjects.{f.name} must be one-dimensional, "
                                       f"got shape {value.shape}")
@@ -160,6 +193,17 @@ class Subjects:
         return tuple(f.name for f in dataclasses.fields(Subjects))
 
     @staticmethod
+    def optional_fields() -> dict[str, float]:
+        """The fields that may be left out, with the value they then take."""
+        return {f.name: f.metadata["default"] for f in dataclasses.fields(Subjects)
+                if f.metadata["default"] is not None}
+
+    def has_scatter(self) -> bool:
+        """Whether any world has movement-to-movement variability (aim, reaction, duration)."""
+        return bool(np.any(self.aim_gain != 1.0) or np.any(self.aim_scatter > 0)
+                    or np.any(self.reaction_scatter > 0) or np.any(self.duration_scatter > 0))
+
+    @staticmethod
     def unit(name: str) -> str:
         """The unit of field ``name``."""
         return {f.name: f.metadata["unit"] for f in dataclasses.fields(Subjects)}[name]
@@ -173,8 +217,8 @@ class Distribution:
     ----------
     kind : str
         ``"lognormal"`` (``loc`` = median, ``scale`` = geometric standard deviation > 1),
-        ``"normal"`` (``loc`` = mean, ``scale`` = standard deviation > 0) or ``"uniform"``
-        (``loc``, ``scale`` unused).
+        ``"normal"`` (``loc`` = mean, ``scale`` = standard deviation > 0), ``"uniform"``
+        (``loc``, ``scale`` unused) or ``"constant"`` (``loc`` for every subject; no draw).
     loc, scale : float
         As above, in the parameter's unit (``scale`` of a lognormal is dimensionless).
     lo, hi : float
@@ -198,7 +242,10 @@ class Distribution:
         return self.loc + self.scale * z
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """``n`` draws by inverse CDF of the truncated distribution (one uniform each)."""
+        """``n`` draws by inverse CDF of the truncated distribution (one uniform each; a
+        constant takes none)."""
+        if self.kind == "constant":
+            return np.full(n, self.loc)
         if self.kind == "uniform":
             return rng.uniform(self.lo, self.hi, size=n)
         p_lo, p_hi = special.ndtr(self._standardize(np.array([self.lo, self.hi])))
@@ -207,6 +254,8 @@ class Distribution:
 
     def nominal(self) -> float:
         """A representative value: the median of the truncated distribution."""
+        if self.kind == "constant":
+            return self.loc
         if self.kind == "uniform":
             return 0.5 * (self.lo + self.hi)
         p_lo, p_hi = special.ndtr(self._standardize(np.array([self.lo, self.hi])))
@@ -237,8 +286,8 @@ def _parse_distribution(name: str, table: Any, source: str) -> Distribution:
     if kind not in DISTRIBUTIONS:
         raise PopulationError(f"{where}: distribution = {kind!r}; allowed: "
                               + ", ".join(DISTRIBUTIONS))
-    allowed = {"lognormal": {"median", "gsd"}, "normal": {"mean", "sd"},
-               "uniform": set()}[kind] | {"distribution", "bounds"}
+    allowed = {"lognormal": {"median", "gsd", "bounds"}, "normal": {"mean", "sd", "bounds"},
+               "uniform": {"bounds"}, "constant": {"value"}}[kind] | {"distribution"}
     extra = set(table) - allowed
     missing = allowed - set(table)
     if extra or missing:
@@ -246,12 +295,20 @@ def _parse_distribution(name: str, table: Any, source: str) -> Distribution:
                               + ", ".join(sorted(allowed))
                               + (f"; unknown: {', '.join(sorted(extra))}" if extra else "")
                               + (f"; missing: {', '.join(sorted(missing))}" if missing else ""))
+    meta = {f.name: f.metadata for f in dataclasses.fields(Subjects)}[name]
+    if kind == "constant":
+        value = table["value"]
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or not meta["lo"] <= value <= meta["hi"]):
+            raise PopulationError(f"{where}: value {value!r} must be a number in the admissible "
+                                  f"range [{meta['lo']:g}, {meta['hi']:g}] {meta['unit']}")
+        return Distribution(kind=kind, loc=float(value), scale=0.0, lo=float(value),
+                            hi=float(value))
     bounds = table["bounds"]
     if (not isinstance(bounds, list) or len(bounds) != 2
             or not all(isinstance(b, int | float) and not isinstance(b, bool) for b in bounds)):
         raise PopulationError(f"{where}: bounds must be [lo, hi] numbers")
     lo, hi = float(bounds[0]), float(bounds[1])
-    meta = {f.name: f.metadata for f in dataclasses.fields(Subjects)}[name]
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise PopulationError(f"{where}: bounds [{lo:g}, {hi:g}] must be finite with lo <= hi")
     if lo < meta["lo"] or hi > meta["hi"]:
@@ -308,14 +365,18 @@ def load_population(name: str | Path) -> Population:
     if not isinstance(params, Mapping):
         raise PopulationError(f"{path}: missing [parameters.<name>] tables")
     names = Subjects.field_names()
+    optional = Subjects.optional_fields()
     unknown = sorted(set(params) - set(names))
-    missing = [n for n in names if n not in params]
+    missing = [n for n in names if n not in params and n not in optional]
     if unknown or missing:
         raise PopulationError(f"{path}: "
                               + (f"unknown parameters {', '.join(unknown)}; " if unknown else "")
                               + (f"missing parameters {', '.join(missing)}; " if missing else "")
                               + "expected " + ", ".join(names))
-    dists = {n: _parse_distribution(n, params[n], str(path)) for n in names}
+    dists = {n: _parse_distribution(n, params[n], str(path)) if n in params
+             else Distribution(kind="constant", loc=optional[n], scale=0.0, lo=optional[n],
+                               hi=optional[n])
+             for n in names}
     return Population(name=str(raw.get("name", path.stem)),
                       description=str(raw.get("description", "")), parameters=dists, path=path)
 
@@ -372,6 +433,11 @@ _SHORT = {
     "visual_delay": ("T_vis", 1.0, None),
     "max_torque": ("tau_max", 1.0, None),
     "noise_coefficient": ("c_noise", 1.0, None),
+    "aim_gain": ("aim", 1.0, None),
+    "aim_scatter": ("sd_aim", 1.0, None),
+    "reaction_scatter": ("sd_RT", 1.0, None),
+    "duration_scatter": ("sd_lnT", 1.0, None),
+    "expected_stiffness": ("k_exp", 1.0, None),
 }
 
 

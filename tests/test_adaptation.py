@@ -1,0 +1,107 @@
+"""Motor adaptation across a session: eq. (A1)-(A2) of wristsim.adaptation, its effect on the
+human model, and the optimizer's runs computing it from their ledger."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+import pytest
+
+from optim.evaluator import EvalOutcome, EvalRequest
+from optim.ledger import Ledger
+from optim.runner import Run, drive, subject_record
+from wristsim.adaptation import expected_stiffness, rendered_stiffness
+from wristsim.config import load_config
+from wristsim.human import HumanModel
+from wristsim.subjects import Subjects, nominal_subjects, sample_subjects
+
+
+def test_constant_gains_converge_geometrically_to_the_learner_fixed_point():
+    """Against a constant rendered stiffness ``s``, (A1) is linear with the closed form
+    ``k_m = k* + (k_0 - k*) (a - b)^m``, ``k* = b s / (1 - a + b)``: it must agree to float
+    rounding (a few ulps per step over 50 steps)."""
+    cfg = load_config(overrides={"human.adaptation_rate": 0.2, "human.adaptation_retention": 0.97})
+    K = np.full(50, 0.8)
+    s = float(rendered_stiffness(cfg, 0.8))
+    a, b = 0.97, 0.2
+    k_star = b * s / (1 - a + b)
+    m = np.arange(50)
+    np.testing.assert_allclose(expected_stiffness(cfg, K, k0=0.05),
+                               k_star + (0.05 - k_star) * (a - b) ** m, rtol=1e-12, atol=1e-15)
+    # with full retention the subject learns the robot exactly
+    full = load_config(overrides={"human.adaptation_rate": 0.2})
+    assert expected_stiffness(full, K)[-1] == pytest.approx(s, rel=(0.8) ** 49 * 1.01)
+    # shipped defaults: no adaptation, the expectation stays where it started
+    np.testing.assert_array_equal(expected_stiffness(load_config(), K, k0=0.3), 0.3)
+
+
+def test_rendered_stiffness_is_the_admittance_in_series_with_the_inner_loop():
+    cfg = load_config()
+    inner = cfg.control.kp * cfg.rig.gear_ratio**2
+    K = np.array([1e-3, inner, 1e3 * inner])
+    s = rendered_stiffness(cfg, K)
+    np.testing.assert_allclose(1 / s, 1 / K + 1 / inner, rtol=1e-14)
+    assert s[1] == pytest.approx(inner / 2, rel=1e-14)   # equal springs in series: half
+    assert s[2] < inner                                   # never stiffer than the inner loop
+
+
+def test_expected_stiffness_is_compensated_by_feedforward():
+    """At rest on the plan's endpoint (``q = x = 0.3`` rad, no target), eq. 3 of wristsim.human
+    gives ``(k_w + k_exp) x (1 + c n)``: the expected spring's torque is added, and with the
+    same motor noise ``n`` nothing else changes."""
+    base = nominal_subjects(n=2)
+    adapted = Subjects(**{**base.to_dict(), "expected_stiffness": [0.0, 0.7]})
+    q = np.full(2, 0.3)
+    taus = []
+    for subjects in (base, adapted):
+        human = HumanModel(subjects, np.random.default_rng(0))
+        human.reset(q0=0.3)
+        taus.append(human(0.0, q, np.zeros(2), np.nan, False))
+    ratio = (base.wrist_stiffness + np.array([0.0, 0.7])) / base.wrist_stiffness
+    np.testing.assert_allclose(taus[1] / taus[0], ratio, rtol=1e-12)
+
+
+class _Recorder:
+    """Instant evaluator that keeps the requests (the property is in the requests)."""
+
+    def __init__(self) -> None:
+        self.requests: list[EvalRequest] = []
+
+    def evaluate(self, requests: Sequence[EvalRequest]) -> Iterator[EvalOutcome]:
+        for r in requests:
+            self.requests.append(r)
+            yield EvalOutcome(r, float(r.K + r.B), float(5 + 1 / r.K), False, "", True)
+
+
+def test_a_run_is_one_session_and_its_ledger_gives_the_expectations(tmp_path):
+    """Each request's subject expects what (A1) gives over the run's movements in
+    (generation, individual) order, resumed runs included; without adaptation, 0."""
+    overrides = {"optim.generations": 3, "optim.pop_size": 4, "human.adaptation_rate": 0.3}
+    cfg = load_config(overrides=overrides)
+    subject = subject_record(sample_subjects(np.random.default_rng(2), 1, "healthy"),
+                             "healthy", 2, 0)
+    rec = _Recorder()
+    with Ledger(tmp_path / "a") as ledger:
+        run = Run.create(ledger, cfg, "unconstrained", "sampled", 3, subject)
+        drive([run], rec)
+        rows = ledger.evaluations(run.run_id)
+    K = np.array([r["K"] for r in rows])
+    got = np.array([float(r.subject.expected_stiffness[0]) for r in rec.requests])
+    np.testing.assert_allclose(got, expected_stiffness(cfg, K), rtol=1e-14)
+    assert got[0] == 0.0 and np.all(got[1:] > 0)
+    off = _Recorder()
+    with Ledger(tmp_path / "b") as ledger:
+        drive([Run.create(ledger, load_config(overrides={**overrides,
+                                                         "human.adaptation_rate": 0.0}),
+                          "unconstrained", "sampled", 3, subject)], off)
+    assert all(float(r.subject.expected_stiffness[0]) == 0.0 for r in off.requests)
+    # a run stopped after its first generation and resumed asks for the same expectations
+    part = _Recorder()
+    with Ledger(tmp_path / "c") as ledger:
+        first = Run.create(ledger, load_config(overrides={**overrides, "optim.generations": 1}),
+                           "unconstrained", "sampled", 3, subject)
+        drive([first], part)
+        drive([Run.resume(ledger, first.run_id, generations=3)], part)
+    np.testing.assert_array_equal(
+        [float(r.subject.expected_stiffness[0]) for r in part.requests], got)
