@@ -257,3 +257,17 @@ def test_parse_set_options_rejects_malformed(item):
         parse_set_options(["control.kp=1", item])
     msg = str(info.value)
     assert "KEY=VALUE" in msg and repr(item) in msg
+
+
+def test_a_snapshot_predating_an_added_section_gets_its_shipped_defaults():
+    """Ledgers stored before [hardware] and [human] existed resume with those sections'
+    shipped defaults (which reproduce the behaviour before them); any other missing section
+    is still an error naming it."""
+    from wristsim.config import ADDED_SECTIONS
+
+    cfg = load_config()
+    old = {k: v for k, v in cfg.to_dict().items() if k not in ADDED_SECTIONS}
+    assert Config.from_dict(old) == cfg
+    assert cfg.human.adaptation_rate == 0.0
+    with pytest.raises(ConfigError, match=r"task\.target_flexion is missing"):
+        Config.from_dict({k: v for k, v in old.items() if k != "task"})

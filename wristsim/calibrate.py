@@ -44,7 +44,9 @@ co-contraction, torque, noise) and sets, from the measurements above:
 The six scales (:data:`SCALES`, all 1 at the start) are found by a multiplicative fixed-point
 iteration on simulated benchmark sessions (``n_subjects`` x ``n_movements`` worlds, one batch
 per iteration, the same random numbers in every iteration): ``s_a`` and ``s_t`` until the
-simulated means of ``tau_rms`` and ``T_total`` fall inside the logged 95 % CIs, the four
+simulated means of ``tau_rms`` and ``T_total`` fall in the middle half of the logged 95 % CIs
+(the check is that they are inside; the middle half makes the result independent of the path
+the iteration took), the four
 spread scales until the simulated sds over movements and of the subject means lie within a
 factor of 1.5 of the logged ones (each moves by the ratio of logged to simulated sd while it is
 outside). The result reports all of them; a scale far from 1 marks a part of the model the logs
@@ -305,7 +307,7 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
 
 def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
               base: str = "healthy", n_subjects: int = 10, n_movements: int = 5,
-              max_iterations: int = 6, seed: int = 0, tmp_dir: str | Path | None = None,
+              max_iterations: int = 8, seed: int = 0, tmp_dir: str | Path | None = None,
               progress: TextIO | None = sys.stderr) -> CalibrationResult:
     """Calibrate a population on benchmark movements (module docstring).
 
@@ -363,14 +365,17 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
                       + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
                       f"T_total {T.mean():.3f} s (logged {m.T_total.mean():.3f})",
                       file=progress)
-            if all(c[k]["mean_in_ci"] and c[k]["sd_movements_within_1.5x"]
-                   and c[k]["sd_subjects_within_1.5x"] for k in c):
-                result.passed = True
+            result.passed = all(c[k]["mean_in_ci"] and c[k]["sd_movements_within_1.5x"]
+                                and c[k]["sd_subjects_within_1.5x"] for k in c)
+            # iterate until the means sit in the middle half of the CIs, not just inside
+            centred = {k: abs(c[k]["sim_mean"] - c[k]["logged_mean"])
+                       <= 0.25 * (c[k]["logged_ci"][1] - c[k]["logged_ci"][0]) for k in c}
+            if result.passed and all(centred.values()):
                 break
             ct, cT = c["tau_rms"], c["T_total"]
-            if not ct["mean_in_ci"]:
+            if not centred["tau_rms"]:
                 sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
-            if not cT["mean_in_ci"]:
+            if not centred["T_total"]:
                 sc["s_t"] *= float(np.clip((m.T_total.mean() - holds)
                                            / max(T.mean() - holds, 0.1), 0.5, 2.0))
             # spreads: move each scale by the ratio of logged to simulated sd (a spread

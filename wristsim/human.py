@@ -189,15 +189,14 @@ class HumanModel:
     def __init__(self, subjects: Subjects, rng: np.random.Generator | WorldNoise,
                  options: HumanOptions | None = None,
                  scatter_rng: np.random.Generator | WorldNoise | None = None) -> None:
+        scatter_rng = rng if scatter_rng is None else scatter_rng
         for name, g in (("rng", rng), ("scatter_rng", scatter_rng)):
-            if not isinstance(g, np.random.Generator | WorldNoise) and g is not None:
+            if not isinstance(g, np.random.Generator | WorldNoise):
                 raise TypeError(f"{name} must be a numpy.random.Generator or a WorldNoise, got "
                                 f"{type(g).__name__}")
-        if rng is None:
-            raise TypeError("rng must be a numpy.random.Generator or a WorldNoise, got None")
         self.subjects = subjects
         self.rng = rng
-        self.scatter_rng = rng if scatter_rng is None else scatter_rng
+        self.scatter_rng = scatter_rng
         self._scatter = subjects.has_scatter()
         self.options = options or HumanOptions()
         self.n = len(subjects)

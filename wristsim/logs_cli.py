@@ -395,8 +395,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="population file to write")
     p.add_argument("--base", default="healthy", help="population whose body parameters are kept")
-    p.add_argument("--subjects", type=int, default=20, help="simulated subjects")
-    p.add_argument("--movements", type=int, default=10, help="simulated movements per subject")
+    p.add_argument("--subjects", type=int, default=50, help="simulated subjects")
+    p.add_argument("--movements", type=int, default=5, help="simulated movements per subject")
     p.add_argument("--seed", type=int, default=0, help="seed of subjects and noise")
     p.add_argument("--benchmark-movements", metavar="FIRST:LAST",
                    help="only these movement numbers of the benchmark sessions")
