@@ -309,6 +309,8 @@ def test_trial_json_is_run_movements_with_the_same_seeds(capsys):
     (["probe", "--gains", "inf", "1"], "must be finite and > 0"),
     (["subjects", "--population", "martians"], "unknown population 'martians'"),
     (["trial", "--gains", "0.5", "1", "--population", "martians"], "unknown population"),
+    (["subjects", "--population", "nope.toml"], "nope.toml does not exist"),
+    (["subjects", "--population", "afile/p.toml"], "does not exist"),
     (["subjects", "--n", "0"], "--n must be >= 1"),
     (["passivity", "--gains", "0.5", "1", "--set", "rig.nonsense=1"], "rig.nonsense"),
     (["passivity", "--gains", "0.5", "1", "--set", "rig.damping=-1"], "rig.damping"),
@@ -400,3 +402,16 @@ def test_every_command_has_a_help_page(capsys):
             main([*path, "--help"])
         assert info.value.code == 0, path
         assert "usage: wristsim" in capsys.readouterr().out, path
+
+
+def test_a_population_file_is_as_good_as_its_name(capsys, tmp_path):
+    """``--population FILE.toml`` (e.g. written by ``wristsim calibrate``) draws what the
+    same file under its known name draws."""
+    from wristsim.subjects import POPULATIONS_DIR
+
+    copy = tmp_path / "mine.toml"
+    copy.write_bytes((POPULATIONS_DIR / "impaired.toml").read_bytes())
+    by_name = run(capsys, "subjects", "--n", "3", "--population", "impaired")
+    by_file = run(capsys, "subjects", "--n", "3", "--population", str(copy))
+    assert by_name[0] == by_file[0] == 0
+    assert by_name[1] == by_file[1] != ""

@@ -154,10 +154,19 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 
 
 def check_population(name: str) -> str:
-    from wristsim.subjects import known_populations
+    """A known population's name, or the path of a population file (e.g. one written by
+    ``wristsim calibrate``); anything else is a usage error naming the known ones."""
+    from wristsim.subjects import PopulationError, known_populations, load_population
 
-    if name not in known_populations():
-        raise UsageError(f"unknown population {name!r}; known: {', '.join(known_populations())}")
+    if name in known_populations():
+        return name
+    if not (name.endswith(".toml") or "/" in name):
+        raise UsageError(f"unknown population {name!r}; known: {', '.join(known_populations())}"
+                         " (or give a population file, FILE.toml)")
+    try:
+        load_population(name)
+    except PopulationError as exc:
+        raise UsageError(str(exc)) from None
     return name
 
 

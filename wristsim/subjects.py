@@ -356,9 +356,12 @@ def load_population(name: str | Path) -> Population:
     try:
         with path.open("rb") as fh:
             raw = tomllib.load(fh)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         raise PopulationError(f"population file {path} does not exist; known populations: "
                               + ", ".join(known_populations())) from None
+    except OSError as exc:
+        raise PopulationError(f"population file {path} cannot be read: "
+                              f"{exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise PopulationError(f"population file {path} is not valid TOML: {exc}") from None
     params = raw.get("parameters")
