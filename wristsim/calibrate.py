@@ -306,7 +306,7 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
 
 
 def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
-              base: str = "healthy", n_subjects: int = 10, n_movements: int = 5,
+              base: str = "healthy", n_subjects: int = 50, n_movements: int = 5,
               max_iterations: int = 8, seed: int = 0, tmp_dir: str | Path | None = None,
               progress: TextIO | None = sys.stderr) -> CalibrationResult:
     """Calibrate a population on benchmark movements (module docstring).
