@@ -101,7 +101,9 @@ def _run_grid(ledger: Ledger, cfg: Config, spec: SweepSpec, criterion: str, grid
                 (population, s))}
             one = subjects.take([s])
             reqs = [EvalRequest(-1, 0, j, float(B[j]), float(K[j]),
-                                (seed, 1 + (j // pop) % G, j % pop), one)
+                                (seed, 1 + (j // pop) % G, j % pop), one,
+                                scatter_seed=(seed, 1 + (j // pop) % G, j % pop,
+                                              spec.subject_seed, s))
                     for j in range(B.size) if j not in done]
             if reqs:
                 in_flight[executor.submit(cfg, reqs, False)] = (population, s)

@@ -176,7 +176,8 @@ class Run:
         ``generations`` may raise the run's generation count (continue a finished run).
         """
         row = ledger.run(run_id)
-        snapshot = row["config"]
+        # with the sections the snapshot predates filled in (their shipped defaults)
+        snapshot = Config.from_dict(row["config"]).to_dict()
         if cfg is None:
             cfg = Config.from_dict(snapshot)
         diff = _config_diff(_comparable(snapshot), _comparable(cfg.to_dict()))

@@ -103,3 +103,12 @@ def test_measure_task_recovers_the_hold(tmp_path):
     # the flexion dwell adds the subject's reaction to the extension target
     assert SETTLE < tol
     assert np.all(m.dwell_flexion >= hold - 0.1 + worlds.reaction_time[ok])
+
+
+def test_a_spread_needs_repeated_movements(truth):
+    """One movement per subject has no within-subject spread: calibrate says so instead of
+    writing a NaN (or the largest allowed) scatter."""
+    cfg, _, logs, who = truth
+    with pytest.raises(ValueError, match="within-subject spread needs"):
+        calibrate(cfg, [logs[0], logs[3]], [who[0], who[3]], n_subjects=2, n_movements=2,
+                  progress=None)

@@ -271,3 +271,11 @@ def test_a_snapshot_predating_an_added_section_gets_its_shipped_defaults():
     assert cfg.human.adaptation_rate == 0.0
     with pytest.raises(ConfigError, match=r"task\.target_flexion is missing"):
         Config.from_dict({k: v for k, v in old.items() if k != "task"})
+
+
+def test_adaptation_faster_than_retention_is_refused():
+    """(A1) is ``k' = (a - b) k + b s``: with ``b > a`` it overshoots to negative expected
+    stiffness, which no subject can hold; the config refuses it, naming both keys."""
+    with pytest.raises(ConfigError, match=r"adaptation_rate = 0\.9.*adaptation_retention = 0\.3"):
+        load_config(overrides={"human.adaptation_rate": 0.9, "human.adaptation_retention": 0.3})
+    load_config(overrides={"human.adaptation_rate": 0.3, "human.adaptation_retention": 0.3})

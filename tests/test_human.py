@@ -275,3 +275,15 @@ def test_movement_scatter_has_the_subjects_spread():
     for t in (0.0, 0.5, 1.0):
         np.testing.assert_array_equal(a(t, np.zeros(3), np.zeros(3), TARGET, False),
                                       b(t, np.zeros(3), np.zeros(3), TARGET, False))
+
+
+def test_worlds_without_reaction_scatter_keep_their_reaction_time_exactly():
+    """The reaction clamp (``MIN_REACTION_TIME``) belongs to scattered reactions only: a world
+    without reaction scatter reacts after its own ``reaction_time``, whatever its batch-mates."""
+    base = nominal_subjects(n=2)
+    subjects = Subjects(**{**base.to_dict(), "reaction_time": [0.01, 0.01],
+                           "reaction_scatter": [0.0, 0.05]})
+    human = HumanModel(subjects, np.random.default_rng(0), scatter_rng=np.random.default_rng(1))
+    human(0.0, np.zeros(2), np.zeros(2), TARGET, False)
+    assert human._onset[0] == 0.01
+    assert human._onset[1] >= MIN_REACTION_TIME

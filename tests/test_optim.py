@@ -391,3 +391,20 @@ def test_subjects_sharing_a_seed_scatter_independently(tmp_path):
     assert out[0].tau_rms != out[1].tau_rms
     same = list(SimEvaluator(cfg, keep_traces=False).evaluate([a, a]))
     assert same[0].tau_rms == same[1].tau_rms
+
+
+def test_a_run_stored_before_an_added_config_section_resumes_unforced(tmp_path):
+    """A ledger written before ``[human]`` (or ``[hardware]``) existed resumes without
+    ``--force`` and without a config-change event: the snapshot gets the sections' shipped
+    defaults, which are what ran."""
+    import json
+
+    cfg = load_config(overrides=SMALL)
+    with Ledger(tmp_path / "l") as ledger:
+        run = Run.create(ledger, cfg, "constrained", "sampled", 3, _subject())
+        old = {k: v for k, v in cfg.to_dict().items() if k not in ("human", "hardware")}
+        ledger.db.execute("UPDATE runs SET config=? WHERE id=?", (json.dumps(old), run.run_id))
+        ledger.db.commit()
+        again = Run.resume(ledger, run.run_id)
+        assert again.cfg == cfg
+        assert not any("forced resume" in e for e in ledger.events(run.run_id))

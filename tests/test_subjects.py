@@ -10,6 +10,7 @@ from scipy import stats
 
 from wristsim.config import load_config
 from wristsim.subjects import (
+    POPULATIONS_DIR,
     PopulationError,
     Subjects,
     known_populations,
@@ -195,3 +196,13 @@ def test_reachable_angle():
     s = nominal_subjects("healthy")
     assert s.reachable_angle()[0] == pytest.approx(s.max_torque[0] / s.wrist_stiffness[0])
     assert s.reachable_angle()[0] > load_config().task.target_flexion
+
+
+def test_a_population_cannot_set_the_expected_stiffness(tmp_path):
+    """``expected_stiffness`` is set by a session's adaptation, not drawn for a population."""
+    text = (POPULATIONS_DIR / "healthy.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text + '\n[parameters.expected_stiffness]\ndistribution = "constant"\n'
+                   "value = 0.5\n")
+    with pytest.raises(PopulationError, match="expected_stiffness is not a trait"):
+        load_population(bad)

@@ -216,6 +216,8 @@ SCALES = ("s_a", "s_t", "s_v", "s_w", "s_g", "s_h")
 
 def _log_sd_between(x: FloatArray, who: NDArray) -> float:
     subs = sorted(set(who.tolist()))
+    if len(subs) < 2:
+        raise ValueError("a between-subject spread needs benchmark movements of >= 2 subjects")
     return float(np.std([np.log(x[who == s]).mean() for s in subs], ddof=1))
 
 
@@ -230,8 +232,12 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
                        sc: dict[str, float]) -> dict:
     pop = load_population(base)
     tables: dict[str, dict] = {}
+    optional = Subjects.optional_fields()
     for name, dist in pop.parameters.items():
+        if name in optional:          # set below from the logs
+            continue
         if dist.kind == "constant":
+            tables[name] = {"distribution": "constant", "value": dist.loc}
             continue
         t = {"distribution": dist.kind}
         if dist.kind == "lognormal":
@@ -269,7 +275,9 @@ def _within(m: TaskMeasurement) -> WithinSubject:
     _, w_f = m.by_subject("flexion")
     _, w_e = m.by_subject("extension")
     _, w_r = m.by_subject("reaction")
-    subs = sorted(set(m.subject))
+    subs = [s for s in sorted(set(m.subject)) if np.sum(m.subject == s) > 1]
+    if not subs:
+        raise ValueError("a within-subject spread needs >= 2 benchmark movements of a subject")
     logd = np.log(_durations(m))
     w_d = np.sqrt(np.mean([logd[m.subject == s].var(ddof=1) for s in subs]))
     return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),

@@ -374,6 +374,11 @@ def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
         sections[name] = cls(**kwargs)
     cfg = Config(**sections)
     o = cfg.optim
+    h = cfg.human
+    if h.adaptation_rate > h.adaptation_retention:
+        # (A1) is k' = (a - b) k + b s: a < b overshoots to negative expectations
+        raise ConfigError(f"human.adaptation_rate = {h.adaptation_rate:g} ({source}): must not "
+                          f"exceed human.adaptation_retention = {h.adaptation_retention:g}")
     if cfg.hardware.torque_sign not in (-1, 1):
         raise ConfigError(f"hardware.torque_sign = {cfg.hardware.torque_sign} ({source}): "
                           "must be +1 or -1")

@@ -294,9 +294,10 @@ class HumanModel:
         changed = shown & ~(target == self._target)
         self._target = np.where(shown, target, np.nan)
         reaction = s.reaction_time[changed]
-        if self._scatter:
-            reaction = np.maximum(MIN_REACTION_TIME, reaction + s.reaction_scatter[changed]
-                                  * self._draws(np.flatnonzero(changed))[1])
+        if self._scatter:   # only worlds with reaction scatter are clamped
+            rs = s.reaction_scatter[changed]
+            scattered = reaction + rs * self._draws(np.flatnonzero(changed))[1]
+            reaction = np.where(rs > 0, np.maximum(MIN_REACTION_TIME, scattered), reaction)
         self._onset[changed] = t[changed] + reaction
         self._onset[~shown] = np.inf
 

@@ -273,17 +273,25 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise UsageError("--subjects and --movements must be >= 2")
     root, logs = _read_folder(args.dir, args.skip_bad)
     bench, who = _benchmark(root, logs, _benchmark_window(args.benchmark_movements))
-    result = calibrate(cfg, bench, who, base=args.base, n_subjects=args.subjects,
-                       n_movements=args.movements, seed=args.seed)
+    try:
+        result = calibrate(cfg, bench, who, base=args.base, n_subjects=args.subjects,
+                           n_movements=args.movements, seed=args.seed)
+    except ValueError as exc:   # too few benchmark movements per subject for a spread
+        raise UsageError(str(exc)) from None
     write_population(out, result, name=out.stem,
                      provenance=f"calibrated on {len(bench)} benchmark movements of "
                                 f"{len(set(who))} subjects")
     from wristsim.calibrate import measure_task
 
     m = measure_task(bench, who)
-    task = {name: {"median": float(np.median(getattr(m, name))),
-                   "p10": float(np.percentile(getattr(m, name), 10)),
-                   "p90": float(np.percentile(getattr(m, name), 90))}
+
+    def stats(x):
+        ok = x[np.isfinite(x)]   # a hold never settled is not measured
+        return ({"median": float(np.median(ok)), "p10": float(np.percentile(ok, 10)),
+                 "p90": float(np.percentile(ok, 90)), "n": int(ok.size)} if ok.size
+                else {"median": None, "p10": None, "p90": None, "n": 0})
+
+    task = {name: stats(getattr(m, name))
             for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
                          "dwell_flexion")}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,

@@ -369,6 +369,9 @@ def load_population(name: str | Path) -> Population:
         raise PopulationError(f"{path}: missing [parameters.<name>] tables")
     names = Subjects.field_names()
     optional = Subjects.optional_fields()
+    if "expected_stiffness" in params:
+        raise PopulationError(f"{path}: expected_stiffness is not a trait of a population; a "
+                              "session's adaptation sets it (config [human])")
     unknown = sorted(set(params) - set(names))
     missing = [n for n in names if n not in params and n not in optional]
     if unknown or missing:
