@@ -272,12 +272,12 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
 
 
 def _within(m: TaskMeasurement) -> WithinSubject:
-    _, w_f = m.by_subject("flexion")
-    _, w_e = m.by_subject("extension")
-    _, w_r = m.by_subject("reaction")
     subs = [s for s in sorted(set(m.subject)) if np.sum(m.subject == s) > 1]
     if not subs:
         raise ValueError("a within-subject spread needs >= 2 benchmark movements of a subject")
+    _, w_f = m.by_subject("flexion")
+    _, w_e = m.by_subject("extension")
+    _, w_r = m.by_subject("reaction")
     logd = np.log(_durations(m))
     w_d = np.sqrt(np.mean([logd[m.subject == s].var(ddof=1) for s in subs]))
     return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
