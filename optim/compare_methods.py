@@ -39,7 +39,7 @@ from matplotlib.figure import Figure
 
 from optim.ledger import LEDGER_NAME, Ledger
 from optim.pareto import hypervolume, hypervolume_curve
-from optim.protocol import EvalRequest
+from optim.protocol import EvalRequest, scatter_seed
 from optim.report import bootstrap_mean_ci
 from optim.sweep import SweepSpec, make_executor, run_sweep, sweep_runs
 from wristsim.config import Config
@@ -100,11 +100,11 @@ def _run_grid(ledger: Ledger, cfg: Config, spec: SweepSpec, criterion: str, grid
                 "SELECT point FROM reference_grid WHERE population=? AND subject=?",
                 (population, s))}
             one = subjects.take([s])
-            reqs = [EvalRequest(-1, 0, j, float(B[j]), float(K[j]),
-                                (seed, 1 + (j // pop) % G, j % pop), one,
-                                scatter_seed=(seed, 1 + (j // pop) % G, j % pop,
-                                              spec.subject_seed, s))
-                    for j in range(B.size) if j not in done]
+            keys = {j: (seed, 1 + (j // pop) % G, j % pop) for j in range(B.size)
+                    if j not in done}
+            reqs = [EvalRequest(-1, 0, j, float(B[j]), float(K[j]), key, one,
+                                scatter_seed=scatter_seed(key, spec.subject_seed, s))
+                    for j, key in keys.items()]
             if reqs:
                 in_flight[executor.submit(cfg, reqs, False)] = (population, s)
     total = len(in_flight)

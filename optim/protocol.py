@@ -17,7 +17,7 @@ import numpy as np
 
 from wristsim.subjects import Subjects
 
-__all__ = ["EvalOutcome", "EvalRequest", "Evaluator"]
+__all__ = ["EvalOutcome", "EvalRequest", "Evaluator", "scatter_seed"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,12 @@ class EvalRequest:
     #: seed of the subject's movement-to-movement scatter (default: ``seed``); the runner adds
     #: the subject's identity, so subjects sharing the noise seeds still scatter independently
     scatter_seed: tuple[int, ...] | None = None
+
+
+def scatter_seed(seed: tuple[int, ...], subject_seed: int, index: int) -> tuple[int, ...]:
+    """The seed of a movement's scatter: its noise seed and the subject's identity (where the
+    subject was drawn), so subjects sharing the noise seeds scatter independently."""
+    return (*seed, int(subject_seed), int(index))
 
 
 @dataclass(frozen=True)

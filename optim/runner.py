@@ -26,7 +26,7 @@ from pymoo.core.population import Population
 
 from optim.algorithm import MODES, constraint_values, make_algorithm
 from optim.ledger import Ledger, LedgerError
-from optim.protocol import EvalOutcome, EvalRequest, Evaluator
+from optim.protocol import EvalOutcome, EvalRequest, Evaluator, scatter_seed
 from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
 from wristsim.adaptation import expected_stiffness
@@ -265,11 +265,11 @@ class Run:
             subject = self.subject
             if expected is not None:
                 subject = Subjects(**{**subject.to_dict(), "expected_stiffness": [expected[i]]})
-            who = (int(self.subject_info.get("subject_seed", 0)),
-                   int(self.subject_info.get("index", 0)))
-            out.append(EvalRequest(self.run_id, gen, i, float(b), float(k),
-                                   (int(self.seed), gen, i), subject,
-                                   scatter_seed=(int(self.seed), gen, i, *who)))
+            seed = (int(self.seed), gen, i)
+            out.append(EvalRequest(self.run_id, gen, i, float(b), float(k), seed, subject,
+                                   scatter_seed=scatter_seed(
+                                       seed, self.subject_info.get("subject_seed", 0),
+                                       self.subject_info.get("index", 0))))
         if self.mode == "constrained" and out:
             m = p.margin[[r.individual for r in out]]
             if np.any(m < 0):

@@ -294,7 +294,7 @@ class HumanModel:
         changed = shown & ~(target == self._target)
         self._target = np.where(shown, target, np.nan)
         reaction = s.reaction_time[changed]
-        if self._scatter:   # only worlds with reaction scatter are clamped
+        if self._scatter and changed.any():   # only scattered reactions are clamped
             rs = s.reaction_scatter[changed]
             scattered = reaction + rs * self._draws(np.flatnonzero(changed))[1]
             reaction = np.where(rs > 0, np.maximum(MIN_REACTION_TIME, scattered), reaction)

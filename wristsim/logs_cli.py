@@ -15,6 +15,7 @@ from pathlib import Path
 from wristsim.cli import (
     UsageError,
     add_common_options,
+    check_population,
     config_from_args,
     prepare_out_dir,
     prepare_out_file,
@@ -319,16 +320,12 @@ def cmd_predict(args: argparse.Namespace) -> int:
     """Simulated metrics at every logged movement's gains, with scores and a scatter figure."""
     from wristsim.logstats import summarize
     from wristsim.predict import plot_prediction, predict_gains, score
-    from wristsim.subjects import PopulationError, load_population
 
     cfg = config_from_args(args)
     fig = prepare_out_file(args.out, (".png",))
     if args.subjects < 10:
         raise UsageError("--subjects must be >= 10")
-    try:
-        load_population(args.population)
-    except PopulationError as exc:
-        raise UsageError(str(exc)) from None
+    check_population(args.population)
     root, logs = _read_folder(args.dir, args.skip_bad)
     rows = [r for r, lg in zip(summarize(logs, root), logs, strict=True)
             if r.kind == "movement" and lg.B_y is not None and lg.K_y is not None]
