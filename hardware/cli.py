@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wristsim.cli import UsageError, add_common_options, check_population, config_from_args
+from wristsim.cli.common import UsageError, add_common_options, check_population, config_from_args
 from wristsim.config import CRITERIA, MODES, Config, ConfigError
 
 __all__ = ["register"]
@@ -83,10 +83,10 @@ def _fail(message: str) -> int:
 
 def cmd_trial(args: argparse.Namespace) -> int:
     """One movement on the rig with fixed gains; print its metrics (``--json``)."""
-    from hardware.loop import NonPassiveRefused, check_gains
+    from hardware.loop import check_gains
     from hardware.session import RigSession
-    from wristsim.cli import gain_pairs
-    from wristsim.subjects import sample_subjects
+    from wristsim.cli.common import gain_pairs
+    from wristsim.sim.subjects import sample_subjects
 
     cfg = _config(args)
     ((B, K),) = gain_pairs([args.gains])
@@ -94,10 +94,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     log = Path(args.log)
     if not log.parent.exists():
         raise UsageError(f"--log {args.log}: folder {log.parent} does not exist")
-    try:
-        m = check_gains(cfg, B, K, None, args.allow_non_passive)       # before the bus opens
-    except NonPassiveRefused as exc:
-        raise UsageError(str(exc)) from None
+    m = check_gains(cfg, B, K, None, args.allow_non_passive)       # before the bus opens
     subject = sample_subjects(np.random.default_rng(args.subject_seed), 1,
                               check_population(args.population))
     prompt = _prompt(args)

@@ -7,7 +7,7 @@ that :func:`wristsim.tick.closed_loop` runs the rig with the same
 1. ``sense(k)``: wait for the tick's slot ``t0 + k T`` (:class:`Pacer`; free-running: no
    wait), read the rig (on CAN: SYNC and strain-gauge request out, the two TPDOs and two
    sensor replies in by ``hardware.reply_deadline`` periods), update the task
-   (:class:`wristsim.task.Task`, the game's targets ``task.target_flexion/extension``) and
+   (:class:`wristsim.sim.task.Task`, the game's targets ``task.target_flexion/extension``) and
    run the supervisor (:class:`hardware.supervisor.Supervisor`);
 2. the controller's step (in ``closed_loop``);
 3. ``actuate(k, torque)``: if the supervisor called a stop, the motor is stopped at once
@@ -35,15 +35,16 @@ from hardware.rig import FLAGS, Rig
 from hardware.supervisor import Supervisor
 from wristsim.config import Config
 from wristsim.control import AdmittanceController
+from wristsim.errors import InputError
 from wristsim.passivity import margin
-from wristsim.task import MovementMetrics, Task
+from wristsim.sim.task import MovementMetrics, Task
 from wristsim.tick import closed_loop
 
 __all__ = ["MovementResult", "NonPassiveRefused", "Pacer", "RigPlant", "StartRefused",
            "TimingStats", "run_movement"]
 
 
-class NonPassiveRefused(ValueError):
+class NonPassiveRefused(InputError):
     """The gains are not passive under the configured criterion: nothing was sent."""
 
 

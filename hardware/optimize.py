@@ -21,7 +21,7 @@ from hardware.session import RigSession
 from optim.ledger import LEDGER_NAME, Ledger
 from optim.runner import Run, drive, subject_record
 from wristsim.config import Config
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 __all__ = ["HARDWARE_KEYS", "rig_optimize"]
 

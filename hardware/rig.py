@@ -6,7 +6,7 @@ commanded (:meth:`Rig.command_current`: motor current [A] to hold over the comin
 The fixed-rate loop (:mod:`hardware.loop`) turns a rig into a plant of the project's one
 per-tick loop, :func:`wristsim.tick.closed_loop`.
 
-- :class:`SimRig`: the simulated movement (:class:`wristsim.sim.MovementPlant`, one world,
+- :class:`SimRig`: the simulated movement (:class:`wristsim.sim.movements.MovementPlant`, one world,
   one subject) with an ideal drive. It is also what the emulated devices
   (:mod:`hardware.emulator`) sample on each SYNC and drive with the current their emulated
   drive produces.
@@ -29,7 +29,7 @@ from hardware.ati import STATUS_ERROR, AtiDriver, Calibration
 from hardware.epos import DriveSample, EposDriver, statusword_state
 from wristsim.config import Config
 from wristsim.noise import SeedLike
-from wristsim.subjects import Subjects
+from wristsim.sim.subjects import Subjects
 
 __all__ = ["FLAGS", "CanRig", "Rig", "RigReading", "SimRig", "flag_names"]
 
@@ -113,12 +113,12 @@ class SimRig:
     subject : Subjects
         One subject.
     rng : Generator or sequence of one seed
-        As for :func:`wristsim.sim.run_movements` (same seed, same noise).
+        As for :func:`wristsim.sim.movements.run_movements` (same seed, same noise).
     """
 
     def __init__(self, cfg: Config, subject: Subjects,
                  rng: np.random.Generator | Sequence[SeedLike]) -> None:
-        from wristsim.sim import MovementPlant  # MuJoCo only where a simulated rig runs
+        from wristsim.sim.movements import MovementPlant  # MuJoCo only where a simulated rig runs
 
         if len(subject) != 1:
             raise ValueError(f"a simulated rig holds one subject, got {len(subject)}")

@@ -2,7 +2,7 @@
 
 :class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
 that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
-(:func:`wristsim.logs.write_movement_log`: the format the project's log reader reads) and
+(:func:`wristsim.riglogs.format.write_movement_log`: the format the project's log reader reads) and
 measures how many periods a stop took on the bus. The rig evaluator
 (:mod:`hardware.evaluator`) and ``wristsim rig optimize`` (:mod:`hardware.optimize`) run
 their movements through it.
@@ -21,9 +21,9 @@ from hardware.emulator.faults import Fault
 from hardware.loop import MovementResult, run_movement
 from hardware.rig import FLAGS, CanRig, SimRig
 from wristsim.config import Config
-from wristsim.logs import MovementLog, write_movement_log
 from wristsim.noise import SeedLike
-from wristsim.subjects import Subjects
+from wristsim.riglogs.format import MovementLog, write_movement_log
+from wristsim.sim.subjects import Subjects
 
 __all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
 

@@ -20,7 +20,7 @@ encoder-jump         the angle moved more than ``hardware.encoder_jump`` in one 
 range-limit          ``|q| > hardware.range_limit``
 velocity-limit       ``|qvel| > hardware.velocity_limit``
 current-limit        measured ``|i| > hardware.current_limit``
-energy-bound         the passivity observer (:class:`wristsim.task.Task`) below
+energy-bound         the passivity observer (:class:`wristsim.sim.task.Task`) below
                      ``-task.energy_bound``
 unstable:<reason>    the task ended the movement as unstable (e.g. ``unstable:oscillation``)
 operator-abort       Ctrl-C (raised in the loop, see :mod:`hardware.loop`)
@@ -38,7 +38,7 @@ import math
 
 from hardware.rig import FLAGS, RigReading
 from wristsim.config import Config
-from wristsim.task import REASONS, Task
+from wristsim.sim.task import REASONS, Task
 
 __all__ = ["RIG_FAULTS", "STOP_REASONS", "Supervisor"]
 

@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from optim.ledger import LEDGER_NAME, Ledger, LedgerError
-from wristsim.cli import (
+from optim.ledger import LEDGER_NAME, Ledger
+from wristsim.cli.common import (
     UsageError,
     add_common_options,
     check_population,
@@ -20,12 +20,12 @@ from wristsim.cli import (
     prepare_out_dir,
     prepare_out_file,
 )
-from wristsim.config import CRITERIA, MODES, REPAIRS, Config, ConfigError, parse_set_options
+from wristsim.config import CRITERIA, MODES, REPAIRS, Config, parse_set_options
 
 # The optimizer's modules (pymoo, python-control, MuJoCo, Rerun) are imported inside the
 # commands: registering them must not slow down every other command's start.
 if TYPE_CHECKING:
-    from optim.session import OptimizeResult
+    from optim.paper.session import OptimizeResult
 
 __all__ = ["register"]
 
@@ -60,7 +60,7 @@ def _rrd(args: argparse.Namespace) -> Path | None:
 
 
 def _print_optimize(res: OptimizeResult) -> None:
-    from optim.session import pareto_table
+    from optim.paper.session import pareto_table
 
     print(f"run {res.run_id} ({res.mode}, criterion {res.criterion}, seed {res.seed}): "
           f"{len(res.rows)} movements in {res.files['ledger']}")
@@ -69,62 +69,54 @@ def _print_optimize(res: OptimizeResult) -> None:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    from optim.repair import NoPassivePoint, check_box_has_passive
-    from optim.runner import ConfigMismatch, ResumeError
-    from optim.session import optimize
+    from optim.paper.session import optimize
+    from optim.repair import check_box_has_passive
 
-    try:
-        if args.resume is not None:
-            out = _ledger_dir(args.out)
-            cfg = None
-            changes = {k: v for k, v in _overrides(args).items() if k != "optim.generations"}
-            changes.update(parse_set_options(args.set))
-            if args.config or changes:
-                # the run's own snapshot, with what this command line changes on top
-                with Ledger(out / LEDGER_NAME) as ledger:
-                    cfg = Config.from_dict(ledger.run(args.resume)["config"])
-                if args.config:
-                    cfg = cfg.with_file(args.config)
-                if changes:
-                    cfg = cfg.with_overrides(changes)
-            res = optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
-                           force=args.force, rrd=_rrd(args), serve=args.serve,
-                           connect=args.connect, progress=sys.stderr)
-            _print_optimize(res)
-            return 0
-        cfg = _config(args)
-        population = check_population(args.population)
-        if cfg.optim.mode == "constrained":
-            check_box_has_passive(cfg, cfg.passivity.criterion)
-        rrd = _rrd(args)
-        out = prepare_out_dir(args.out)
-        res = optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
-                       rrd=rrd, serve=args.serve, connect=args.connect, progress=sys.stderr)
+    if args.resume is not None:
+        out = _ledger_dir(args.out)
+        cfg = None
+        changes = {k: v for k, v in _overrides(args).items() if k != "optim.generations"}
+        changes.update(parse_set_options(args.set))
+        if args.config or changes:
+            # the run's own snapshot, with what this command line changes on top
+            with Ledger(out / LEDGER_NAME) as ledger:
+                cfg = Config.from_dict(ledger.run(args.resume)["config"])
+            if args.config:
+                cfg = cfg.with_file(args.config)
+            if changes:
+                cfg = cfg.with_overrides(changes)
+        res = optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
+                       force=args.force, rrd=_rrd(args), serve=args.serve,
+                       connect=args.connect, progress=sys.stderr)
         _print_optimize(res)
-    except (NoPassivePoint, ConfigMismatch, ResumeError, LedgerError, ConfigError) as exc:
-        raise UsageError(str(exc)) from None
+        return 0
+    cfg = _config(args)
+    population = check_population(args.population)
+    if cfg.optim.mode == "constrained":
+        check_box_has_passive(cfg, cfg.passivity.criterion)
+    rrd = _rrd(args)
+    out = prepare_out_dir(args.out)
+    res = optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
+                   rrd=rrd, serve=args.serve, connect=args.connect, progress=sys.stderr)
+    _print_optimize(res)
     return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from optim.compare import compare
-    from optim.repair import NoPassivePoint, check_box_has_passive
-    from optim.runner import ConfigMismatch
+    from optim.paper.compare import compare
+    from optim.repair import check_box_has_passive
 
-    try:
-        cfg = _config(args)
-        if args.subjects < 1:
-            raise UsageError("--subjects must be >= 1")
-        population = check_population(args.population)
-        check_box_has_passive(cfg, cfg.passivity.criterion)
-        rrd = _rrd(args)
-        out = prepare_out_dir(args.out)
-        res = compare(cfg, out, n_subjects=args.subjects, population=population,
-                      subject_seed=args.subject_seed, rrd=rrd, progress=sys.stderr)
-        print(res.markdown)
-        print("\nwrote " + ", ".join(str(p) for p in res.files.values()))
-    except (NoPassivePoint, ConfigMismatch, LedgerError, ConfigError) as exc:
-        raise UsageError(str(exc)) from None
+    cfg = _config(args)
+    if args.subjects < 1:
+        raise UsageError("--subjects must be >= 1")
+    population = check_population(args.population)
+    check_box_has_passive(cfg, cfg.passivity.criterion)
+    rrd = _rrd(args)
+    out = prepare_out_dir(args.out)
+    res = compare(cfg, out, n_subjects=args.subjects, population=population,
+                  subject_seed=args.subject_seed, rrd=rrd, progress=sys.stderr)
+    print(res.markdown)
+    print("\nwrote " + ", ".join(str(p) for p in res.files.values()))
     return 0
 
 
@@ -139,7 +131,7 @@ def cmd_table1_ci(args: argparse.Namespace) -> int:
     """Table I pooled over several ``compare`` output folders, with 95 % CIs."""
     import json
 
-    from optim.predict import pooled_table1
+    from optim.paper.pooled import pooled_table1
 
     for d in args.dirs:
         if not (Path(d) / LEDGER_NAME).is_file():
@@ -196,6 +188,3 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON array")
     handlers["table1-ci"] = cmd_table1_ci
 
-    from optim.cli_sweep import register_sweep_commands
-
-    register_sweep_commands(sub, handlers)      # sweep, report, methods

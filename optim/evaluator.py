@@ -1,6 +1,6 @@
 """The simulator's evaluator: a generation's movements as one MuJoCo batch.
 
-Implements :class:`optim.protocol.Evaluator` with :func:`wristsim.sim.run_movements`.
+Implements :class:`optim.protocol.Evaluator` with :func:`wristsim.sim.movements.run_movements`.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import numpy as np
 
 from optim.protocol import EvalOutcome, EvalRequest, Evaluator
 from wristsim.config import Config
-from wristsim.sim import run_movements
-from wristsim.subjects import Subjects
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import Subjects
 
 __all__ = ["EvalOutcome", "EvalRequest", "Evaluator", "SimEvaluator"]
 

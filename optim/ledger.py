@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from wristsim.errors import InputError
+
 __all__ = ["LEDGER_NAME", "SCHEMA_VERSION", "Ledger", "LedgerError"]
 
 LEDGER_NAME = "ledger.sqlite"
@@ -61,7 +63,7 @@ EVAL_COLUMNS = ("run_id", "generation", "individual", "B", "K", "passive", "marg
                 "tau_rms", "T_total", "unstable", "reason", "completed", "seed", "created")
 
 
-class LedgerError(RuntimeError):
+class LedgerError(InputError, RuntimeError):
     """The ledger file is unusable, or a run is not in it."""
 
 

@@ -11,7 +11,7 @@ The **hypervolume** of a set of points is the area of the objective plane they d
 inside the box bounded by a reference point (Zitzler & Thiele 1998, the S metric); it is
 computed from the points' Pareto set (:func:`pareto_mask`), so it never disagrees with it.
 The **reference front** of a subject, against which optimizers are scored
-(:mod:`optim.compare_methods`), is :func:`pareto_front` of a dense grid of the passive region.
+(:mod:`optim.scale.methods`), is :func:`pareto_front` of a dense grid of the passive region.
 """
 
 from __future__ import annotations

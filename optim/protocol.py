@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from wristsim.subjects import Subjects
+from wristsim.sim.subjects import Subjects
 
 __all__ = ["EvalOutcome", "EvalRequest", "Evaluator", "scatter_seed"]
 
@@ -44,7 +44,7 @@ def scatter_seed(seed: tuple[int, ...], subject_seed: int, index: int) -> tuple[
 
 @dataclass(frozen=True)
 class EvalOutcome:
-    """Metrics of one movement (``wristsim.task`` definitions) and its time series."""
+    """Metrics of one movement (``wristsim.sim.task`` definitions) and its time series."""
 
     request: EvalRequest
     tau_rms: float

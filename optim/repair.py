@@ -15,6 +15,7 @@ from pymoo.core.repair import Repair
 
 from optim.space import GainSpace
 from wristsim.config import REPAIRS, Config
+from wristsim.errors import InputError
 from wristsim.passivity import is_passive, zwidth
 
 __all__ = ["PROJECT_MARGIN", "NoPassivePoint", "PassiveRepair", "check_box_has_passive"]
@@ -24,7 +25,7 @@ PROJECT_MARGIN = 0.05
 _MAX_DRAWS = 200
 
 
-class NoPassivePoint(ValueError):
+class NoPassivePoint(InputError):
     """The search box holds no gains that the criterion calls passive."""
 
 

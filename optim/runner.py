@@ -29,17 +29,18 @@ from optim.ledger import Ledger, LedgerError
 from optim.protocol import EvalOutcome, EvalRequest, Evaluator, scatter_seed
 from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
-from wristsim.adaptation import expected_stiffness
 from wristsim.config import Config
+from wristsim.errors import InputError
 from wristsim.passivity import CRITERIA, margin
-from wristsim.subjects import Subjects
+from wristsim.sim.adaptation import expected_stiffness
+from wristsim.sim.subjects import Subjects
 
 __all__ = ["RUN_IDENTITY", "AlgorithmFactory", "ConfigMismatch", "Lockstep", "ResumeError", "Run",
            "UnsafeController", "drive", "subject_record"]
 
 #: Builds a set-up ask-and-tell algorithm and its problem: ``(cfg, mode, criterion, seed)``.
 #: The default is NSGA-II (:func:`optim.algorithm.make_algorithm`); other optimizers
-#: (:mod:`optim.methods`) offer the same ``ask`` / ``evaluator.eval`` / ``tell`` surface.
+#: (:mod:`optim.optimizers`) offer the same ``ask`` / ``evaluator.eval`` / ``tell`` surface.
 AlgorithmFactory = Callable[[Config, str, str, int], tuple[Any, Any]]
 
 
@@ -47,11 +48,11 @@ AlgorithmFactory = Callable[[Config, str, str, int], tuple[Any, Any]]
 RUN_IDENTITY = ("optim.mode", "passivity.criterion", "optim.seed", "optim.pop_size")
 
 
-class ConfigMismatch(ValueError):
+class ConfigMismatch(InputError):
     """Resume with a config that differs from the run's snapshot."""
 
 
-class ResumeError(ValueError):
+class ResumeError(InputError):
     """A resume request the run cannot honour (e.g. fewer generations than it has)."""
 
 
@@ -217,7 +218,7 @@ class Run:
 
     def _expected_stiffness(self, gen: int, K: np.ndarray) -> np.ndarray | None:
         """The subject's expected robot stiffness for each individual of generation ``gen``
-        [Nm/rad] (:mod:`wristsim.adaptation`): the run is one session, its movements made in
+        [Nm/rad] (:mod:`wristsim.sim.adaptation`): the run is one session, its movements made in
         (generation, individual) order; None without adaptation."""
         if self.cfg.human.adaptation_rate == 0.0:
             return None
@@ -319,7 +320,7 @@ class Lockstep:
     """Runs advanced together: one request list per step, then every run's generation closed.
 
     :func:`drive` runs the steps with one evaluator in this process; a sweep
-    (:mod:`optim.sweep`) holds many lock-steps and sends each step's requests to a worker.
+    (:mod:`optim.scale.sweep`) holds many lock-steps and sends each step's requests to a worker.
     """
 
     def __init__(self, runs: Sequence[Run]) -> None:

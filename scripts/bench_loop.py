@@ -35,7 +35,7 @@ from hardware.loop import run_movement
 from hardware.rig import CanRig, RigReading, SimRig
 from hardware.supervisor import Supervisor
 from wristsim.config import load_config
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 
 class CountingSupervisor(Supervisor):

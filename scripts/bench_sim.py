@@ -1,7 +1,7 @@
 """Closed-loop simulator throughput against bare ``mujoco.batch`` stepping, in one run.
 
 Run: ``python scripts/bench_sim.py [--n 1 5 64 256] [--nthread 1]``. For each batch size N
-it times (a) :func:`wristsim.sim.run_movements` (controller, sensor model, human model,
+it times (a) :func:`wristsim.sim.movements.run_movements` (controller, sensor model, human model,
 task, every tick) on N default-population subjects with passive gains, and (b) bare
 ``Batch.step`` of the same scene, ``T / sim.timestep`` substeps per call, replaying the
 commands (a) recorded so that the physics is identical and only the closed loop's Python work
@@ -17,9 +17,9 @@ import time
 import numpy as np
 
 from wristsim.config import load_config
-from wristsim.engine import SceneBatch, substeps_per_tick
-from wristsim.sim import run_movements
-from wristsim.subjects import sample_subjects
+from wristsim.sim.engine import SceneBatch, substeps_per_tick
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import sample_subjects
 
 
 def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:

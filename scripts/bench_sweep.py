@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from optim.sweep import SweepSpec, run_sweep
+from optim.scale.sweep import SweepSpec, run_sweep
 from wristsim.config import load_config
-from wristsim.engine import substeps_per_tick
-from wristsim.sim import run_movements
-from wristsim.subjects import sample_subjects
+from wristsim.sim.engine import substeps_per_tick
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import sample_subjects
 
 
 def _sweep(out: Path, spec: SweepSpec, **ex) -> tuple[float, int]:

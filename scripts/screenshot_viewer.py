@@ -2,14 +2,14 @@
 
 Runs a small optimization with the ``wristsim optimize`` command (its recording is what a
 user opens), serves that recording with the Rerun web viewer on 127.0.0.1
-(:class:`wristsim.rerun_server.RerunServer`), loads it in headless Chromium driven by
+(:class:`wristsim.viz.server.RerunServer`), loads it in headless Chromium driven by
 Playwright, and saves PNGs into ``docs/``:
 
 - ``rerun_viewer.png``: the viewer as it opens (the recording's default blueprint, on the
   ``sim_time`` timeline): angle and torque of every movement, the Z-width and objective
   planes;
 - ``rerun_zwidth.png``, ``rerun_objectives.png``, ``rerun_angle.png``, ``rerun_torque.png``:
-  each view alone, full window (a one-view blueprint from :func:`wristsim.viz.blueprint`
+  each view alone, full window (a one-view blueprint from :func:`wristsim.viz.logger.blueprint`
   is sent to the served viewer);
 - ``rerun_zwidth_hover.png``: the Z-width view with the mouse on a dot of the last
   generation (found by its green halo) and the viewer's read-out of its gains.
@@ -42,8 +42,8 @@ import rerun as rr
 from PIL import Image
 from rerun.chunk import RrdReader
 
-from wristsim.rerun_server import RerunServer
-from wristsim.viz import TIMELINE, blueprint
+from wristsim.viz.logger import TIMELINE, blueprint
+from wristsim.viz.server import RerunServer
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
@@ -51,8 +51,8 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDOW = {"width": 1600, "height": 1000}    # [CSS px]
 TOP_BAR_PX = 32                             # the viewer's top bar (latency counter) [CSS px]
-PASSIVE_HALO_RGB = (0, 200, 80)             # wristsim.viz: current generation, passive
-SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.VIEWS
+PASSIVE_HALO_RGB = (0, 200, 80)             # wristsim.viz.logger: current generation, passive
+SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.logger.VIEWS
 
 
 def _optimize(out: Path, generations: int, pop: int) -> Path:

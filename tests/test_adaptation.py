@@ -1,4 +1,4 @@
-"""Motor adaptation across a session: eq. (A1)-(A2) of wristsim.adaptation, its effect on the
+"""Motor adaptation across a session: eq. (A1)-(A2) of wristsim.sim.adaptation, its effect on the
 human model, and the optimizer's runs computing it from their ledger."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import pytest
 from optim.evaluator import EvalOutcome, EvalRequest
 from optim.ledger import Ledger
 from optim.runner import Run, drive, subject_record
-from wristsim.adaptation import expected_stiffness, rendered_stiffness
 from wristsim.config import load_config
-from wristsim.human import HumanModel
-from wristsim.subjects import Subjects, nominal_subjects, sample_subjects
+from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
+from wristsim.sim.human import HumanModel
+from wristsim.sim.subjects import Subjects, nominal_subjects, sample_subjects
 
 
 def test_constant_gains_converge_geometrically_to_the_learner_fixed_point():
@@ -47,7 +47,7 @@ def test_rendered_stiffness_is_the_admittance_in_series_with_the_inner_loop():
 
 
 def test_expected_stiffness_is_compensated_by_feedforward():
-    """At rest on the plan's endpoint (``q = x = 0.3`` rad, no target), eq. 3 of wristsim.human
+    """At rest on the plan's endpoint (``q = x = 0.3`` rad, no target), eq. 3 of wristsim.sim.human
     gives ``(k_w + k_exp) x (1 + c n)``: the expected spring's torque is added, and with the
     same motor noise ``n`` nothing else changes."""
     base = nominal_subjects(n=2)

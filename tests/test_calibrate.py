@@ -1,7 +1,7 @@
 """Calibration and prediction on synthetic benchmark logs from a known population.
 
 ``healthy`` subjects make synthetic benchmark movements at the preset's fixed gains and at known
-task targets (``wristsim.synthetic``); ``calibrate`` sees only those logs. It must (a) bring
+task targets (``wristsim.riglogs.synthetic``); ``calibrate`` sees only those logs. It must (a) bring
 the simulated benchmark means inside the logs' 95 % CIs, and (b) recover the known targets:
 the measured plateau of a movement is where the subject held inside the band, within the
 band's half-width ``task.tolerance`` of the target, and the calibrated target is the measured
@@ -16,12 +16,12 @@ import json
 import numpy as np
 import pytest
 
-from wristsim.calibrate import SETTLE, calibrate, measure_task, write_population
-from wristsim.cli import main
+from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
-from wristsim.logs import write_movement_log
-from wristsim.subjects import load_population, sample_subjects
-from wristsim.synthetic import simulate_logs
+from wristsim.riglogs.calibrate import SETTLE, calibrate, measure_task, write_population
+from wristsim.riglogs.format import write_movement_log
+from wristsim.riglogs.synthetic import simulate_logs
+from wristsim.sim.subjects import load_population, sample_subjects
 
 PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"
 TRUE_FLEXION, TRUE_EXTENSION = 0.30, -0.15

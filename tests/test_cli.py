@@ -1,6 +1,6 @@
 """The ``wristsim`` commands as a user runs them: text, ``--json``, errors and output folders.
 
-Each command goes through :func:`wristsim.cli.main` (argument parsing, config, printing: the
+Each command goes through :func:`wristsim.cli.main.main` (argument parsing, config, printing: the
 whole path of the console script), and the installed console script itself is run as a real
 process from another folder. Outputs are checked against computations made here from the
 library's physics functions (``margin``, ``sampled_impedance``, ``run_movements``) with the
@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wristsim.cli import main
+from wristsim.cli.main import main
 from wristsim.config import load_config
 from wristsim.passivity import is_passive, margin, sampled_impedance
-from wristsim.sim import run_movements
-from wristsim.subjects import Subjects, load_population, sample_subjects
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import Subjects, load_population, sample_subjects
 
 CFG = load_config()
 EPS = float(np.finfo(float).eps)
@@ -392,7 +392,7 @@ def _subcommand_paths(parser, prefix=()):
 def test_every_command_has_a_help_page(capsys):
     """``--help`` of the program and of every (sub)command prints and exits 0 (argparse
     formats help strings with %, so a stray % in any of them breaks the top-level help)."""
-    from wristsim.cli import _parser
+    from wristsim.cli.main import _parser
 
     parser, _ = _parser()
     paths = [(), *_subcommand_paths(parser)]
@@ -407,7 +407,7 @@ def test_every_command_has_a_help_page(capsys):
 def test_a_population_file_is_as_good_as_its_name(capsys, tmp_path):
     """``--population FILE.toml`` (e.g. written by ``wristsim calibrate``) draws what the
     same file under its known name draws."""
-    from wristsim.subjects import POPULATIONS_DIR
+    from wristsim.sim.subjects import POPULATIONS_DIR
 
     copy = tmp_path / "mine.toml"
     copy.write_bytes((POPULATIONS_DIR / "impaired.toml").read_bytes())

@@ -17,7 +17,7 @@ from wristsim import passivity
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController, sensor_filter_alpha
 from wristsim.noise import WorldNoise
-from wristsim.sensor import SensorModel
+from wristsim.sim.sensor import SensorModel
 
 EPS = np.finfo(float).eps
 FORMS = ("spring_damper", "paper")

@@ -1,6 +1,6 @@
 """A golden Table I: ``wristsim compare`` for a fixed seed, pinned.
 
-The command (run through :func:`wristsim.cli.main`, output folder with missing parents)::
+The command (run through :func:`wristsim.cli.main.main`, output folder with missing parents)::
 
     wristsim compare --subjects 2 --generations 2 --pop 3 --seed 1 --subject-seed 1 --out DIR
 
@@ -41,10 +41,10 @@ import numpy as np
 import pytest
 
 from optim.ledger import LEDGER_NAME, Ledger
-from wristsim.cli import main
+from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.sim import run_movements
-from wristsim.subjects import Subjects
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import Subjects
 
 GOLDEN = Path(__file__).resolve().parent / "golden" / "table1_small.csv"
 ARGV = ["compare", "--subjects", "2", "--generations", "2", "--pop", "3", "--seed", "1",

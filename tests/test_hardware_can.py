@@ -26,7 +26,7 @@ from hardware.epos import (
 from hardware.rig import CanRig, SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
 NODE = 1

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wristsim.cli import main
+from wristsim.cli.main import main
 
 #: short movements (the end-to-end tolerance test in test_hardware_loop runs a full one) and
 #: the heartbeat allowance of the other hardware tests (one process, two busy cores)

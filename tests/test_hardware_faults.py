@@ -14,7 +14,7 @@ from hardware.optimize import rig_optimize
 from hardware.session import RigSession, stop_latency_periods
 from optim.ledger import Ledger
 from wristsim.config import load_config
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
 REASON = {"sensor-silence": "sensor-timeout", "heartbeat-loss": "heartbeat-timeout",

@@ -10,8 +10,8 @@ from hardware.loop import NonPassiveRefused, StartRefused, run_movement
 from hardware.rig import SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
-from wristsim.sim import run_movements
-from wristsim.subjects import sample_subjects
+from wristsim.sim.movements import run_movements
+from wristsim.sim.subjects import sample_subjects
 
 SEED = (7, 1, 0)
 #: The emulator shares one process (and two busy cores) with the master: a heartbeat thread

@@ -15,8 +15,8 @@ from hardware.session import RigSession
 from hardware.supervisor import RIG_FAULTS, STOP_REASONS, Supervisor
 from optim.ledger import Ledger
 from wristsim.config import load_config
-from wristsim.subjects import sample_subjects
-from wristsim.task import Task
+from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.task import Task
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
 OK = RigReading(q=0.1, qvel=0.5, tau=0.05, current=0.5, statusword=0x27, flags=0)

@@ -8,7 +8,7 @@ import pytest
 from scipy import optimize
 
 from wristsim.config import load_config
-from wristsim.human import (
+from wristsim.sim.human import (
     MIN_REACTION_TIME,
     REFERENCE_AMPLITUDE,
     SCATTER_DRAWS,
@@ -16,8 +16,8 @@ from wristsim.human import (
     HumanOptions,
     minimum_jerk,
 )
-from wristsim.model import WristModel, build_model, set_subject_parameters
-from wristsim.subjects import Subjects, load_population, nominal_subjects, sample_subjects
+from wristsim.sim.model import WristModel, build_model, set_subject_parameters
+from wristsim.sim.subjects import Subjects, load_population, nominal_subjects, sample_subjects
 
 CFG = load_config()
 TARGET = CFG.task.target_flexion          # 0.8 rad

@@ -1,6 +1,6 @@
 """The movement-log reader and writer, ``logs summary`` and ``logs table1``, on synthetic logs.
 
-The logs are simulated (``wristsim.synthetic``) and written into ``tmp_path`` in each of the
+The logs are simulated (``wristsim.riglogs.synthetic``) and written into ``tmp_path`` in each of the
 formats the reader accepts: the project's format, and the rig's dialects (five columns, with a
 leading index column, padded with spaces, the three-column step logs), with the rig's quirks (a
 first-row clock stamp, a start-up burst). Rig dialects print numbers the way the rig's logger
@@ -18,9 +18,9 @@ import math
 import numpy as np
 import pytest
 
-from wristsim.cli import main
+from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.logs import (
+from wristsim.riglogs.format import (
     RIG_GAIN_PERIOD_S,
     LogFormatError,
     MovementLog,
@@ -30,8 +30,8 @@ from wristsim.logs import (
     subject_label,
     write_movement_log,
 )
-from wristsim.subjects import sample_subjects
-from wristsim.synthetic import simulate_logs
+from wristsim.riglogs.synthetic import simulate_logs
+from wristsim.sim.subjects import sample_subjects
 
 B_SI, K_SI = 0.5, 1.0          # the paper's benchmark, 50 and 100 rig units x 0.01 s
 

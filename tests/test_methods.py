@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 from optim.ledger import Ledger
-from optim.methods import OptunaSearch, PassiveRandomSearch, expand_optimizers, factory
+from optim.optimizers import OptunaSearch, PassiveRandomSearch, expand_optimizers, factory
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalOutcome, EvalRequest
 from optim.runner import Run, drive, subject_record
 from wristsim.config import load_config
 from wristsim.passivity import margin
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 # -- hypervolume against areas worked out by hand -----------------------------------------
 

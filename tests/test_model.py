@@ -11,7 +11,7 @@ import pytest
 from mujoco import batch as mjbatch
 
 from wristsim.config import load_config
-from wristsim.model import (
+from wristsim.sim.model import (
     HANDLER_INERTIA_FLOOR,
     MODEL_DIR,
     SCENES,
@@ -23,7 +23,7 @@ from wristsim.model import (
     inertia_behind_sensor,
     set_subject_parameters,
 )
-from wristsim.subjects import nominal_subjects, sample_subjects
+from wristsim.sim.subjects import nominal_subjects, sample_subjects
 
 EPS = np.finfo(float).eps
 

@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optim.compare import STAGES
 from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger, LedgerError
+from optim.paper.compare import STAGES
 from optim.repair import NoPassivePoint
 from optim.runner import ConfigMismatch, ResumeError, Run, drive, subject_record
 from wristsim.config import Config, load_config
 from wristsim.passivity import margin
-from wristsim.subjects import sample_subjects
+from wristsim.sim.subjects import sample_subjects
 
 SMALL = {"optim.generations": 3, "optim.pop_size": 4}
 

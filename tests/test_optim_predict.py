@@ -1,4 +1,4 @@
-"""Table I pooled over ``compare`` folders (``optim.predict``) against ``compare``'s own table.
+"""Table I pooled over ``compare`` folders (``optim.paper.pooled``) against ``compare``'s own table.
 
 One tiny protocol (2 subjects, 1 generation of 5) on the ``paper-2021`` preset and population:
 pooling a single folder must give ``compare``'s own means and sds exactly (same movements, same
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import pytest
 
-from optim.compare import compare
-from optim.predict import pooled_table1
+from optim.paper.compare import compare
+from optim.paper.pooled import pooled_table1
 from wristsim.config import MODELS_DIR, load_config
 
 PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"

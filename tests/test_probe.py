@@ -1,6 +1,6 @@
 """The empirical Z-width: the simulator's energy probe against the sampled criterion.
 
-:func:`wristsim.probe.probe` imposes ``q = Q sin(w t)`` on the handler (probe weld) and
+:func:`wristsim.sim.probe.probe` imposes ``q = Q sin(w t)`` on the handler (probe weld) and
 measures ``Re Z_sim(w)``, the mean absorbed power per unit damper; the ``sampled`` criterion
 predicts it as ``Re Z_T(w)`` (:func:`wristsim.passivity.sampled_impedance`). Linear setting:
 no sensor noise, ideal encoder.
@@ -13,7 +13,7 @@ import pytest
 
 from wristsim import passivity
 from wristsim.config import load_config
-from wristsim.probe import probe
+from wristsim.sim.probe import probe
 
 LINEAR = {"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0}
 #: Probe periods: the highest probe frequency (3 ticks, 2/3 of Nyquist), then at or below

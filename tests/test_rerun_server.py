@@ -1,4 +1,4 @@
-"""The served Rerun web viewer (wristsim.rerun_server): a real ``rerun`` child process."""
+"""The served Rerun web viewer (wristsim.viz.server): a real ``rerun`` child process."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import pytest
 
-from wristsim.rerun_server import RerunServer, listening, rerun_cli
+from wristsim.viz.server import RerunServer, listening, rerun_cli
 
 
 def test_serves_on_localhost_and_stops():

@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 from mujoco import batch as mjbatch
 
-import wristsim.engine
+import wristsim.sim.engine
 from wristsim import passivity
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController
-from wristsim.engine import SceneBatch, closed_loop
-from wristsim.probe import probe
-from wristsim.sensor import SensorModel
-from wristsim.sim import run_movements, substeps_per_tick
-from wristsim.subjects import Subjects, sample_subjects
+from wristsim.sim.engine import SceneBatch, closed_loop
+from wristsim.sim.movements import run_movements, substeps_per_tick
+from wristsim.sim.probe import probe
+from wristsim.sim.sensor import SensorModel
+from wristsim.sim.subjects import Subjects, sample_subjects
 
 #: Seed of the default population used by the population tests and the table.
 SEED = 20240611
@@ -45,9 +45,9 @@ def _warning_counts(batch: mjbatch.Batch) -> np.ndarray:
 # == a. rig-only frequency response ==========================================================
 #
 # The port torque tau_h acts on the handler body (xfrc_applied, so the flange sensor sees
-# it); the controller runs every tick exactly as in wristsim.sim (forward at the tick, sensor
-# model, controller.step, zero-order hold over the substeps). Z_sim(w) = tau_h / qdot at the
-# fundamental, over whole periods after the transient.
+# it); the controller runs every tick exactly as in wristsim.sim.movements (forward at the
+# tick, sensor model, controller.step, zero-order hold over the substeps). Z_sim(w) =
+# tau_h / qdot at the fundamental, over whole periods after the transient.
 #
 # Error bound. Model the digital loop as the continuous one (passivity module, eq. Z1) with
 # the motor torque delayed: the sample-and-hold delays it by T/2, the computation by d T,
@@ -470,7 +470,7 @@ def test_instability_table_full():
 
 @pytest.fixture
 def batch_spy(monkeypatch):
-    """Real MuJoCo batches, recorded as the engine creates them for wristsim.sim and .probe."""
+    """Real MuJoCo batches, as the engine creates them for wristsim.sim.movements and .probe."""
     made: list[mjbatch.Batch] = []
 
     def make(*args, **kwargs):
@@ -479,7 +479,7 @@ def batch_spy(monkeypatch):
         return b
 
     spy = types.SimpleNamespace(Batch=make)
-    monkeypatch.setattr(wristsim.engine, "mjbatch", spy)
+    monkeypatch.setattr(wristsim.sim.engine, "mjbatch", spy)
     return made
 
 

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 from wristsim.config import load_config
-from wristsim.subjects import (
+from wristsim.sim.subjects import (
     POPULATIONS_DIR,
     PopulationError,
     Subjects,

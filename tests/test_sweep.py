@@ -22,9 +22,9 @@ import psutil
 import pyarrow.parquet as pq
 import pytest
 
-from optim.report import bootstrap_mean_ci
-from optim.scale import table_rows, write_report
-from optim.sweep import PARQUET_COLUMNS, SweepError, SweepSpec, run_sweep
+from optim.paper.report import bootstrap_mean_ci
+from optim.scale.report import table_rows, write_report
+from optim.scale.sweep import PARQUET_COLUMNS, SweepError, SweepSpec, run_sweep
 from wristsim.config import load_config
 
 SPEC_ARGS = ["--subjects", "4", "--generations", "2", "--pop", "2", "--group-runs", "3",
@@ -102,7 +102,7 @@ def test_bad_spec_is_refused(kwargs, message):
 
 
 def test_cli_bad_input_is_one_error_line_and_writes_nothing(tmp_path, capsys):
-    from wristsim.cli import main
+    from wristsim.cli.main import main
 
     out = tmp_path / "none"
     for args, message in ((["--subjects", "2", "--optimizers", "gradient"],

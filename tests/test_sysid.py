@@ -1,6 +1,7 @@
-"""Identification (``wristsim.sysid``) and replay (``wristsim.replay``) on synthetic logs.
+"""Identification (``wristsim.riglogs.sysid``) and replay (``wristsim.riglogs.replay``) on
+synthetic logs.
 
-The simulator writes the logs (``wristsim.synthetic``) with known controller and plant
+The simulator writes the logs (``wristsim.riglogs.synthetic``) with known controller and plant
 parameters, set to the values the rig's logs show (P about 10.4 A/rad, D about 65 mA/(rad/s),
 a lag of 3 periods, Coulomb friction of about 0.03 Nm) and a viscous damping big enough to be
 measured.
@@ -34,13 +35,13 @@ import json
 import numpy as np
 import pytest
 
-from wristsim.cli import main
+from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.logs import write_movement_log
-from wristsim.replay import replay
-from wristsim.subjects import sample_subjects
-from wristsim.synthetic import simulate_logs
-from wristsim.sysid import identify_controller, identify_plant
+from wristsim.riglogs.format import write_movement_log
+from wristsim.riglogs.replay import replay
+from wristsim.riglogs.synthetic import simulate_logs
+from wristsim.riglogs.sysid import identify_controller, identify_plant
+from wristsim.sim.subjects import sample_subjects
 
 TRUTH = {"control.kp": 0.4, "control.kd": 0.0025, "control.delay_samples": 3,
          "rig.damping": 0.01, "rig.coulomb_friction": 0.03, "rig.handler_inertia": 0.0}
@@ -134,7 +135,7 @@ def test_replay_refuses_a_log_without_current(tmp_path, capsys):
 @pytest.mark.parametrize("V", [0.3, 1.0, 4.0])
 def test_coulomb_equivalent_damping_dissipates_the_same_energy_per_cycle(V):
     """Eq. (F1): integrate both dissipations over one cycle of q = A sin(w t), V = A w."""
-    from wristsim.boundary import coulomb_equivalent_damping
+    from wristsim.plots.boundary import coulomb_equivalent_damping
 
     Fc, w = 0.0325, 2 * np.pi * 3.0
     t = np.linspace(0.0, 2 * np.pi / w, 200_001)

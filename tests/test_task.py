@@ -1,7 +1,7 @@
 """The movement task's state machine and metrics, driven by constructed trajectories.
 
 No MuJoCo: every test builds q(t), qdot(t) and tau(t) on the controller's tick grid and
-derives the expected outcome from the task's documented rules (wristsim.task docstring) and
+derives the expected outcome from the task's documented rules (wristsim.sim.task docstring) and
 the default parameters (models/params/task.toml), read from the config, never copied.
 """
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from wristsim.config import load_config
-from wristsim.human import minimum_jerk
-from wristsim.task import REASONS, Task
+from wristsim.sim.human import minimum_jerk
+from wristsim.sim.task import REASONS, Task
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Rerun logging (wristsim.viz): a recording written, finalized and read back.
+"""Rerun logging (wristsim.viz.logger): a recording written, finalized and read back.
 
 Uses ``rerun.chunk.RrdReader`` (rerun-sdk 0.46): ``recordings()`` / ``blueprints()`` list
 the stores, ``stream()`` yields ``Chunk`` objects (``entity_path``, ``is_static``,
@@ -20,8 +20,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import Chunk, RrdReader
 
-from wristsim.rerun_server import listening
-from wristsim.viz import (
+from wristsim.viz.logger import (
     _BOX_H,
     _BOX_W,
     LEGEND,
@@ -32,6 +31,7 @@ from wristsim.viz import (
     _linear_ticks,
     blueprint,
 )
+from wristsim.viz.server import listening
 
 RUN = "runA"
 RUN_B = "runB"                                  # a second run with stiffer gains

@@ -2,6 +2,6 @@
 
 import sys
 
-from wristsim.cli import main
+from wristsim.cli.main import main
 
 sys.exit(main())

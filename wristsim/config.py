@@ -29,6 +29,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from wristsim.errors import InputError
+
 __all__ = [
     "CRITERIA",
     "MODELS_DIR",
@@ -71,7 +73,7 @@ MODES: tuple[str, ...] = ("fixed", "unconstrained", "constrained", "penalty")
 REPAIRS: tuple[str, ...] = ("resample", "project")
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration key, type or value is not allowed."""
 
 
@@ -243,7 +245,7 @@ class HardwareConfig:
 
 @dataclass(frozen=True)
 class HumanConfig:
-    """The simulated subjects' motor adaptation across a session (:mod:`wristsim.adaptation`).
+    """The simulated subjects' motor adaptation across a session (:mod:`wristsim.sim.adaptation`).
 
     A single-state trial-by-trial learner of the robot's stiffness, ``k_{m+1} = a k_m
     + b (k_robot,m - k_m)`` (Thoroughman & Shadmehr 2000; Smith et al. 2006): ``b`` the

@@ -1,6 +1,6 @@
 """The discrete-time admittance and PD position loop: the one controller of the project.
 
-The simulator (:mod:`wristsim.sim`) and the hardware loop (``hardware``) both call
+The simulator (:mod:`wristsim.sim.movements`) and the hardware loop (``hardware``) both call
 :class:`AdmittanceController`; the ``sampled`` passivity criterion
 (:func:`wristsim.passivity.margin`) evaluates the discrete transfer functions built from the
 same coefficient functions defined here, so the analysis and the running code cannot drift.

@@ -82,7 +82,7 @@ that would make the controller absorb energy at every frequency (``-inf`` when t
 imposed-motion loop is unstable).
 
 Why single sinusoids (a design decision). This is exactly what the simulator's probe
-measures (:mod:`wristsim.probe`) and what the optimizer's boundary needs. It is a
+measures (:mod:`wristsim.sim.probe`) and what the optimizer's boundary needs. It is a
 *necessary* condition for sampled-data passivity, not a sufficient one: a motion made of
 several tones that alias onto the same sampled frequency (``w`` and ``2 pi/T - w``) can
 extract energy where every single tone is absorbed. For the position path alone the worst

@@ -4,9 +4,9 @@ At controller tick ``k`` (period ``T = 1/control.rate_hz``) the plant is sensed 
 angle [rad], torque sample [Nm]), the one controller
 (:class:`wristsim.control.AdmittanceController`) turns both into a motor-side torque [Nm],
 and the plant holds that torque for one period (zero-order hold). The simulator's plants
-(:mod:`wristsim.sim`, :mod:`wristsim.probe`) and the hardware loop (``hardware``) run on
-:func:`closed_loop`. This module imports neither MuJoCo nor anything else heavy: a rig host
-needs no simulator to run it (:mod:`wristsim.engine` re-exports it beside the MuJoCo batch).
+(:mod:`wristsim.sim.movements`, :mod:`wristsim.sim.probe`) and the hardware loop (``hardware``)
+run on :func:`closed_loop`. This module imports neither MuJoCo nor anything else heavy: a rig host
+needs no simulator to run it (:mod:`wristsim.sim.engine` re-exports it beside the MuJoCo batch).
 """
 
 from __future__ import annotations

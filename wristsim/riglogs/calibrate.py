@@ -1,0 +1,396 @@
+"""A subject population that moves like the logged subjects at the fixed-gain benchmark.
+
+Task measured from the logs (:func:`measure_task`, per benchmark movement)
+-----------------------------------------------------------------------
+- flexion plateau: median angle within 0.05 rad of the movement's largest angle;
+- extension plateau: median angle over the last 0.5 s (the file ends in the extension hold);
+- reaction: time from the file's start (target onset) to 10 % of the flexion rise;
+- rise time: 10 % to 90 % of the flexion rise;
+- extension hold: the file's end minus the arrival at the extension plateau (the first angle
+  within :data:`SETTLE` of it after the flexion plateau is left, i.e. the first angle 0.02 rad
+  below the peak after it). If the marker enters the band as the hand arrives, this is the
+  game's hold by the log's own clock;
+- flexion dwell: the time from the arrival at the flexion plateau (within :data:`SETTLE`) until
+  it is left: the hold plus the reaction to the extension target, so ``dwell - hold`` checks the
+  hold against the measured reaction.
+
+On the paper's benchmark the extension hold is 1.345 s (median, p10-p90 1.25-1.77 s) and the
+flexion dwell 1.54 s, 0.19 s longer (the hand starts to leave before the 0.02 rad mark is
+passed, so the difference is less than the 0.32 s reaction). The paper says the target moves
+after 2 s; by the log's clock the hold is about 1.35 s, and a 2 s hold is contradicted by the
+files themselves: in 11 of the 30 benchmark movements the file ends less than 2 s after the
+hand has left the flexion plateau, and it can hardly have entered the extension band before.
+
+Calibration (:func:`calibrate`)
+-------------------------------
+Only the fixed-gain benchmark movements are used; nothing of the optimization logs. The
+population starts from a base population (``healthy``) for the body (hand, wrist, grip,
+co-contraction, torque, noise) and sets, from the measurements above:
+
+- the task's targets (the game shows everyone the same; ``task.target_flexion``,
+  ``task.target_extension``): ``s_a`` x the mean plateaus;
+- the timing: reaction time normal (mean ``s_t`` x the mean reaction), movement duration
+  lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.6 of the
+  duration for the mean plateau's amplitude, matches the logged rise), each with the
+  between-subject spread of the subject means times ``s_h``;
+- where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject
+  geometric sd of the mean hold amplitude (flexion minus extension plateau) times ``s_g``;
+- the movement-to-movement scatter, the same for every subject (pooled within-subject sds of
+  the logs): ``aim_scatter`` = ``s_v s_a`` x the plateaus' sd (the logged subjects hold
+  anywhere in a wide band, and ``tau_rms`` follows the flexion plateau: r = 0.87 on the
+  benchmark), ``reaction_scatter`` and ``duration_scatter`` = ``s_w`` x the reaction's and
+  the log duration's sds.
+
+The six scales (:data:`SCALES`, all 1 at the start) are found by a multiplicative fixed-point
+iteration on simulated benchmark sessions (``n_subjects`` x ``n_movements`` worlds, one batch
+per iteration, the same random numbers in every iteration): ``s_a`` and ``s_t`` until the
+simulated means of ``tau_rms`` and ``T_total`` fall in the middle half of the logged 95 % CIs
+(the check is that they are inside; the middle half makes the result independent of the path
+the iteration took), the four
+spread scales until the simulated sds over movements and of the subject means lie within a
+factor of 1.5 of the logged ones (each moves by the ratio of logged to simulated sd while it is
+outside). The result reports all of them; a scale far from 1 marks a part of the model the logs
+do not support as measured.
+
+With ``human.adaptation_rate > 0`` each simulated subject's movements are one session: the
+``m``-th expects the stiffness :func:`wristsim.sim.adaptation.expected_stiffness` gives after ``m``
+movements at the benchmark gains (the logged benchmark movements open their sessions). This is
+for sensitivity: compare the scales with and without it.
+
+The simulated movement starts at the neutral angle (the ``home`` keyframe), the logged one at
+the previous movement's extension plateau: the first reach is shorter in the simulation and the
+torque at its start is zero. ``s_a`` and ``s_t`` absorb that difference.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wristsim.config import Config
+from wristsim.riglogs.format import MovementLog
+from wristsim.sim.adaptation import expected_stiffness
+from wristsim.sim.subjects import Subjects, load_population, sample_subjects
+
+__all__ = [
+    "MIN_JERK_RISE_FRACTION",
+    "SCALES",
+    "SETTLE",
+    "CalibrationResult",
+    "TaskMeasurement",
+    "WithinSubject",
+    "calibrate",
+    "measure_task",
+    "write_population",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration.
+MIN_JERK_RISE_FRACTION: float = 0.6
+#: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
+#: tremor, about 0.01 rad peak to peak in the logs).
+SETTLE: float = 0.02
+#: The human model's reference amplitude and duration exponent (wristsim.sim.human defaults).
+_A_REF, _P = 0.8, 0.5
+
+
+@dataclass(frozen=True)
+class TaskMeasurement:
+    """Per-movement task quantities of benchmark logs (arrays aligned with ``subject``)."""
+
+    subject: NDArray[np.str_]
+    flexion: FloatArray
+    extension: FloatArray
+    reaction: FloatArray
+    rise: FloatArray
+    hold_extension: FloatArray
+    dwell_flexion: FloatArray
+    tau_rms: FloatArray
+    T_total: FloatArray
+
+    def by_subject(self, name: str) -> tuple[FloatArray, FloatArray]:
+        """Between-subject sd of the subject means and pooled within-subject sd of ``name``."""
+        x = getattr(self, name)
+        subs = sorted(set(self.subject))
+        means = np.array([x[self.subject == s].mean() for s in subs])
+        within = np.sqrt(np.mean([x[self.subject == s].var(ddof=1) for s in subs
+                                  if np.sum(self.subject == s) > 1]))
+        between = means.std(ddof=1) if len(subs) > 1 else 0.0
+        return float(between), float(within)
+
+
+def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
+    """Measure the task quantities of each movement (module docstring), in rad and s."""
+    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "hold_extension",
+                           "dwell_flexion", "tau_rms", "T_total")}
+    for log in logs:
+        t, q = log.t, log.q
+        peak = q.max()
+        out["flexion"].append(float(np.median(q[q > peak - 0.05])))
+        out["extension"].append(float(np.median(q[t >= t[-1] - 0.5])))
+        q0 = q[0]
+        amp = peak - q0
+        t10 = t[np.argmax(q > q0 + 0.1 * amp)]
+        t90 = t[np.argmax(q > q0 + 0.9 * amp)]
+        out["reaction"].append(float(t10 - t[0]))
+        out["rise"].append(float(t90 - t10))
+        i_peak = int(np.argmax(q))
+        left = np.flatnonzero((t > t[i_peak]) & (q < peak - 0.02))
+        t_left = t[left[0]] if left.size else t[-1]
+        at_ext = np.flatnonzero((t > t_left) & (np.abs(q - out["extension"][-1]) <= SETTLE))
+        out["hold_extension"].append(float(t[-1] - t[at_ext[0]]) if at_ext.size else math.nan)
+        at_flex = np.flatnonzero(np.abs(q - out["flexion"][-1]) <= SETTLE)
+        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]))
+        out["tau_rms"].append(log.tau_rms)
+        out["T_total"].append(log.T_total)
+    return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
+
+
+@dataclass(frozen=True)
+class WithinSubject:
+    """Movement-to-movement scatter about a subject's own values, measured on the logs
+    (pooled within-subject sds)."""
+
+    aim_sd: float              # rad, of the hold plateaus (flexion and extension pooled)
+    reaction_sd: float         # s
+    duration_log_sd: float     # -, of log(movement duration)
+
+
+@dataclass
+class CalibrationResult:
+    """The calibrated population (as TOML tables), the calibrated task targets [rad] (the
+    game shows every subject the same targets: they belong to the config's ``[task]``), and
+    how the simulated benchmark compares with the logs."""
+
+    parameters: dict[str, dict]
+    task: dict[str, float]
+    within: WithinSubject
+    scales: dict[str, float]
+    compare: dict[str, dict] = field(default_factory=dict)
+    passed: bool = False
+    iterations: int = 0
+    base: str = "healthy"
+
+
+def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float]:
+    subs = sorted(set(who.tolist()))
+    means = np.array([x[who == s].mean() for s in subs])
+    return float(x.std(ddof=1)), float(means.std(ddof=1)) if len(subs) > 1 else 0.0
+
+
+def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArray) -> dict:
+    out = {}
+    for name, sim in (("tau_rms", tau), ("T_total", T)):
+        x = getattr(logged, name)
+        n = x.size
+        half = 1.959963984540054 * x.std(ddof=1) / math.sqrt(n)
+        mv_log, sb_log = _spreads(x, logged.subject)
+        mv_sim, sb_sim = _spreads(sim, who)
+        out[name] = {"logged_mean": float(x.mean()),
+                     "logged_ci": [x.mean() - half, x.mean() + half],
+                     "sim_mean": float(sim.mean()),
+                     "mean_in_ci": bool(abs(sim.mean() - x.mean()) <= half),
+                     "logged_sd_movements": mv_log, "sim_sd_movements": mv_sim,
+                     "logged_sd_subjects": sb_log, "sim_sd_subjects": sb_sim,
+                     "sd_movements_within_1.5x": bool(1 / 1.5 <= mv_sim / mv_log <= 1.5),
+                     "sd_subjects_within_1.5x": bool(sb_log > 0 and 1 / 1.5 <= sb_sim / sb_log
+                                                     <= 1.5)}
+    return out
+
+
+#: The calibration's scales, all 1 at the start: ``s_a`` targets (tau_rms mean), ``s_t``
+#: timing (T_total mean), ``s_v`` within-subject aim scatter (tau_rms sd over movements),
+#: ``s_w`` within-subject timing scatter (T_total sd over movements), ``s_g`` between-subject
+#: aim spread (tau_rms sd of subject means), ``s_h`` between-subject timing spread (T_total sd
+#: of subject means).
+SCALES = ("s_a", "s_t", "s_v", "s_w", "s_g", "s_h")
+
+
+def _log_sd_between(x: FloatArray, who: NDArray) -> float:
+    subs = sorted(set(who.tolist()))
+    if len(subs) < 2:
+        raise ValueError("a between-subject spread needs benchmark movements of >= 2 subjects")
+    return float(np.std([np.log(x[who == s]).mean() for s in subs], ddof=1))
+
+
+def _durations(m: TaskMeasurement) -> FloatArray:
+    """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
+    duration whose 10-90 % rise is the logged one, scaled by eq. 2 of wristsim.sim.human."""
+    amp = float(m.flexion.mean() - m.extension.mean())
+    return m.rise / MIN_JERK_RISE_FRACTION / (amp / _A_REF) ** _P
+
+
+def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
+                       sc: dict[str, float]) -> dict:
+    pop = load_population(base)
+    tables: dict[str, dict] = {}
+    optional = Subjects.optional_fields()
+    for name, dist in pop.parameters.items():
+        if name in optional:          # set below from the logs
+            continue
+        if dist.kind == "constant":
+            tables[name] = {"distribution": "constant", "value": dist.loc}
+            continue
+        t = {"distribution": dist.kind}
+        if dist.kind == "lognormal":
+            t.update(median=dist.loc, gsd=dist.scale)
+        elif dist.kind == "normal":
+            t.update(mean=dist.loc, sd=dist.scale)
+        t["bounds"] = [dist.lo, dist.hi]
+        tables[name] = t
+    r_between, _ = m.by_subject("reaction")
+    r_mean = sc["s_t"] * float(m.reaction.mean())
+    r_sd = max(sc["s_h"] * r_between, 0.005)
+    tables["reaction_time"] = {"distribution": "normal", "mean": r_mean, "sd": r_sd,
+                               "bounds": [max(0.0, r_mean - 4 * r_sd), min(2.0, r_mean + 4 * r_sd)]}
+    duration = _durations(m)
+    d_med = sc["s_t"] * float(np.exp(np.mean(np.log(duration))))
+    gsd = max(float(np.exp(sc["s_h"] * _log_sd_between(duration, m.subject))), 1.02)
+    tables["movement_duration"] = {"distribution": "lognormal", "median": d_med, "gsd": gsd,
+                                   "bounds": [max(0.05, d_med / gsd**4), min(5.0, d_med * gsd**4)]}
+    # between subjects: where each one habitually stops, from its mean hold amplitude
+    amp = m.flexion - m.extension
+    g_gsd = max(float(np.exp(sc["s_g"] * _log_sd_between(amp, m.subject))), 1.01)
+    tables["aim_gain"] = {"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
+                          "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]}
+    # within subjects, per movement: the same for every subject (pooled over the logged ones)
+    tables["aim_scatter"] = {"distribution": "constant",
+                             "value": min(0.5, sc["s_v"] * sc["s_a"] * within.aim_sd)}
+    tables["reaction_scatter"] = {"distribution": "constant",
+                                  "value": min(0.5, sc["s_w"] * within.reaction_sd)}
+    tables["duration_scatter"] = {"distribution": "constant",
+                                  "value": min(1.5, sc["s_w"] * within.duration_log_sd)}
+    return tables
+
+
+def _within(m: TaskMeasurement) -> WithinSubject:
+    subs = [s for s in sorted(set(m.subject)) if np.sum(m.subject == s) > 1]
+    if not subs:
+        raise ValueError("a within-subject spread needs >= 2 benchmark movements of a subject")
+    _, w_f = m.by_subject("flexion")
+    _, w_e = m.by_subject("extension")
+    _, w_r = m.by_subject("reaction")
+    logd = np.log(_durations(m))
+    w_d = np.sqrt(np.mean([logd[m.subject == s].var(ddof=1) for s in subs]))
+    return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
+                         reaction_sd=float(w_r), duration_log_sd=float(w_d))
+
+
+def write_population(path: str | Path, result: CalibrationResult, *, name: str,
+                     provenance: str) -> None:
+    """Write the calibrated population as a population TOML."""
+    sc = result.scales
+    lines = [f"# {provenance}",
+             "# Written by `wristsim calibrate`; provenance in models/README.md.",
+             "", f'name = "{name}"',
+             'description = "calibrated on fixed-gain benchmark movements (scales '
+             + ", ".join(f"{k} = {sc[k]:.4f}" for k in SCALES) + ')"', ""]
+    for key, t in result.parameters.items():
+        lines.append(f"[parameters.{key}]")
+        for k, v in t.items():
+            if isinstance(v, str):
+                lines.append(f'{k} = "{v}"')
+            elif isinstance(v, list):
+                lines.append(f"{k} = [{v[0]!r}, {v[1]!r}]")
+            else:
+                lines.append(f"{k} = {float(v)!r}")
+        lines.append("")
+    w = result.within
+    lines += ["# measured within-subject sds (before the scales): "
+              f"plateau {w.aim_sd:.4f} rad, reaction {w.reaction_sd:.4f} s, "
+              f"log duration {w.duration_log_sd:.4f}",
+              "# the task targets this population was calibrated with (config keys, not read "
+              "here):"]
+    lines += [f"# task.{k} = {v!r}" for k, v in result.task.items()]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
+              base: str = "healthy", n_subjects: int = 50, n_movements: int = 5,
+              max_iterations: int = 8, seed: int = 0, tmp_dir: str | Path | None = None,
+              progress: TextIO | None = sys.stderr) -> CalibrationResult:
+    """Calibrate a population on benchmark movements (module docstring).
+
+    Parameters
+    ----------
+    cfg : Config
+        The rig and controller (e.g. the ``paper-2021`` preset); ``optim.fixed_B``,
+        ``optim.fixed_K`` are the benchmark gains.
+    logs, subjects : sequences
+        The benchmark movements and their subject labels.
+    base : str
+        Population whose body parameters are kept.
+    n_subjects, n_movements : int
+        Simulated benchmark: subjects x movements each.
+    max_iterations : int
+    seed : int
+        Seed of the subject draws and the simulation noise (the same in every iteration).
+    tmp_dir : path, optional
+        Where the intermediate population files go (default: a temporary folder).
+    """
+    import tempfile
+
+    from wristsim.sim.movements import run_movements
+
+    m = measure_task(logs, subjects)
+    within = _within(m)
+    sc = dict.fromkeys(SCALES, 1.0)
+    holds = 2.0 * cfg.task.hold_time
+    result = None
+    who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
+    with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
+        for it in range(1, max_iterations + 1):
+            tables = _population_tables(base, m, within, sc)
+            task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
+                    "target_extension": sc["s_a"] * float(m.extension.mean())}
+            result = CalibrationResult(parameters=tables, task=task, within=within,
+                                       scales=dict(sc), iterations=it, base=base)
+            path = Path(tmp) / f"calibrating-{it}.toml"
+            write_population(path, result, name="calibrating", provenance="intermediate")
+            # each subject repeated for its movements; the scatter is drawn per world
+            base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
+            worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
+            if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
+                k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
+                worlds = Subjects(**{**worlds.to_dict(),
+                                     "expected_stiffness": np.tile(k, n_subjects)})
+            n = len(worlds)
+            cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
+            res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
+                                list(range(seed, seed + n)), record=False)
+            tau, T = res.metrics.tau_rms, res.metrics.T_total
+            result.compare = c = _compare(m, tau, T, who)
+            if progress is not None:
+                print(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
+                      + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
+                      f"T_total {T.mean():.3f} s (logged {m.T_total.mean():.3f})",
+                      file=progress)
+            result.passed = all(c[k]["mean_in_ci"] and c[k]["sd_movements_within_1.5x"]
+                                and c[k]["sd_subjects_within_1.5x"] for k in c)
+            # iterate until the means sit in the middle half of the CIs, not just inside
+            centred = {k: abs(c[k]["sim_mean"] - c[k]["logged_mean"])
+                       <= 0.25 * (c[k]["logged_ci"][1] - c[k]["logged_ci"][0]) for k in c}
+            if result.passed and all(centred.values()):
+                break
+            ct, cT = c["tau_rms"], c["T_total"]
+            if not centred["tau_rms"]:
+                sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
+            if not centred["T_total"]:
+                sc["s_t"] *= float(np.clip((m.T_total.mean() - holds)
+                                           / max(T.mean() - holds, 0.1), 0.5, 2.0))
+            # spreads: move each scale by the ratio of logged to simulated sd (a spread
+            # grows about linearly with the scatter that causes it)
+            for key, cc, sd in (("s_v", ct, "sd_movements"), ("s_w", cT, "sd_movements"),
+                                ("s_g", ct, "sd_subjects"), ("s_h", cT, "sd_subjects")):
+                if not cc[f"{sd}_within_1.5x"]:
+                    ratio = cc[f"logged_{sd}"] / max(cc[f"sim_{sd}"], 1e-9)
+                    sc[key] *= float(np.clip(ratio, 0.5, 2.0))
+    return result

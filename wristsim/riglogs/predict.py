@@ -1,0 +1,116 @@
+"""Predict each logged movement's metrics by simulation at its gains, and score the prediction.
+
+For every distinct gain pair ``(B_y, K_y)`` among the logged movements, ``n_subjects`` subjects
+of a population (the same subjects for every gain pair: common random numbers, so differences
+between gains are not sampling noise) each make one movement; the prediction of a movement is
+the mean over the subjects at its gains. All gain pairs x subjects run as batches of
+:func:`wristsim.sim.movements.run_movements`.
+
+Scores per (real subject, mode): Spearman's rank correlation between predicted and logged
+values over the movements, and the median relative error ``median(|sim - log| / log)``.
+Nothing is fitted to the logged values here.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import spearmanr
+
+from wristsim.config import Config
+
+__all__ = ["Prediction", "plot_prediction", "predict_gains", "score"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Mean simulated metrics per gain pair (arrays aligned with ``B``, ``K``)."""
+
+    B: FloatArray
+    K: FloatArray
+    tau_rms: FloatArray
+    T_total: FloatArray
+    unstable_share: FloatArray
+    n_subjects: int
+
+
+def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
+                  *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
+                  progress: TextIO | None = sys.stderr) -> Prediction:
+    """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics."""
+    from wristsim.sim.movements import run_movements
+    from wristsim.sim.subjects import sample_subjects
+
+    B = np.asarray(B, dtype=float)
+    K = np.asarray(K, dtype=float)
+    subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
+    n_pairs = B.size
+    gi = np.repeat(np.arange(n_pairs), n_subjects)
+    si = np.tile(np.arange(n_subjects), n_pairs)
+    tau = np.empty(gi.size)
+    T = np.empty(gi.size)
+    bad = np.empty(gi.size, dtype=bool)
+    for start in range(0, gi.size, chunk):
+        sl = slice(start, min(start + chunk, gi.size))
+        res = run_movements(cfg, B[gi[sl]], K[gi[sl]], subjects.take(si[sl]),
+                            [seed + 1 + int(s) for s in si[sl]], record=False, nthread=nthread)
+        tau[sl], T[sl], bad[sl] = res.metrics.tau_rms, res.metrics.T_total, res.metrics.unstable
+        if progress is not None:
+            print(f"predict: {sl.stop}/{gi.size} simulated movements", file=progress)
+    shape = (n_pairs, n_subjects)
+    return Prediction(B=B, K=K, tau_rms=tau.reshape(shape).mean(1),
+                      T_total=T.reshape(shape).mean(1),
+                      unstable_share=bad.reshape(shape).mean(1), n_subjects=n_subjects)
+
+
+def score(rows: Sequence[dict]) -> list[dict]:
+    """Per (subject, mode): Spearman rho and median relative error of both metrics.
+
+    ``rows`` carry ``subject``, ``mode``, ``tau_rms``, ``T_total``, ``tau_rms_sim``,
+    ``T_total_sim``; byte-identical copies should be left out by the caller.
+    """
+    out = []
+    for key in sorted({(r["subject"], r["mode"]) for r in rows}):
+        mine = [r for r in rows if (r["subject"], r["mode"]) == key]
+        entry = {"subject": key[0], "mode": key[1], "n_movements": len(mine)}
+        for m in ("tau_rms", "T_total"):
+            log = np.array([r[m] for r in mine])
+            sim = np.array([r[f"{m}_sim"] for r in mine])
+            rho = spearmanr(log, sim).statistic if len(mine) > 2 and np.ptp(sim) > 0 else None
+            entry[f"{m}_spearman"] = None if rho is None or not np.isfinite(rho) else float(rho)
+            entry[f"{m}_median_rel_error"] = float(np.median(np.abs(sim - log) / log))
+        out.append(entry)
+    return out
+
+
+def plot_prediction(rows: Sequence[dict], path: str | Path) -> None:
+    """Scatter of predicted vs logged ``tau_rms`` and ``T_total``, coloured by subject/mode."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 4.8))
+    axes = fig.subplots(1, 2)
+    keys = sorted({(r["subject"], r["mode"]) for r in rows})
+    for ax, m, unit in zip(axes, ("tau_rms", "T_total"), ("Nm", "s"), strict=True):
+        for j, key in enumerate(keys):
+            mine = [r for r in rows if (r["subject"], r["mode"]) == key]
+            ax.scatter([r[m] for r in mine], [r[f"{m}_sim"] for r in mine], s=12,
+                       color=f"C{j}", label=f"{key[0]} {key[1]}")
+        lo = min(min(r[m] for r in rows), min(r[f"{m}_sim"] for r in rows))
+        hi = max(max(r[m] for r in rows), max(r[f"{m}_sim"] for r in rows))
+        ax.plot([lo, hi], [lo, hi], color="k", lw=0.8, label="sim = log")
+        ax.set_xlabel(f"{m} logged [{unit}]")
+        ax.set_ylabel(f"{m} simulated [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Prediction at each logged movement's gains (nothing fitted to these logs)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)

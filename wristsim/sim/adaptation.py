@@ -1,0 +1,73 @@
+"""Motor adaptation across a session: the robot stiffness a subject expects, movement by movement.
+
+A subject who makes movement after movement against the robot learns its spring and
+compensates it by feedforward (``expected_stiffness`` in :mod:`wristsim.sim.human`, eq. 3). The
+learning is the single-state trial-by-trial model of motor adaptation [1]_ [2]_: with ``k_m``
+the stiffness the subject expects during movement ``m`` and ``s_m`` the one the robot rendered,
+
+``k_{m+1} = a k_m + b (s_m - k_m)``,   ``k_0`` given (0: a naive subject),        (A1)
+
+``b`` the learning rate and ``a`` the retention (``config.human``). The rendered stiffness is the
+static stiffness at the handler, the admittance spring in series with the inner position loop
+(motor-side ``kp`` seen through the gear ratio ``k_r``):
+
+``s = 1 / (1 / K_y + 1 / (kp k_r^2))``.                                          (A2)
+
+The expectation depends only on the gains the subject met before, not on the outcomes, so a
+session's expectations are known before its movements run: the optimizer's runs compute them
+from the ledger (:meth:`optim.runner.Run.requests`) and a generation still runs as one batch.
+This is an option for sensitivity studies (``human.adaptation_rate = 0`` turns it off), not a
+parameter fitted to anything.
+
+References
+----------
+.. [1] Thoroughman, K. A., Shadmehr, R. (2000). Learning of action through adaptive
+   combination of motor primitives. Nature 407, 742-747.
+.. [2] Smith, M. A., Ghazizadeh, A., Shadmehr, R. (2006). Interacting adaptive processes with
+   different timescales underlie short-term motor learning. PLoS Biol. 4(6), e179.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wristsim.config import Config
+
+__all__ = ["expected_stiffness", "rendered_stiffness"]
+
+
+def rendered_stiffness(cfg: Config, K: ArrayLike) -> NDArray[np.float64]:
+    """Static stiffness of the robot at the handler for admittance stiffness ``K`` [Nm/rad],
+    eq. (A2) of the module."""
+    inner = cfg.control.kp * cfg.rig.gear_ratio**2
+    K = np.asarray(K, dtype=float)
+    return K * inner / (K + inner)
+
+
+def expected_stiffness(cfg: Config, K: ArrayLike, k0: float = 0.0) -> NDArray[np.float64]:
+    """The stiffness the subject expects during each movement of a session [Nm/rad], eq. (A1).
+
+    Parameters
+    ----------
+    cfg : Config
+        ``human.adaptation_rate`` (b), ``human.adaptation_retention`` (a) and the inner loop.
+    K : array_like, shape (M,)
+        Admittance stiffness of the session's movements, in the order they are made [Nm/rad].
+    k0 : float
+        Expectation before the first movement [Nm/rad].
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        ``k_m`` of every movement (``k_0 = k0``); all ``k0`` when the rate is 0.
+    """
+    a, b = cfg.human.adaptation_retention, cfg.human.adaptation_rate
+    s = rendered_stiffness(cfg, K)
+    out = np.empty(s.shape)
+    k = float(k0)
+    for m, s_m in enumerate(s):
+        out[m] = k
+        if b > 0.0:
+            k = a * k + b * (s_m - k)
+    return out

@@ -1,0 +1,350 @@
+"""The human motor model: a subject's wrist muscle torque, vectorized over N worlds.
+
+Pure numpy, independent of MuJoCo: state in (time, wrist angle and velocity, current target,
+whether the marker is in the target band), net muscle torque out, evaluated once per controller
+tick and held (zero-order hold) until the next. Positive torque flexes the hand (+q).
+
+Model
+-----
+1. **Reaction.** When a world's target changes, a primary movement starts ``reaction_time``
+   later (exactly; the onset is not rounded to the tick).
+1b. **Movement-to-movement scatter.** A subject does not repeat itself: the ``m``-th primary
+   movement of a world aims at ``aim_gain target + aim_scatter z_1``, starts after
+   ``max(RT_min, reaction_time + reaction_scatter z_2)`` and lasts ``exp(duration_scatter z_3)``
+   times eq. 2's duration, with ``z`` standard normal draws made for the world at
+   :meth:`HumanModel.reset` (from the scatter stream, so the motor noise does not change and a
+   world's draws do not depend on the others). The aim may lie anywhere in the band, or
+   outside it (then the visual corrections of 4. bring the marker in).
+2. **Planning.** A movement is a minimum-jerk trajectory [1]_ of the *virtual trajectory*
+   ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (1) below,
+   lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. 2; ``T_move`` is
+   the subject's ``movement_duration`` for ``A_ref`` = :data:`REFERENCE_AMPLITUDE`).
+3. **Tracking.** The muscle torque is feedforward through the subject's internal model of its
+   own hand and passive wrist plus impedance feedback about the plan (eq. 3) [2]_:
+
+   ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
+
+   with ``K_c, B_c`` the co-contraction stiffness and damping, at full strength (``g = 1``)
+   from the onset of the first movement while a target is shown (movements, corrections and
+   holds alike: a stiffness that dropped after each movement would shift the equilibrium and
+   throw the marker out of the band), at ``rest_cocontraction`` before it and while no target
+   is shown. ``J_load`` is the load inertia the subject expects from the robot (0 = naive),
+   ``k_exp`` the robot stiffness it expects (the subject's ``expected_stiffness``, 0 = naive;
+   learned across a session by :mod:`wristsim.sim.adaptation`).
+4. **Visual corrections.** When the marker has been outside the target band for
+   ``visual_delay`` and the last movement ended at least ``visual_delay`` ago, a corrective
+   submovement is planned from the current virtual state; its endpoint moves by the error
+   ``target - q`` (so repeated corrections integrate the visual error: this is how the
+   subject overcomes a resisting robot).
+5. **Noise.** Signal-dependent [3]_: ``tau <- tau (1 + c n)``, ``n`` a unit-variance AR(1)
+   process with correlation time ``noise_time_constant``, from the injected generator.
+6. **Saturation** at ``+-max_torque``.
+
+Equations
+---------
+(1) With ``s = (t - t0)/T`` in [0, 1], ``D = x_e - x_0``, ``V = v_0 T``, ``A = a_0 T^2``:
+``x = x_0 + V s + A/2 s^2 + (10 D - 6 V - 3/2 A) s^3 + (-15 D + 8 V + 3/2 A) s^4
++ (6 D - 3 V - 1/2 A) s^5``; it meets ``x_0, v_0, a_0`` at ``s = 0`` and ``x_e, 0, 0`` at
+``s = 1``; rest to rest it is Flash & Hogan's ``10 s^3 - 15 s^4 + 6 s^5`` [1]_.
+
+(2) ``T(A) = max(T_min, T_move (|A| / A_ref)^p)``, ``A`` the planned amplitude (for a correction,
+the visual error).
+
+(3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd
++ g(t) (K_c (x - q) + B_c (xd - qd))] (1 + c n))``.
+
+References
+----------
+.. [1] Flash, T., Hogan, N. (1985). The coordination of arm movements: an experimentally
+   confirmed mathematical model. J. Neurosci. 5(7), 1688-1703.
+.. [2] Hogan, N. (1984). Adaptive control of mechanical impedance by coactivation of
+   antagonist muscles. IEEE Trans. Autom. Control 29(8), 681-690.
+.. [3] Harris, C. M., Wolpert, D. M. (1998). Signal-dependent noise determines motor planning.
+   Nature 394, 780-784.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wristsim.noise import WorldNoise
+from wristsim.sim.subjects import Subjects
+
+__all__ = [
+    "MIN_REACTION_TIME",
+    "REFERENCE_AMPLITUDE",
+    "SCATTER_DRAWS",
+    "HumanModel",
+    "HumanOptions",
+    "minimum_jerk",
+]
+
+#: Amplitude whose planned duration is the subject's ``movement_duration`` [rad] (the paper's
+#: 0.8 rad flexion target reached from the neutral position).
+REFERENCE_AMPLITUDE: float = 0.8
+#: Shortest reaction time a scattered draw may give [s] (a visual reaction faster than this
+#: is an anticipation, not a reaction).
+MIN_REACTION_TIME: float = 0.05
+#: Primary movements per world whose scatter is drawn at reset; the draws repeat after that
+#: (a movement of the task makes two).
+SCATTER_DRAWS: int = 16
+
+
+@dataclass(frozen=True)
+class HumanOptions:
+    """Constants of the human motor model shared by all subjects.
+
+    Attributes
+    ----------
+    duration_exponent : float
+        ``p`` of eq. 2, ``T(A) = T_move (A / A_ref)^p`` [-]. 0.5 approximates Fitts-type growth
+        of duration with amplitude over the 0.1-2 rad range of this task.
+    min_duration : float
+        ``T_min`` of eq. 2, shortest (corrective) submovement [s].
+    rest_cocontraction : float
+        Fraction of the co-contraction impedance before the first movement and while no
+        target is shown [-].
+    noise_time_constant : float
+        Correlation time of the motor noise [s] (muscle force fluctuations are low-pass, on
+        the order of a twitch contraction time).
+    load_inertia : float
+        Inertia the subject's internal model expects beyond its own hand [kg m^2]; 0 for a
+        subject who has not adapted to the robot.
+    correction_gain : float
+        Fraction of the visual error added to the endpoint by each correction [-].
+    """
+
+    duration_exponent: float = 0.5
+    min_duration: float = 0.15
+    rest_cocontraction: float = 0.25
+    noise_time_constant: float = 0.04
+    load_inertia: float = 0.0
+    correction_gain: float = 1.0
+
+
+def minimum_jerk(t: np.ndarray, t0: np.ndarray, duration: np.ndarray, x0: np.ndarray,
+                 v0: np.ndarray, a0: np.ndarray, x_end: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of the minimum-jerk plan, eq. (1) of the module.
+
+    Parameters
+    ----------
+    t, t0, duration : ndarray
+        Time, plan start and plan duration [s]; broadcast together. Before ``t0`` the plan is
+        evaluated at ``t0``; after ``t0 + duration`` it rests at ``x_end``.
+    x0, v0, a0 : ndarray
+        Start position [rad], velocity [rad/s] and acceleration [rad/s^2].
+    x_end : ndarray
+        End position [rad] (reached at rest: zero velocity and acceleration).
+
+    Returns
+    -------
+    x, xd, xdd : ndarray
+        [rad], [rad/s], [rad/s^2].
+    """
+    T = np.asarray(duration, dtype=float)
+    s = np.clip((np.asarray(t, dtype=float) - t0) / T, 0.0, 1.0)
+    D = x_end - x0
+    V = v0 * T
+    A = a0 * T * T
+    c3 = 10.0 * D - 6.0 * V - 1.5 * A
+    c4 = -15.0 * D + 8.0 * V + 1.5 * A
+    c5 = 6.0 * D - 3.0 * V - 0.5 * A
+    x = x0 + s * (V + s * (0.5 * A + s * (c3 + s * (c4 + s * c5))))
+    xd = (V + s * (A + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)))) / T
+    xdd = (A + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5))) / (T * T)
+    done = s >= 1.0
+    x = np.where(done, x_end, x)
+    xd = np.where(done, 0.0, xd)
+    xdd = np.where(done, 0.0, xdd)
+    return x, xd, xdd
+
+
+class HumanModel:
+    """Muscle torque of N subjects, one per world; see the module docstring for the model.
+
+    Parameters
+    ----------
+    subjects : Subjects
+        One entry per world.
+    rng : numpy.random.Generator or wristsim.noise.WorldNoise
+        The source of the motor noise; a :class:`~wristsim.noise.WorldNoise` gives each world
+        its own stream.
+    options : HumanOptions, optional
+    scatter_rng : numpy.random.Generator or wristsim.noise.WorldNoise, optional
+        The source of the movement-to-movement scatter (1b.), drawn only if the subjects have
+        any; default ``rng``.
+
+    Notes
+    -----
+    The feedback is evaluated at the tick rate and held, so it is a sampled-data loop: with
+    tick period ``h`` it needs ``B_c h / J_hand`` well below 2 and ``K_c h^2 / J_hand`` below
+    about 1 (the hand alone on the grip spring is the fastest mode). The populations' bounds
+    keep them at most 0.75 and 1.0 at 100 Hz (the tests run the worst impaired subject in the
+    scene); call the model faster (it is rate-independent) for stiffer subjects.
+    """
+
+    def __init__(self, subjects: Subjects, rng: np.random.Generator | WorldNoise,
+                 options: HumanOptions | None = None,
+                 scatter_rng: np.random.Generator | WorldNoise | None = None) -> None:
+        scatter_rng = rng if scatter_rng is None else scatter_rng
+        for name, g in (("rng", rng), ("scatter_rng", scatter_rng)):
+            if not isinstance(g, np.random.Generator | WorldNoise):
+                raise TypeError(f"{name} must be a numpy.random.Generator or a WorldNoise, got "
+                                f"{type(g).__name__}")
+        self.subjects = subjects
+        self.rng = rng
+        self.scatter_rng = scatter_rng
+        self._scatter = subjects.has_scatter()
+        self.options = options or HumanOptions()
+        self.n = len(subjects)
+        self.reset()
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self, q0: np.ndarray | float | None = None, t0: float = 0.0) -> None:
+        """Forget all targets and plans; hold at ``q0`` [rad] (default: the first ``q`` seen)."""
+        n = self.n
+        self._t0 = np.full(n, float(t0))                # plan start [s]
+        self._T = np.full(n, self.options.min_duration)  # plan duration [s]
+        self._x0 = np.full(n, np.nan)                    # plan start state
+        self._v0 = np.zeros(n)
+        self._a0 = np.zeros(n)
+        self._xe = np.full(n, np.nan)                    # plan endpoint [rad]
+        if q0 is not None:
+            self._x0[:] = q0
+            self._xe[:] = q0
+        self._target = np.full(n, np.nan)                # last target seen [rad]
+        self._onset = np.full(n, np.inf)                 # pending primary onset [s]
+        self._moved = np.zeros(n, dtype=bool)            # a primary has started
+        self._out_since = np.full(n, np.nan)             # marker left the band at [s]
+        self._noise = np.zeros(n)
+        self._t_last = np.full(n, np.nan)
+        #: Corrective submovements made so far, per world.
+        self.corrections = np.zeros(n, dtype=int)
+        #: Primary movements started so far, per world.
+        self.primaries = np.zeros(n, dtype=int)
+        self._z = np.zeros((3, SCATTER_DRAWS, n))        # aim, reaction, duration draws
+        if self._scatter:
+            for k in range(SCATTER_DRAWS):
+                for j in range(3):
+                    self._z[j, k] = self.scatter_rng.standard_normal(n)
+
+    def plan(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The virtual trajectory ``x, xd, xdd`` at time ``t`` [rad, rad/s, rad/s^2]."""
+        return minimum_jerk(t, self._t0, self._T, self._x0, self._v0, self._a0, self._xe)
+
+    def _duration(self, amplitude: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        o = self.options
+        scaled = self.subjects.movement_duration[sel] * (
+            np.abs(amplitude) / REFERENCE_AMPLITUDE) ** o.duration_exponent
+        return np.maximum(o.min_duration, scaled)
+
+    def _replan(self, sel: np.ndarray, t_start: np.ndarray, x_end: np.ndarray,
+                amplitude: np.ndarray, duration_factor: np.ndarray | float = 1.0) -> None:
+        x, xd, xdd = minimum_jerk(t_start, self._t0[sel], self._T[sel], self._x0[sel],
+                                  self._v0[sel], self._a0[sel], self._xe[sel])
+        self._t0[sel] = t_start
+        self._x0[sel], self._v0[sel], self._a0[sel] = x, xd, xdd
+        self._xe[sel] = x_end
+        self._T[sel] = np.maximum(self.options.min_duration,
+                                  self._duration(amplitude, sel) * duration_factor)
+
+    def _draws(self, sel: np.ndarray) -> np.ndarray:
+        """The scatter draws ``(3, len(sel))`` of each selected world's next primary."""
+        return self._z[:, self.primaries[sel] % SCATTER_DRAWS, sel]
+
+    # -- evaluation ----------------------------------------------------------------------
+    def __call__(self, t: np.ndarray | float, q: np.ndarray, qd: np.ndarray,
+                 target: np.ndarray | float, in_band: np.ndarray | bool) -> np.ndarray:
+        """Muscle torque for this tick [Nm], shape ``(n,)``.
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Time [s], non-decreasing from call to call.
+        q, qd : ndarray
+            Wrist angle [rad] and velocity [rad/s], hand relative to forearm, + = flexion.
+        target : float or ndarray
+            Current target angle [rad]; NaN = no target shown. A change starts a movement.
+        in_band : bool or ndarray
+            Whether the marker is inside the target band.
+
+        Returns
+        -------
+        ndarray
+            Net muscle torque on the hand [Nm], positive = flexion, ``|tau| <= max_torque``.
+        """
+        n, s, o = self.n, self.subjects, self.options
+        t = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+        q = np.broadcast_to(np.asarray(q, dtype=float), (n,))
+        qd = np.broadcast_to(np.asarray(qd, dtype=float), (n,))
+        target = np.broadcast_to(np.asarray(target, dtype=float), (n,))
+        in_band = np.broadcast_to(np.asarray(in_band, dtype=bool), (n,))
+
+        first = np.isnan(self._x0)
+        if first.any():  # hold wherever the hand is on the first call
+            self._x0[first] = q[first]
+            self._xe[first] = q[first]
+            self._t0[first] = t[first]
+
+        # 1. a new target: the primary movement starts one reaction time later
+        shown = ~np.isnan(target)
+        changed = shown & ~(target == self._target)
+        self._target = np.where(shown, target, np.nan)
+        reaction = s.reaction_time[changed]
+        if self._scatter and changed.any():   # only scattered reactions are clamped
+            rs = s.reaction_scatter[changed]
+            scattered = reaction + rs * self._draws(np.flatnonzero(changed))[1]
+            reaction = np.where(rs > 0, np.maximum(MIN_REACTION_TIME, scattered), reaction)
+        self._onset[changed] = t[changed] + reaction
+        self._onset[~shown] = np.inf
+
+        # 2. start primary movements whose onset has come, from the plan's state at the onset
+        start = np.flatnonzero(t >= self._onset)
+        if start.size:
+            onset = self._onset[start]
+            x_on = minimum_jerk(onset, self._t0[start], self._T[start], self._x0[start],
+                                self._v0[start], self._a0[start], self._xe[start])[0]
+            aim, factor = self._target[start], 1.0
+            if self._scatter:
+                z = self._draws(start)
+                aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
+                factor = np.exp(s.duration_scatter[start] * z[2])
+            self._replan(start, onset, aim, aim - x_on, factor)
+            self._onset[start] = np.inf
+            self._moved[start] = True
+            self.primaries[start] += 1
+
+        # 3. visual corrections
+        out = shown & ~in_band
+        self._out_since = np.where(out, np.where(np.isnan(self._out_since), t,
+                                                 self._out_since), np.nan)
+        plan_end = self._t0 + self._T
+        correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
+                                 & (t - self._out_since >= s.visual_delay)
+                                 & (t >= plan_end + s.visual_delay))
+        if correct.size:
+            error = self._target[correct] - q[correct]
+            self._replan(correct, t[correct], self._xe[correct] + o.correction_gain * error,
+                         error)
+            self.corrections[correct] += 1
+
+        # 4. feedforward + co-contraction impedance about the plan
+        x, xd, xdd = self.plan(t)
+        g = np.where(self._moved & shown, 1.0, o.rest_cocontraction)
+        tau = ((s.hand_inertia + o.load_inertia) * xdd
+               + (s.wrist_stiffness + s.expected_stiffness) * x
+               + s.wrist_damping * xd
+               + g * (s.cocontraction_stiffness * (x - q) + s.cocontraction_damping * (xd - qd)))
+
+        # 5. signal-dependent noise, AR(1) in time
+        dt = t - self._t_last
+        a = np.where(np.isfinite(dt), np.exp(-np.maximum(dt, 0.0) / o.noise_time_constant), 0.0)
+        self._noise = a * self._noise + np.sqrt(1.0 - a * a) * self.rng.standard_normal(n)
+        self._t_last = t.copy()
+        tau = tau * (1.0 + s.noise_coefficient * self._noise)
+
+        # 6. saturation
+        return np.clip(tau, -s.max_torque, s.max_torque)
