@@ -20,7 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from wristsim.cli.common import UsageError, add_common_options, check_population, config_from_args
+from wristsim.cli.common import (
+    UsageError,
+    add_common_options,
+    add_subject_options,
+    check_population,
+    config_from_args,
+)
 from wristsim.config import CRITERIA, MODES, Config, ConfigError
 
 __all__ = ["register"]
@@ -86,7 +92,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     from hardware.loop import check_gains
     from hardware.session import RigSession
     from wristsim.cli.common import gain_pairs
-    from wristsim.sim.subjects import sample_subjects
+    from wristsim.sim.populations import sample_subjects
 
     cfg = _config(args)
     ((B, K),) = gain_pairs([args.gains])
@@ -110,7 +116,8 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                                "criterion": cfg.passivity.criterion,
                                                "seed": args.seed},
                                    subject=subject, rng=np.random.default_rng(args.seed),
-                                   allow_non_passive=args.allow_non_passive)
+                                   allow_non_passive=args.allow_non_passive,
+                                   passivity_margin=m)
     except _rig_errors() as exc:
         return _fail(str(exc))
     res = run.result
@@ -202,15 +209,12 @@ def _resumed_config(out: Path, args: argparse.Namespace) -> Config:
         return Config.from_dict(ledger.run(args.resume)["config"])
 
 
-def _last_run(out: Path) -> int | str:
+def _last_run(out: Path) -> int:
+    """The id of the newest run in the ledger of ``out`` (the one a stopped session made)."""
     from optim.ledger import LEDGER_NAME, Ledger
 
-    try:
-        with Ledger(out / LEDGER_NAME) as ledger:
-            runs = ledger.runs()
-        return runs[-1]["id"] if runs else "RUN_ID"
-    except Exception:
-        return "RUN_ID"
+    with Ledger(out / LEDGER_NAME) as ledger:
+        return int(ledger.runs()[-1]["id"])
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -296,10 +300,13 @@ def _movement_options(p: argparse.ArgumentParser) -> None:
                    help="let controllers the criterion calls non-passive move the rig")
     p.add_argument("--criterion", choices=CRITERIA,
                    help="passivity criterion; default passivity.criterion")
-    p.add_argument("--population", default="healthy",
-                   help="emulated rig: population of the simulated subject")
-    p.add_argument("--subject-seed", type=int, default=1,
-                   help="emulated rig: seed of the simulated subject")
+
+
+_SUBJECT_NOTE = ("--population and --subject-seed choose the emulated rig's simulated subject "
+                 "(a real rig has its person)")
+_RUN_SUBJECT_NOTE = ("--population and --subject-seed choose the emulated rig's simulated "
+                     "subject and are the run's subject record in the ledger (on a real rig "
+                     "--patient names the person)")
 
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
@@ -307,25 +314,27 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     rig = sub.add_parser("rig", help="the real rig over CAN (or the emulated rig)")
     rsub = rig.add_subparsers(dest="rig_command", required=True, metavar="RIG_COMMAND")
 
-    p = rsub.add_parser("trial", help="one movement on the rig with fixed gains")
+    p = rsub.add_parser("trial", help="one movement on the rig with fixed gains",
+                        description=_SUBJECT_NOTE)
     _bus_options(p)
     _movement_options(p)
     p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad]")
-    p.add_argument("--seed", type=int, default=0,
-                   help="emulated rig: seed of the sensor and motor noise")
+    add_subject_options(p, seed_default=0,
+                        seed_help="emulated rig: seed of the sensor and motor noise")
     p.add_argument("--log", default="rig-trial.csv", help="the movement's CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(rig_handler=cmd_trial)
 
-    p = rsub.add_parser("optimize", help="NSGA-II on the rig, one movement per individual")
+    p = rsub.add_parser("optimize", help="NSGA-II on the rig, one movement per individual",
+                        description=_RUN_SUBJECT_NOTE)
     _bus_options(p)
     _movement_options(p)
     p.add_argument("--mode", choices=MODES,
                    help="default optim.mode (constrained)")
     p.add_argument("--generations", type=int)
     p.add_argument("--pop", type=int)
-    p.add_argument("--seed", type=int, help="optimizer seed")
+    add_subject_options(p, seed_help="optimizer seed; default optim.seed")
     p.add_argument("--patient", help="label of the person on the rig (stored in the ledger)")
     p.add_argument("--out", default="rig-run", help="output folder (ledger, logs/)")
     p.add_argument("--resume", type=int, metavar="RUN_ID", help="continue a run")

@@ -1,33 +1,10 @@
-"""The Maxon EPOS 24/5 drive over CANopen (``canopen``): objects, units, start-up, cycle, stop.
+"""The Maxon EPOS 24/5 drive over CANopen (``canopen``): units, start-up, cycle, stop.
 
-The objects used (first-generation EPOS, a CiA 402 device; values from the rig's exported EPOS
-configuration where it has them):
-
-=========  =====================================  ======  ==========================================
-index      object                                 type    use
-=========  =====================================  ======  ==========================================
-0x1016:01  consumer heartbeat time                u32     master id << 16 | ms, written at start-up
-0x1017     producer heartbeat time                u16 ms  written at start-up (0 in the rig's file)
-0x1018     identity (vendor 0xFB = Maxon)         u32     read by ``wristsim rig check``
-0x2003:01  software version (0x2032 on the rig)   u16     read by ``wristsim rig check``
-0x2030     current mode setting value             i16 mA  RPDO 1 (the current command)
-0x6040     controlword                            u16     RPDO 1, and SDO during start-up
-0x6041     statusword                             u16     TPDO 1
-0x6060     modes of operation                     i8      -3 = current mode, written directly
-0x6064     position actual value                  i32 qc  TPDO 1
-0x606C     velocity actual value                  i32 rpm TPDO 2
-0x6078     current actual value                   i16 mA  TPDO 1
-0x6410:01  continuous current limit (5000 mA)     u16 mA  read by ``wristsim rig check``
-0x6410:02  output current limit (10000 mA)        u16 mA  read by ``wristsim rig check``
-=========  =====================================  ======  ==========================================
-
-PDOs (set up by :meth:`EposDriver.configure` over SDO): TPDO 1 (0x180 + id, synchronous,
-transmission type 1) maps position, current and statusword, as the rig's configuration does;
-TPDO 2 (0x280 + id, synchronous) maps the velocity; RPDO 1 (0x200 + id, asynchronous,
-type 255, applied on arrival as in the rig's configuration) maps the current set value and
-the controlword. Units are converted here, at the edge: quadrature counts and rpm at the
-motor to rad and rad/s at the handler (``rig.gear_ratio``, ``rig.encoder_counts_per_rev``),
-mA to A.
+The objects it uses, their PDO layout and the object dictionary are in
+:mod:`hardware.epos_objects` (shared with the emulator); the CiA 402 states and commands in
+:mod:`hardware.cia402`. Units are converted here, at the edge (:class:`EposUnits`):
+quadrature counts and rpm at the motor to rad and rad/s at the handler (``rig.gear_ratio``,
+``rig.encoder_counts_per_rev``), mA to A.
 
 ``canopen`` traps handled here: ``BaseNode402.op_mode`` refuses Maxon's negative modes, so
 0x6060 is written directly; a ``LocalNode`` (the emulator) sends no PDOs by itself; one
@@ -36,168 +13,62 @@ mA to A.
 
 from __future__ import annotations
 
-import struct
+import math
 import threading
 import time
 from dataclasses import dataclass
 
 import can
 import canopen
-from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable
-from canopen.objectdictionary import datatypes as dt
 
+from hardware.cia402 import (
+    CW_DISABLE_OPERATION,
+    CW_DISABLE_VOLTAGE,
+    CW_ENABLE_OPERATION,
+    CW_FAULT_RESET,
+    CW_QUICK_STOP,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    FAULT,
+    OPERATION_ENABLED,
+    READY_TO_SWITCH_ON,
+    SWITCH_ON_DISABLED,
+    SWITCHED_ON,
+    statusword_state,
+)
+from hardware.epos_objects import (
+    MODE_CURRENT,
+    RPDO1_FORMAT,
+    RPDO1_MAP,
+    TPDO1_FORMAT,
+    TPDO1_MAP,
+    TPDO2_FORMAT,
+    TPDO2_MAP,
+    epos_object_dictionary,
+)
 from wristsim.config import Config
 
-__all__ = [
-    "CW_DISABLE_OPERATION",
-    "CW_DISABLE_VOLTAGE",
-    "CW_ENABLE_OPERATION",
-    "CW_FAULT_RESET",
-    "CW_QUICK_STOP",
-    "CW_SHUTDOWN",
-    "CW_SWITCH_ON",
-    "MODE_CURRENT",
-    "RPDO1_FORMAT",
-    "TPDO1_FORMAT",
-    "TPDO2_FORMAT",
-    "DriveError",
-    "DriveSample",
-    "EposDriver",
-    "EposUnits",
-    "epos_object_dictionary",
-    "milliamps",
-    "statusword_state",
-]
-
-MODE_CURRENT = -3                 #: 0x6060: Maxon current mode (set value in 0x2030, mA)
-
-# CiA 402 controlword commands (bits 0-3 and 7)
-CW_SHUTDOWN = 0x06
-CW_SWITCH_ON = 0x07
-CW_ENABLE_OPERATION = 0x0F
-CW_DISABLE_OPERATION = 0x07
-CW_QUICK_STOP = 0x02
-CW_DISABLE_VOLTAGE = 0x00
-CW_FAULT_RESET = 0x80
-
-#: byte layouts of the PDOs (little endian, CANopen): position i32, current i16, statusword u16
-TPDO1_FORMAT = struct.Struct("<ihH")
-TPDO2_FORMAT = struct.Struct("<i")          #: velocity actual value, rpm
-RPDO1_FORMAT = struct.Struct("<hH")         #: current set value mA, controlword
-
-_TPDO1_MAP = ((0x6064, 32), (0x6078, 16), (0x6041, 16))
-_TPDO2_MAP = ((0x606C, 32),)
-_RPDO1_MAP = ((0x2030, 16), (0x6040, 16))
-
-# CiA 402 states from the statusword: (mask, value, name), first match wins
-_STATES = (
-    (0x4F, 0x00, "NOT READY TO SWITCH ON"),
-    (0x4F, 0x40, "SWITCH ON DISABLED"),
-    (0x6F, 0x21, "READY TO SWITCH ON"),
-    (0x6F, 0x23, "SWITCHED ON"),
-    (0x6F, 0x27, "OPERATION ENABLED"),
-    (0x6F, 0x07, "QUICK STOP ACTIVE"),
-    (0x4F, 0x0F, "FAULT REACTION ACTIVE"),
-    (0x4F, 0x08, "FAULT"),
-)
-
-
-def statusword_state(statusword: int) -> str:
-    """The CiA 402 state a statusword (0x6041) reports."""
-    for mask, value, name in _STATES:
-        if statusword & mask == value:
-            return name
-    return "UNKNOWN"
+__all__ = ["DriveError", "DriveSample", "EposDriver", "EposUnits"]
 
 
 class DriveError(RuntimeError):
     """The drive did not answer, refused a command or did not reach a CiA 402 state."""
 
 
-def _var(name: str, index: int, sub: int, dtype: int, access: str = "rw",
-         default: int | None = None, pdo: bool = False) -> ODVariable:
-    v = ODVariable(name, index, sub)
-    v.data_type, v.access_type, v.default, v.pdo_mappable = dtype, access, default, pdo
-    return v
-
-
-def _record(name: str, index: int, members: list[tuple[str, int, int, str, int | None]]
-            ) -> ODRecord:
-    rec = ODRecord(name, index)
-    for sub, (mname, dtype, _, access, default) in enumerate(members):
-        rec.add_member(_var(mname, index, sub, dtype, access, default))
-    return rec
-
-
-def epos_object_dictionary(node_id: int) -> ObjectDictionary:
-    """The EPOS objects this project uses, for the driver's ``RemoteNode`` and the emulator.
-
-    Defaults are those of the rig's exported EPOS configuration (device type 0x00020192,
-    vendor 0xFB, product 0x62110000, software 0x2032, 5000/10000 mA current limits, maximum
-    speed 5950 rpm, TPDO 1 = position + current + statusword); the PDO communication and
-    mapping records are the standard CiA 301 ones (4 + 4, up to 8 entries).
-    """
-    od = ObjectDictionary()
-    od.node_id = node_id
-    od.add_object(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", 0x00020192))
-    od.add_object(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
-    od.add_object(_record("Consumer heartbeat time", 0x1016, [
-        ("Number of entries", dt.UNSIGNED8, 0, "ro", 2),
-        ("Consumer 1 heartbeat time", dt.UNSIGNED32, 0, "rw", 0),
-        ("Consumer 2 heartbeat time", dt.UNSIGNED32, 0, "rw", 0)]))
-    od.add_object(_var("Producer heartbeat time", 0x1017, 0, dt.UNSIGNED16, "rw", 0))
-    od.add_object(_record("Identity", 0x1018, [
-        ("Number of entries", dt.UNSIGNED8, 0, "ro", 4),
-        ("Vendor ID", dt.UNSIGNED32, 0, "ro", 0x000000FB),
-        ("Product code", dt.UNSIGNED32, 0, "ro", 0x62110000),
-        ("Revision number", dt.UNSIGNED32, 0, "ro", 0x20320000),
-        ("Serial number", dt.UNSIGNED32, 0, "ro", 0)]))
-    for n in range(4):
-        od.add_object(_record(f"Receive PDO {n + 1} parameter", 0x1400 + n, [
-            ("Highest sub-index", dt.UNSIGNED8, 0, "ro", 2),
-            ("COB-ID", dt.UNSIGNED32, 0, "rw", 0x80000000 | (0x200 + 0x100 * n + node_id)),
-            ("Transmission type", dt.UNSIGNED8, 0, "rw", 255)]))
-        od.add_object(_mapping(f"Receive PDO {n + 1} mapping", 0x1600 + n))
-        od.add_object(_record(f"Transmit PDO {n + 1} parameter", 0x1800 + n, [
-            ("Highest sub-index", dt.UNSIGNED8, 0, "ro", 3),
-            ("COB-ID", dt.UNSIGNED32, 0, "rw", 0x80000000 | (0x180 + 0x100 * n + node_id)),
-            ("Transmission type", dt.UNSIGNED8, 0, "rw", 255),
-            ("Inhibit time", dt.UNSIGNED16, 0, "rw", 0)]))
-        od.add_object(_mapping(f"Transmit PDO {n + 1} mapping", 0x1A00 + n))
-    od.add_object(_record("Version numbers", 0x2003, [
-        ("Number of entries", dt.UNSIGNED8, 0, "ro", 2),
-        ("Software version", dt.UNSIGNED16, 0, "ro", 0x2032),
-        ("Hardware version", dt.UNSIGNED16, 0, "ro", 0x6211)]))
-    od.add_object(_var("Current mode setting value", 0x2030, 0, dt.INTEGER16, "rw", 0, True))
-    od.add_object(_var("Controlword", 0x6040, 0, dt.UNSIGNED16, "rw", 0, True))
-    od.add_object(_var("Statusword", 0x6041, 0, dt.UNSIGNED16, "ro", 0x0040, True))
-    od.add_object(_var("Modes of operation", 0x6060, 0, dt.INTEGER8, "rw", 1))
-    od.add_object(_var("Modes of operation display", 0x6061, 0, dt.INTEGER8, "ro", 1))
-    od.add_object(_var("Position actual value", 0x6064, 0, dt.INTEGER32, "ro", 0, True))
-    od.add_object(_var("Velocity actual value", 0x606C, 0, dt.INTEGER32, "ro", 0, True))
-    od.add_object(_var("Current actual value", 0x6078, 0, dt.INTEGER16, "ro", 0, True))
-    od.add_object(_record("Motor data", 0x6410, [
-        ("Number of entries", dt.UNSIGNED8, 0, "ro", 4),
-        ("Continuous current limit", dt.UNSIGNED16, 0, "rw", 5000),
-        ("Output current limit", dt.UNSIGNED16, 0, "rw", 10000),
-        ("Pole pair number", dt.UNSIGNED8, 0, "rw", 1),
-        ("Maximal speed in current mode", dt.UNSIGNED32, 0, "rw", 5950)]))
-    return od
-
-
-def _mapping(name: str, index: int) -> ODRecord:
-    arr = ODRecord(name, index)
-    arr.add_member(_var("Number of mapped objects", index, 0, dt.UNSIGNED8, "rw", 0))
-    for sub in range(1, 9):
-        arr.add_member(_var(f"Mapped object {sub}", index, sub, dt.UNSIGNED32, "rw", 0))
-    return arr
-
-
 @dataclass(frozen=True)
 class EposUnits:
     """Unit conversion at the edge: drive units (qc, rpm, mA) to SI at the handler.
 
-    ``rad_per_qc = 2 pi / (cpr k_r)``; ``rad_s_per_rpm = 2 pi / (60 k_r)``.
+    The one place where drive units become SI (and back): ``rad_per_qc`` is the encoder
+    step ``rig.encoder_step`` = ``2 pi / (cpr k_r)`` [rad/qc]; ``rad_s_per_rpm = 2 pi /
+    (60 k_r)`` [rad/s per rpm]; currents are mA on the bus, A everywhere else.
+
+    Attributes
+    ----------
+    rad_per_qc : float
+        Handler angle of one quadrature count [rad].
+    rad_s_per_rpm : float
+        Handler velocity of one motor rpm [rad/s].
     """
 
     rad_per_qc: float
@@ -205,12 +76,11 @@ class EposUnits:
 
     @classmethod
     def from_config(cls, cfg: Config) -> EposUnits:
+        """The conversion of ``rig.gear_ratio`` and ``rig.encoder_counts_per_rev`` (> 0)."""
         rig = cfg.rig
-        cpr = rig.encoder_counts_per_rev
-        if cpr <= 0:
+        if rig.encoder_counts_per_rev <= 0:
             raise ValueError("the rig needs rig.encoder_counts_per_rev > 0 (quadrature counts)")
-        two_pi = 2.0 * 3.141592653589793
-        return cls(two_pi / (cpr * rig.gear_ratio), two_pi / (60.0 * rig.gear_ratio))
+        return cls(rig.encoder_step, 2.0 * math.pi / (60.0 * rig.gear_ratio))
 
     def angle(self, qc: int) -> float:
         """Handler angle [rad] from the position actual value [qc, motor side]."""
@@ -228,21 +98,41 @@ class EposUnits:
         """Velocity actual value [rpm] of a handler velocity [rad/s] (nearest rpm)."""
         return round(velocity_rad_s / self.rad_s_per_rpm)
 
+    @staticmethod
+    def amps(current_ma: int) -> float:
+        """Motor current [A] of a drive current value [mA] (0x2030, 0x6078, 0x6410)."""
+        return current_ma / 1000.0
 
-def milliamps(current_a: float) -> int:
-    """The current set value [mA, int16] nearest to ``current_a`` [A]."""
-    return max(-32768, min(32767, round(current_a * 1000.0)))
+    @staticmethod
+    def milliamps(current_a: float) -> int:
+        """The drive current value [mA, int16] nearest to ``current_a`` [A]."""
+        return max(-32768, min(32767, round(current_a * 1000.0)))
 
 
 @dataclass(frozen=True)
 class DriveSample:
-    """One cycle's TPDOs in SI: handler angle [rad], velocity [rad/s], current [A], status."""
+    """One cycle's TPDOs as the drive sent them, in drive units (:class:`EposUnits`
+    converts them to SI).
+
+    Attributes
+    ----------
+    position_qc : int
+        Position actual value 0x6064 [qc, motor side].
+    velocity_rpm : int
+        Velocity actual value 0x606C [rpm, motor side].
+    current_ma : int
+        Current actual value 0x6078 [mA].
+    statusword : int
+        Statusword 0x6041.
+    received : float
+        ``time.monotonic()`` when the later of the two TPDOs arrived [s].
+    """
 
     position_qc: int
     velocity_rpm: int
     current_ma: int
     statusword: int
-    received: float          #: time.monotonic() when the later of the two TPDOs arrived
+    received: float
 
 
 class EposDriver:
@@ -344,9 +234,9 @@ class EposDriver:
             # the drive watches this controller's heartbeat: if the controller dies (even
             # SIGKILL), the drive faults and drops the current by itself
             sdo[0x1016][1].raw = (hw.master_node_id << 16) | hw.heartbeat_consumer_ms
-            self._map(self.node.tpdo[1], _TPDO1_MAP, trans_type=1)
-            self._map(self.node.tpdo[2], _TPDO2_MAP, trans_type=1)
-            self._map(self.node.rpdo[1], _RPDO1_MAP, trans_type=255)
+            self._map(self.node.tpdo[1], TPDO1_MAP, trans_type=1)
+            self._map(self.node.tpdo[2], TPDO2_MAP, trans_type=1)
+            self._map(self.node.rpdo[1], RPDO1_MAP, trans_type=255)
             for n in (3, 4):
                 self._disable(self.node.tpdo[n])
             for n in (2, 3, 4):
@@ -407,13 +297,13 @@ class EposDriver:
     def enable(self) -> None:
         """CiA 402 up to OPERATION ENABLED (fault reset first if the drive is in FAULT)."""
         try:
-            if statusword_state(self.statusword()) == "FAULT":
+            if statusword_state(self.statusword()) == FAULT:
                 self.node.sdo[0x6040].raw = CW_DISABLE_VOLTAGE
-                self._controlword_sdo(CW_FAULT_RESET, "SWITCH ON DISABLED")  # rising bit 7
+                self._controlword_sdo(CW_FAULT_RESET, SWITCH_ON_DISABLED)    # rising bit 7
             self.command(0.0, CW_DISABLE_VOLTAGE)
-            self._controlword_sdo(CW_SHUTDOWN, "READY TO SWITCH ON")
-            self._controlword_sdo(CW_SWITCH_ON, "SWITCHED ON")
-            self._controlword_sdo(CW_ENABLE_OPERATION, "OPERATION ENABLED")
+            self._controlword_sdo(CW_SHUTDOWN, READY_TO_SWITCH_ON)
+            self._controlword_sdo(CW_SWITCH_ON, SWITCHED_ON)
+            self._controlword_sdo(CW_ENABLE_OPERATION, OPERATION_ENABLED)
         except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
             raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
 
@@ -443,7 +333,7 @@ class EposDriver:
 
     def command(self, current_a: float, controlword: int | None = None) -> int:
         """Send RPDO 1: current set value [A -> mA] and controlword; returns the mA sent."""
-        ma = milliamps(current_a)
+        ma = self.units.milliamps(current_a)
         if controlword is not None:
             self.controlword = controlword
         self.send_raw(self.rpdo_cob, RPDO1_FORMAT.pack(ma, self.controlword))

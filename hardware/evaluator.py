@@ -109,7 +109,7 @@ class RigEvaluator:
                 log.replace(kept)
                 raise MovementAborted(req, res.stopped_by, kept)
             rows = res.rows
-            trace = {"t": rows["t"], "q": rows["q"], "qdot": rows["qvel"],
+            trace = {"t": rows["t"], "q": rows["q"], "qvel": rows["qvel"],
                      "tau_meas": rows["tau"], "current": rows["current"],
                      "current_cmd": rows["current_cmd"]}
             yield EvalOutcome(req, f["tau_rms"], f["T_total"], f["unstable"], f["reason"],

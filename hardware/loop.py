@@ -32,12 +32,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.rig import FLAGS, Rig
-from hardware.supervisor import Supervisor
+from hardware.supervisor import OPERATOR_ABORT, Supervisor
 from wristsim.config import Config
 from wristsim.control import AdmittanceController
 from wristsim.errors import InputError
 from wristsim.passivity import margin
-from wristsim.sim.task import MovementMetrics, Task
+from wristsim.sim.task import MovementMetrics, Task, movement_ticks
 from wristsim.tick import closed_loop
 
 __all__ = ["MovementResult", "NonPassiveRefused", "Pacer", "RigPlant", "StartRefused",
@@ -210,36 +210,80 @@ class RigPlant:
 
 def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
                 allow_non_passive: bool = False) -> float:
-    """The passivity margin of ``(B, K)``; raises :class:`NonPassiveRefused` if negative
-    (unless ``allow_non_passive``). Called before anything moves."""
+    """The passivity margin of ``(B, K)``, refused if negative. Called before anything moves.
+
+    Parameters
+    ----------
+    cfg : Config
+    B, K : float
+        Admittance damping [Nms/rad] and stiffness [Nm/rad].
+    criterion : str, optional
+        Passivity criterion; default ``passivity.criterion``.
+    allow_non_passive : bool
+        Return a negative margin instead of refusing it.
+
+    Returns
+    -------
+    float
+        The margin (>= 0: passive).
+
+    Raises
+    ------
+    NonPassiveRefused
+        The margin is negative and ``allow_non_passive`` is False.
+    """
     crit = criterion or cfg.passivity.criterion
     m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
+    _refuse_non_passive(B, K, crit, m, allow_non_passive)
+    return m
+
+
+def _refuse_non_passive(B: float, K: float, crit: str, m: float,
+                        allow_non_passive: bool) -> None:
     if not m >= 0 and not allow_non_passive:
         raise NonPassiveRefused(f"B = {B:g} Nms/rad, K = {K:g} Nm/rad is not passive under the "
                                 f"'{crit}' criterion (margin {m:.3g}): refused before any "
                                 "motion (--allow-non-passive overrides)")
-    return m
 
 
 def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                  realtime: bool, criterion: str | None = None,
                  allow_non_passive: bool = False,
-                 supervisor: Supervisor | None = None) -> MovementResult:
+                 supervisor: Supervisor | None = None,
+                 passivity_margin: float | None = None) -> MovementResult:
     """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
 
-    The gains are checked against the passivity criterion and the handler's angle
-    ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive is enabled; then
-    :func:`wristsim.tick.closed_loop` runs the rig for at most ``task.timeout``.
-    The task's targets are the game's, ``task.target_flexion/target_extension``.
-    ``supervisor`` defaults to :class:`hardware.supervisor.Supervisor`
-    (the loop benchmark passes one that only counts).
+    The gains are checked against the passivity criterion (:func:`check_gains`) and the
+    handler's angle ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive
+    is enabled; then :func:`wristsim.tick.closed_loop` runs the rig for at most
+    ``task.timeout`` (:func:`wristsim.sim.task.movement_ticks` ticks). The task's targets are
+    the game's, ``task.target_flexion/target_extension``.
+
+    Parameters
+    ----------
+    supervisor : Supervisor, optional
+        Default :class:`hardware.supervisor.Supervisor` (the loop benchmark passes one that
+        only counts).
+    passivity_margin : float, optional
+        The gains' margin under ``criterion`` if the caller has computed it already with
+        :func:`check_gains` (it is then not computed again; a negative one is still refused
+        unless ``allow_non_passive``).
+
+    Raises
+    ------
+    NonPassiveRefused, StartRefused
+        Before any frame goes out.
     """
-    check_gains(cfg, B, K, criterion, allow_non_passive)
+    if passivity_margin is None:
+        check_gains(cfg, B, K, criterion, allow_non_passive)
+    else:
+        _refuse_non_passive(B, K, criterion or cfg.passivity.criterion, passivity_margin,
+                            allow_non_passive)
     if abs(theta0) > cfg.hardware.start_tolerance:
         raise StartRefused(f"the handler is at {theta0:.3f} rad: bring it within "
                            f"{cfg.hardware.start_tolerance:g} rad of neutral to start")
     period = cfg.control.period
-    n_ticks = int(np.ceil(cfg.task.timeout / period)) + 1
+    n_ticks = movement_ticks(cfg)
     controller = AdmittanceController(cfg, B, K)
     controller.reset(theta0)
     task = Task(cfg, 1)
@@ -249,7 +293,7 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     try:
         closed_loop(plant, controller, n_ticks)
     except KeyboardInterrupt:
-        plant.abort("operator-abort")
+        plant.abort(OPERATOR_ABORT)
     except BaseException:
         plant.abort("exception")
         raise

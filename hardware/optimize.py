@@ -19,14 +19,16 @@ from hardware.evaluator import RigEvaluator
 from hardware.loop import NonPassiveRefused, check_gains
 from hardware.session import RigSession
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.runner import Run, drive, subject_record
+from optim.runner import Run, drive, resume_config, subject_record
 from wristsim.config import Config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 __all__ = ["HARDWARE_KEYS", "rig_optimize"]
 
 #: config keys a resumed rig session may change (the bus the rig is on today)
 HARDWARE_KEYS = ("interface", "channel")
+#: the ledger event that records a run's ``--allow-non-passive``
+_ALLOW_EVENT = "rig: --allow-non-passive"
 
 
 def _check_mode(cfg: Config, allow_non_passive: bool) -> None:
@@ -77,25 +79,9 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
     ledger = Ledger(out / LEDGER_NAME)
     try:
         if resume is None:
-            subjects = sample_subjects(np.random.default_rng(subject_seed), 1, population)
-            record = subject_record(subjects, population, subject_seed, 0)
-            record["patient"] = patient
-            record["rig"] = True
-            run = Run.create(ledger, cfg, cfg.optim.mode, cfg.passivity.criterion,
-                             cfg.optim.seed, record)
-            if allow_non_passive:
-                ledger.event(run.run_id, "rig: --allow-non-passive: controllers the criterion "
-                             "calls non-passive may run on the rig")
+            run = _new_run(ledger, cfg, population, subject_seed, patient, allow_non_passive)
         else:
-            row = ledger.run(resume)
-            snapshot = Config.from_dict(row["config"])
-            changes = {f"hardware.{k}": v for k, v in (hardware or {}).items()
-                       if k in HARDWARE_KEYS and getattr(snapshot.hardware, k) != v}
-            cfg = snapshot.with_overrides(changes) if changes else snapshot
-            run = Run.resume(ledger, resume, cfg, force=bool(changes))
-            allow_non_passive = allow_non_passive or any(
-                e.startswith("rig: --allow-non-passive") for e in ledger.events(resume))
-            _check_mode(run.cfg, allow_non_passive)
+            run, allow_non_passive = _resumed_run(ledger, resume, hardware, allow_non_passive)
         label = run.subject_info.get("patient") or (
             f"{run.subject_info['population']}#{run.subject_info['subject_seed']}")
         ledger.event(run.run_id, f"rig session on {run.cfg.hardware.interface}:"
@@ -104,21 +90,56 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
             evaluator = RigEvaluator(session, out / "logs", run.mode, run.criterion,
                                      allow_non_passive=allow_non_passive, prompt=prompt,
                                      progress=progress, subject_label=label)
-
-            def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
-                if progress is not None:
-                    done = [x for x in rows if x["completed"]]
-                    best = (f", lowest tau_rms {min(x['tau_rms'] for x in done):.4f} Nm"
-                            if done else "")
-                    print(f"generation {r.done_generations}/{r.generations} of run "
-                          f"{r.run_id} done: {len(rows)} movements, {len(done)} completed"
-                          f"{best}", file=progress, flush=True)
-
             try:
-                drive([run], evaluator, on_generation=on_generation)
+                drive([run], evaluator, on_generation=_generation_report(progress))
             except Exception as exc:
                 ledger.event(run.run_id, f"rig session stopped: {exc}")
                 raise
         return run.run_id
     finally:
         ledger.close()
+
+
+def _new_run(ledger: Ledger, cfg: Config, population: str, subject_seed: int, patient: str,
+             allow_non_passive: bool) -> Run:
+    """Create the run: its simulated subject (the emulated rig's), the person's label."""
+    subjects = sample_subjects(np.random.default_rng(subject_seed), 1, population)
+    record = subject_record(subjects, population, subject_seed, 0)
+    record["patient"] = patient
+    record["rig"] = True
+    run = Run.create(ledger, cfg, cfg.optim.mode, cfg.passivity.criterion, cfg.optim.seed,
+                     record, allow_non_passive=allow_non_passive)
+    if allow_non_passive:
+        ledger.event(run.run_id, f"{_ALLOW_EVENT}: controllers the criterion calls "
+                     "non-passive may run on the rig")
+    return run
+
+
+def _resumed_run(ledger: Ledger, resume: int, hardware: dict[str, Any] | None,
+                 allow_non_passive: bool) -> tuple[Run, bool]:
+    """Resume a run with its snapshot (this session's bus recorded as a forced change) and
+    whether it allows non-passive controllers (this session's flag or the run's)."""
+    row = ledger.run(resume)
+    snapshot = resume_config(row["config"])
+    changes = {f"hardware.{k}": v for k, v in (hardware or {}).items()
+               if k in HARDWARE_KEYS and getattr(snapshot.hardware, k) != v}
+    cfg = resume_config(snapshot, overrides=changes)
+    run = Run.resume(ledger, resume, cfg, force=bool(changes))
+    allow_non_passive = allow_non_passive or row["allow_non_passive"]
+    _check_mode(run.cfg, allow_non_passive)
+    return run, allow_non_passive
+
+
+def _generation_report(progress: TextIO | None) -> Callable[[Run, list[dict[str, Any]]], None]:
+    """The runner's ``on_generation``: one line per finished generation on ``progress``."""
+
+    def on_generation(r: Run, rows: list[dict[str, Any]]) -> None:
+        if progress is not None:
+            done = [x for x in rows if x["completed"]]
+            best = (f", lowest tau_rms {min(x['tau_rms'] for x in done):.4f} Nm"
+                    if done else "")
+            print(f"generation {r.done_generations}/{r.generations} of run "
+                  f"{r.run_id} done: {len(rows)} movements, {len(done)} completed"
+                  f"{best}", file=progress, flush=True)
+
+    return on_generation

@@ -26,12 +26,19 @@ import canopen
 import numpy as np
 
 from hardware.ati import STATUS_ERROR, AtiDriver, Calibration
-from hardware.epos import DriveSample, EposDriver, statusword_state
+from hardware.cia402 import (
+    FAULT,
+    FAULT_REACTION_ACTIVE,
+    OPERATION_ENABLED,
+    STATUSWORD,
+    statusword_state,
+)
+from hardware.epos import DriveSample, EposDriver
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.sim.subjects import Subjects
 
-__all__ = ["FLAGS", "CanRig", "Rig", "RigReading", "SimRig", "flag_names"]
+__all__ = ["FLAGS", "CanRig", "Rig", "RigReading", "SimRig"]
 
 
 #: Bits of a cycle's ``flags`` (logged per row as an integer).
@@ -46,11 +53,6 @@ FLAGS = {
     "late": 1 << 7,                # the cycle started a whole period after its slot
     "stop": 1 << 8,                # the supervisor stopped the motor at this tick
 }
-
-
-def flag_names(flags: int) -> list[str]:
-    """Names of the bits set in ``flags``."""
-    return [name for name, bit in FLAGS.items() if flags & bit]
 
 
 @dataclass(frozen=True)
@@ -181,7 +183,7 @@ class SimRig:
 
     def read(self, k: int, deadline: float) -> RigReading:
         theta, qvel, tau = self.sample(k)
-        return RigReading(theta, qvel, tau, self._current, 0x27, 0)
+        return RigReading(theta, qvel, tau, self._current, STATUSWORD[OPERATION_ENABLED], 0)
 
     def command_current(self, k: int, current_a: float) -> float:
         self.apply(k, current_a)
@@ -295,10 +297,10 @@ class CanRig:
         else:
             u = epos.units
             q, qvel = u.angle(d.position_qc - self.offset_qc), u.velocity(d.velocity_rpm)
-            current, sw = d.current_ma / 1000.0, d.statusword
+            current, sw = u.amps(d.current_ma), d.statusword
             state = statusword_state(sw)
-            if state == "FAULT" or state == "FAULT REACTION ACTIVE" or (
-                    self.enabled and state != "OPERATION ENABLED"):
+            if state in (FAULT, FAULT_REACTION_ACTIVE) or (
+                    self.enabled and state != OPERATION_ENABLED):
                 flags |= FLAGS["drive-fault"]
         tau = nan
         if r is None:
@@ -313,7 +315,7 @@ class CanRig:
         return RigReading(q, qvel, tau, current, sw, flags)
 
     def command_current(self, k: int, current_a: float) -> float:
-        return self.epos.command(current_a) / 1000.0
+        return self.epos.units.amps(self.epos.command(current_a))
 
     def safe_stop(self) -> None:
         if self.epos is not None and self.network is not None:

@@ -2,7 +2,7 @@
 
 :class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
 that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
-(:func:`wristsim.riglogs.format.write_movement_log`: the format the project's log reader reads) and
+(:func:`wristsim.riglogs.writer.write_movement_log`: the format the project's log reader reads) and
 measures how many periods a stop took on the bus. The rig evaluator
 (:mod:`hardware.evaluator`) and ``wristsim rig optimize`` (:mod:`hardware.optimize`) run
 their movements through it.
@@ -18,11 +18,12 @@ from typing import Any
 import numpy as np
 
 from hardware.emulator.faults import Fault
-from hardware.loop import MovementResult, run_movement
+from hardware.loop import MovementResult, check_gains, run_movement
 from hardware.rig import FLAGS, CanRig, SimRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
-from wristsim.riglogs.format import MovementLog, write_movement_log
+from wristsim.riglogs.format import MovementLog
+from wristsim.riglogs.writer import write_movement_log
 from wristsim.sim.subjects import Subjects
 
 __all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
@@ -111,18 +112,20 @@ class RigSession:
     def movement(self, B: float, K: float, log: Path, meta: dict[str, Any], *,
                  subject: Subjects | None = None,
                  rng: np.random.Generator | Sequence[SeedLike] | None = None,
-                 criterion: str | None = None, allow_non_passive: bool = False
-                 ) -> MovementRun:
+                 criterion: str | None = None, allow_non_passive: bool = False,
+                 passivity_margin: float | None = None) -> MovementRun:
         """Run one movement and write its CSV to ``log``.
 
         On the emulated rig ``subject`` and ``rng`` make the simulated movement; on the real
         rig they are ignored. The targets are the game's (``task.target_flexion`` and
-        ``task.target_extension``), the same for every subject.
+        ``task.target_extension``), the same for every subject. The gains are checked
+        (:func:`hardware.loop.check_gains`) once, before anything moves; a caller that has
+        checked them already passes their ``passivity_margin`` under ``criterion``.
         """
-        from hardware.loop import check_gains
-
         cfg = self.cfg
-        m = check_gains(cfg, B, K, criterion, allow_non_passive)     # before anything moves
+        m = passivity_margin
+        if m is None:
+            m = check_gains(cfg, B, K, criterion, allow_non_passive)
         start_tick = 0
         if self.bench is not None:
             if subject is None or rng is None:
@@ -131,7 +134,7 @@ class RigSession:
             start_tick = self.bench.session_tick + 1
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
-                           allow_non_passive=allow_non_passive)
+                           allow_non_passive=allow_non_passive, passivity_margin=m)
         latency = None
         if self.bench is not None:
             self.rig.angle_now()     # an SDO round trip: the emulator has seen every frame

@@ -26,10 +26,14 @@ unstable:<reason>    the task ended the movement as unstable (e.g. ``unstable:os
 operator-abort       Ctrl-C (raised in the loop, see :mod:`hardware.loop`)
 ==================== ==========================================================================
 
-Reasons from ``rx-exception`` to ``encoder-jump`` and ``operator-abort`` are faults of the
-rig, not of the controller (:data:`RIG_FAULTS`): an optimization does not score the
-individual on them and runs it again when the run is resumed. The others are the
-controller's doing and are scored as unstable movements.
+The reasons come in named groups: :data:`FLAG_REASONS` (the CAN layer's cycle flags, from
+``rx-exception`` to ``sensor-error``), :data:`READING_FAULTS` (``non-finite``,
+``absurd-torque``, ``encoder-jump``: the reading itself is wrong), :data:`LIMIT_REASONS`
+(``range-limit`` to ``energy-bound``) and :data:`OPERATOR_ABORT`. The first two and the
+operator's abort are faults of the rig, not of the controller (:data:`RIG_FAULTS`): an
+optimization does not score the individual on them and runs it again when the run is
+resumed. The limits and the task's ``unstable:<reason>`` are the controller's doing
+(:data:`CONTROLLER_STOPS`) and are scored as unstable movements.
 """
 
 from __future__ import annotations
@@ -38,17 +42,26 @@ import math
 
 from hardware.rig import FLAGS, RigReading
 from wristsim.config import Config
-from wristsim.sim.task import REASONS, Task
+from wristsim.sim.task import REASONS, Task, energy_bound_exceeded
 
-__all__ = ["RIG_FAULTS", "STOP_REASONS", "Supervisor"]
+__all__ = ["CONTROLLER_STOPS", "FLAG_REASONS", "LIMIT_REASONS", "OPERATOR_ABORT",
+           "READING_FAULTS", "RIG_FAULTS", "STOP_REASONS", "Supervisor"]
 
-STOP_REASONS = ("rx-exception", "heartbeat-timeout", "drive-timeout", "drive-fault",
-                "sensor-timeout", "sensor-corrupt", "sensor-error", "non-finite",
-                "absurd-torque", "encoder-jump", "range-limit", "velocity-limit",
-                "current-limit", "energy-bound", "operator-abort")
-RIG_FAULTS = frozenset(STOP_REASONS[:10]) | {"operator-abort"}
-_FLAG_REASONS = ("rx-exception", "heartbeat-timeout", "drive-timeout", "drive-fault",
-                 "sensor-timeout", "sensor-corrupt", "sensor-error")
+#: rig faults the CAN layer reports as cycle flags (:data:`hardware.rig.FLAGS`), in order
+FLAG_REASONS = ("rx-exception", "heartbeat-timeout", "drive-timeout", "drive-fault",
+                "sensor-timeout", "sensor-corrupt", "sensor-error")
+#: rig faults the supervisor finds in the reading itself, in order
+READING_FAULTS = ("non-finite", "absurd-torque", "encoder-jump")
+#: the controller's doing: the rig's limits and the passivity observer, in order
+LIMIT_REASONS = ("range-limit", "velocity-limit", "current-limit", "energy-bound")
+#: Ctrl-C during a movement (raised in the loop, :mod:`hardware.loop`)
+OPERATOR_ABORT = "operator-abort"
+#: every stop reason except ``unstable:<reason>``, the first listed wins
+STOP_REASONS = (*FLAG_REASONS, *READING_FAULTS, *LIMIT_REASONS, OPERATOR_ABORT)
+#: stops that say nothing about the controller: not scored, run again on resume
+RIG_FAULTS = frozenset((*FLAG_REASONS, *READING_FAULTS, OPERATOR_ABORT))
+#: stops the controller caused, scored as unstable (and every ``unstable:<reason>``)
+CONTROLLER_STOPS = frozenset(LIMIT_REASONS)
 _UNSTABLE_CODES = {REASONS.index(r): r for r in ("range_of_motion", "velocity", "oscillation",
                                                   "energy")}
 
@@ -63,13 +76,13 @@ class Supervisor:
     """
 
     def __init__(self, cfg: Config) -> None:
-        self.hw, self.energy_bound = cfg.hardware, cfg.task.energy_bound
+        self.cfg, self.hw = cfg, cfg.hardware
         self._q_prev: float | None = None
 
     def check(self, r: RigReading, task: Task | None = None) -> str:
         """The first stop reason this reading (and the task's state after it) calls for."""
         hw = self.hw
-        for name in _FLAG_REASONS:
+        for name in FLAG_REASONS:
             if r.flags & FLAGS[name]:
                 return name
         if not all(math.isfinite(v) for v in (r.q, r.qvel, r.tau, r.current)):
@@ -86,7 +99,7 @@ class Supervisor:
         if abs(r.current) > hw.current_limit:
             return "current-limit"
         if task is not None:
-            if task.energy[0] < -self.energy_bound:
+            if energy_bound_exceeded(self.cfg, task.energy[0]):
                 return "energy-bound"
             code = int(task.reason_code[0])
             if not task.active[0] and code in _UNSTABLE_CODES:

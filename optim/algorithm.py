@@ -5,6 +5,9 @@
   on every offspring (:class:`optim.repair.PassiveRepair`).
 - ``penalty``: pymoo's constrained domination with ``G = -tanh(margin / scale) <= 0``.
 - ``fixed``: no algorithm (the benchmark's constant gains, :mod:`optim.runner`).
+
+The modes are :data:`wristsim.config.MODES`; which of them depend on the criterion,
+:func:`wristsim.config.criterion_matters`.
 """
 
 from __future__ import annotations
@@ -18,8 +21,7 @@ from optim.repair import PassiveRepair
 from optim.space import GainSpace
 from wristsim.config import MODES, Config
 
-__all__ = ["MODES", "constraint_values", "make_algorithm"]
-
+__all__ = ["constraint_values", "make_algorithm"]
 
 
 def constraint_values(cfg: Config, margin: np.ndarray) -> np.ndarray:
@@ -38,7 +40,7 @@ def make_algorithm(cfg: Config, mode: str, criterion: str, seed: int
     """A set-up NSGA-II (ask-and-tell, no termination: the runner counts generations)."""
     if mode not in MODES or mode == "fixed":
         raise ValueError(f"mode {mode!r} has no algorithm; algorithm modes: "
-                         "unconstrained, constrained, penalty")
+                         + ", ".join(m for m in MODES if m != "fixed"))
     space = GainSpace.from_config(cfg)
     problem = AdmittanceProblem(space, with_constraint=mode == "penalty")
     kwargs = {}

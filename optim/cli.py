@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 from optim.ledger import LEDGER_NAME, Ledger
 from wristsim.cli.common import (
     UsageError,
-    add_common_options,
+    add_command,
+    add_subject_options,
     check_population,
     config_from_args,
     prepare_out_dir,
@@ -70,7 +71,7 @@ def _print_optimize(res: OptimizeResult) -> None:
 
 def cmd_optimize(args: argparse.Namespace) -> int:
     from optim.paper.session import optimize
-    from optim.repair import check_box_has_passive
+    from optim.runner import check_start, resume_config
 
     if args.resume is not None:
         out = _ledger_dir(args.out)
@@ -80,11 +81,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         if args.config or changes:
             # the run's own snapshot, with what this command line changes on top
             with Ledger(out / LEDGER_NAME) as ledger:
-                cfg = Config.from_dict(ledger.run(args.resume)["config"])
-            if args.config:
-                cfg = cfg.with_file(args.config)
-            if changes:
-                cfg = cfg.with_overrides(changes)
+                snapshot = ledger.run(args.resume)["config"]
+            cfg = resume_config(snapshot, args.config, changes)
         res = optimize(out, resume=args.resume, cfg=cfg, generations=args.generations,
                        force=args.force, rrd=_rrd(args), serve=args.serve,
                        connect=args.connect, progress=sys.stderr)
@@ -92,8 +90,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         return 0
     cfg = _config(args)
     population = check_population(args.population)
-    if cfg.optim.mode == "constrained":
-        check_box_has_passive(cfg, cfg.passivity.criterion)
+    check_start(cfg, cfg.optim.mode, cfg.passivity.criterion)      # before anything is written
     rrd = _rrd(args)
     out = prepare_out_dir(args.out)
     res = optimize(out, cfg=cfg, population=population, subject_seed=args.subject_seed,
@@ -104,13 +101,13 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from optim.paper.compare import compare
-    from optim.repair import check_box_has_passive
+    from optim.runner import check_start
 
     cfg = _config(args)
     if args.subjects < 1:
         raise UsageError("--subjects must be >= 1")
     population = check_population(args.population)
-    check_box_has_passive(cfg, cfg.passivity.criterion)
+    check_start(cfg, "constrained", cfg.passivity.criterion)     # before anything is written
     rrd = _rrd(args)
     out = prepare_out_dir(args.out)
     res = compare(cfg, out, n_subjects=args.subjects, population=population,
@@ -131,7 +128,7 @@ def cmd_table1_ci(args: argparse.Namespace) -> int:
     """Table I pooled over several ``compare`` output folders, with 95 % CIs."""
     import json
 
-    from optim.paper.pooled import pooled_table1
+    from optim.paper.pooled import pooled_markdown, pooled_table1
 
     for d in args.dirs:
         if not (Path(d) / LEDGER_NAME).is_file():
@@ -140,51 +137,38 @@ def cmd_table1_ci(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print("| stage | movements | subjects x seeds | tau_rms [Nm] (95 % CI) | T_total [s] (95 % CI) "
-          "| non-passive | unstable |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['stage']} | {r['movements']} | {r['units']} | {r['tau_rms_mean']:.3f} +- "
-              f"{r['tau_rms_sd']:.3f} ({r['tau_rms_ci'][0]:.3f}-{r['tau_rms_ci'][1]:.3f}) | "
-              f"{r['T_total_mean']:.2f} +- {r['T_total_sd']:.2f} ({r['T_total_ci'][0]:.2f}-"
-              f"{r['T_total_ci'][1]:.2f}) | {r['non_passive']} | {r['unstable']} |")
+    print(pooled_markdown(rows))
     return 0
 
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``optimize`` and ``compare`` to the ``wristsim`` command line."""
-    p = sub.add_parser("optimize", help="NSGA-II over Z = [B_y, K_y] for one simulated subject")
-    add_common_options(p)
+    p = add_command(sub, handlers, "optimize", cmd_optimize,
+                    help="NSGA-II over Z = [B_y, K_y] for one simulated subject")
     p.add_argument("--mode", choices=MODES, help="default: optim.mode (constrained)")
     p.add_argument("--criterion", choices=CRITERIA, help="default: passivity.criterion")
     p.add_argument("--repair", choices=REPAIRS, help="default: optim.repair")
-    p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
-    p.add_argument("--population", default="healthy")
+    add_subject_options(p)
     p.add_argument("--generations", type=int, help="default: optim.generations (10)")
     p.add_argument("--pop", type=int, help="individuals per generation (optim.pop_size, 5)")
-    p.add_argument("--seed", type=int, help="optimizer and noise seed (optim.seed)")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder")
     p.add_argument("--resume", type=int, metavar="RUN_ID", help="continue a run of DIR")
     p.add_argument("--force", action="store_true",
                    help="resume although the config differs from the run's snapshot")
     _viz_options(p)
-    handlers["optimize"] = cmd_optimize
 
-    p = sub.add_parser("compare", help="the paper's protocol and Table I per simulated subject")
-    add_common_options(p)
+    p = add_command(sub, handlers, "compare", cmd_compare,
+                    help="the paper's protocol and Table I per simulated subject")
     p.add_argument("--subjects", type=int, default=3, help="number of subjects")
-    p.add_argument("--population", default="healthy")
-    p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
-    p.add_argument("--seed", type=int, help="optimizer and noise seed (optim.seed)")
+    add_subject_options(p)
     p.add_argument("--criterion", choices=CRITERIA, help="boundary of the constrained runs")
     p.add_argument("--generations", type=int, help="default: optim.generations (10)")
     p.add_argument("--pop", type=int, help="individuals per generation (optim.pop_size, 5)")
     p.add_argument("--out", default="out/compare", metavar="DIR", help="output folder")
     p.add_argument("--rrd", metavar="PATH", help="Rerun recording (default: DIR/recording.rrd)")
-    handlers["compare"] = cmd_compare
 
-    p = sub.add_parser("table1-ci", help="Table I pooled over compare folders (seeds), 95 %% CIs")
+    p = add_command(sub, handlers, "table1-ci", cmd_table1_ci,
+                    help="Table I pooled over compare folders (seeds), 95 %% CIs", common=False)
     p.add_argument("dirs", nargs="+", metavar="DIR", help="wristsim compare output folders")
     p.add_argument("--json", action="store_true", help="print a JSON array")
-    handlers["table1-ci"] = cmd_table1_ci
 

@@ -1,18 +1,29 @@
 """The durable ledger: one SQLite file per output folder (``ledger.sqlite``, WAL mode).
 
+Every table of the project and every SQL statement are here, behind named methods.
+
 Tables
 ------
-``runs``          id, mode, criterion, seed, subject (JSON), config (JSON snapshot),
-                  config_digest, schema_version, status, generations, pop_size, created
-``evaluations``   run_id, generation, individual, B, K, passive, margin, tau_rms, T_total,
-                  unstable, reason, completed, seed (JSON), created; one row per movement
-``traces``        run_id, generation, individual, data (``.npz`` bytes of the movement's
-                  time series)
-``checkpoints``   run_id, generation, algorithm (standard-library pickle after ``tell``)
-``events``        run_id, created, text (resumes, forced config changes, stops)
+``runs``            id, mode, criterion, seed, subject (JSON), config (JSON snapshot),
+                    config_digest, schema_version, status, generations, pop_size, created,
+                    allow_non_passive (the rig may run controllers the criterion calls
+                    non-passive: ``--allow-non-passive``)
+``evaluations``     run_id, generation, individual, B, K, passive, margin, tau_rms, T_total,
+                    unstable, reason, completed, seed (JSON), created; one row per movement
+``traces``          run_id, generation, individual, data (``.npz`` bytes of the movement's
+                    time series)
+``checkpoints``     run_id, generation, algorithm (standard-library pickle after ``tell``)
+``events``          run_id, created, text (resumes, forced config changes, stops)
+``sweep_meta``      key, value (JSON): a sweep's spec and config (:mod:`optim.scale.sweep`)
+``sweep_runs``      run_id, population, subject, seed, mode, criterion, optimizer: the
+                    sweep's grid of runs
+``reference_grid``  population, subject, point, B, K, tau_rms, T_total, completed, unstable,
+                    reason: the dense passive grid of ``wristsim methods``
 
-Every write is its own transaction with ``synchronous=FULL``: when a call returns, the row is
-on disk and survives a SIGKILL of the process.
+Every write is its own transaction with ``synchronous=FULL`` (or one of
+:meth:`Ledger.transaction`): when a call returns, the row is on disk and survives a SIGKILL
+of the process. A ledger of schema version 1 (no ``allow_non_passive`` column; the state was
+an event text) is migrated when opened.
 """
 
 from __future__ import annotations
@@ -21,7 +32,8 @@ import io
 import json
 import sqlite3
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +41,14 @@ import numpy as np
 
 from wristsim.errors import InputError
 
-__all__ = ["LEDGER_NAME", "SCHEMA_VERSION", "Ledger", "LedgerError"]
+__all__ = ["EVAL_COLUMNS", "LEDGER_NAME", "REFERENCE_COLUMNS", "SCHEMA_VERSION", "SWEEP_KEY",
+           "Ledger", "LedgerError"]
 
 LEDGER_NAME = "ledger.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Trace series stored under another name: the ledgers' trace blobs keep the velocity's name
+#: ``qdot``, which the simulator's and the rig's traces now call ``qvel``.
+_TRACE_STORED_AS = {"qvel": "qdot"}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -41,7 +57,8 @@ CREATE TABLE IF NOT EXISTS runs (
     mode TEXT NOT NULL, criterion TEXT NOT NULL, seed INTEGER NOT NULL,
     subject TEXT NOT NULL, config TEXT NOT NULL, config_digest TEXT NOT NULL,
     schema_version INTEGER NOT NULL, status TEXT NOT NULL,
-    generations INTEGER NOT NULL, pop_size INTEGER NOT NULL, created REAL NOT NULL);
+    generations INTEGER NOT NULL, pop_size INTEGER NOT NULL, created REAL NOT NULL,
+    allow_non_passive INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS evaluations (
     run_id INTEGER NOT NULL REFERENCES runs(id), generation INTEGER NOT NULL,
     individual INTEGER NOT NULL, B REAL NOT NULL, K REAL NOT NULL,
@@ -57,7 +74,25 @@ CREATE TABLE IF NOT EXISTS checkpoints (
     created REAL NOT NULL, PRIMARY KEY (run_id, generation));
 CREATE TABLE IF NOT EXISTS events (
     run_id INTEGER NOT NULL, created REAL NOT NULL, text TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS sweep_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS sweep_runs (
+    run_id INTEGER PRIMARY KEY REFERENCES runs(id), population TEXT NOT NULL,
+    subject INTEGER NOT NULL, seed INTEGER NOT NULL, mode TEXT NOT NULL,
+    criterion TEXT NOT NULL, optimizer TEXT NOT NULL,
+    UNIQUE (population, subject, seed, mode, criterion, optimizer));
+CREATE TABLE IF NOT EXISTS reference_grid (
+    population TEXT NOT NULL, subject INTEGER NOT NULL, point INTEGER NOT NULL,
+    B REAL NOT NULL, K REAL NOT NULL, tau_rms REAL NOT NULL, T_total REAL NOT NULL,
+    completed INTEGER NOT NULL, unstable INTEGER NOT NULL, reason TEXT NOT NULL,
+    PRIMARY KEY (population, subject, point));
 """
+
+#: Version-1 ledgers recorded ``--allow-non-passive`` as an event starting with this text.
+_V1_ALLOW_EVENT = "rig: --allow-non-passive"
+
+SWEEP_KEY = ("population", "subject", "seed", "mode", "criterion", "optimizer")
+REFERENCE_COLUMNS = ("population", "subject", "point", "B", "K", "tau_rms", "T_total",
+                     "completed", "unstable", "reason")
 
 EVAL_COLUMNS = ("run_id", "generation", "individual", "B", "K", "passive", "margin",
                 "tau_rms", "T_total", "unstable", "reason", "completed", "seed", "created")
@@ -83,16 +118,51 @@ class Ledger:
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=FULL")
             self.db.executescript(_SCHEMA)
-            row = self.db.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
-            if row is None:
-                self.db.execute("INSERT INTO meta VALUES ('schema_version', ?)",
-                                (str(SCHEMA_VERSION),))
-            elif int(row[0]) != SCHEMA_VERSION:
-                raise LedgerError(f"{self.path}: schema version {row[0]}, this wristsim "
-                                  f"writes {SCHEMA_VERSION}")
+            self._check_version()
         except sqlite3.DatabaseError as exc:
             raise LedgerError(f"{self.path}: not a usable ledger ({exc})") from None
         self.db.row_factory = sqlite3.Row
+
+    def _check_version(self) -> None:
+        """Stamp a new ledger, migrate a version-1 one, refuse any other version."""
+        if self._version() == SCHEMA_VERSION:
+            return
+        with self.transaction():
+            version = self._version()       # another process may have stamped it meanwhile
+            if version is None:
+                self.db.execute("INSERT INTO meta VALUES ('schema_version', ?)",
+                                (str(SCHEMA_VERSION),))
+            elif version == 1:
+                self._migrate_v1()
+            elif version != SCHEMA_VERSION:
+                raise LedgerError(f"{self.path}: schema version {version}, this wristsim "
+                                  f"writes {SCHEMA_VERSION}")
+
+    def _version(self) -> int | None:
+        row = self.db.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+        return None if row is None else int(row[0])
+
+    def _migrate_v1(self) -> None:
+        """Version 1 -> 2: ``--allow-non-passive`` from its event text into its column."""
+        columns = {r[1] for r in self.db.execute("PRAGMA table_info(runs)")}
+        if "allow_non_passive" not in columns:
+            self.db.execute("ALTER TABLE runs ADD COLUMN allow_non_passive INTEGER NOT NULL "
+                            "DEFAULT 0")
+        self.db.execute("UPDATE runs SET allow_non_passive=1 WHERE id IN (SELECT run_id FROM "
+                        "events WHERE instr(text, ?) = 1)", (_V1_ALLOW_EVENT,))
+        self.db.execute("UPDATE meta SET value=? WHERE key='schema_version'",
+                        (str(SCHEMA_VERSION),))
+
+    @contextmanager
+    def transaction(self) -> Iterator[None]:
+        """One write transaction (``BEGIN IMMEDIATE``): every write in it or none survives."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+        self.db.execute("COMMIT")
 
     def close(self) -> None:
         self.db.close()
@@ -106,27 +176,29 @@ class Ledger:
     # -- runs ---------------------------------------------------------------------------
     def create_run(self, mode: str, criterion: str, seed: int, subject: Mapping[str, Any],
                    config: Mapping[str, Any], config_digest: str, generations: int,
-                   pop_size: int) -> int:
+                   pop_size: int, allow_non_passive: bool = False) -> int:
         """Insert a run (status ``running``) and return its id."""
         cur = self.db.execute(
             "INSERT INTO runs (mode, criterion, seed, subject, config, config_digest, "
-            "schema_version, status, generations, pop_size, created) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?)",
+            "schema_version, status, generations, pop_size, created, allow_non_passive) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?)",
             (mode, criterion, int(seed), json.dumps(subject, sort_keys=True),
              json.dumps(config, sort_keys=True), config_digest, SCHEMA_VERSION,
-             int(generations), int(pop_size), time.time()))
+             int(generations), int(pop_size), time.time(), int(bool(allow_non_passive))))
         return int(cur.lastrowid)
 
     def run(self, run_id: int) -> dict[str, Any]:
         """The run's row as a dict (``subject`` and ``config`` decoded)."""
         row = self.db.execute("SELECT * FROM runs WHERE id=?", (int(run_id),)).fetchone()
         if row is None:
-            known = [r[0] for r in self.db.execute("SELECT id FROM runs ORDER BY id")]
+            known = [r["id"] for r in self.runs()]
             raise LedgerError(f"run {run_id} is not in {self.path} (runs: {known or 'none'})")
-        out = dict(row)
-        out["subject"] = json.loads(out["subject"])
-        out["config"] = json.loads(out["config"])
-        return out
+        return _run_row(row)
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every run's row as in :meth:`run` (id, status, mode, criterion, seed, subject,
+        config, generations, pop_size, allow_non_passive, ...), ordered by id."""
+        return [_run_row(r) for r in self.db.execute("SELECT * FROM runs ORDER BY id")]
 
     def update_run(self, run_id: int, **fields: Any) -> None:
         """Set ``status``, ``generations`` or ``config``/``config_digest`` of a run."""
@@ -165,7 +237,8 @@ class Ledger:
                 tuple(_plain(values[c]) for c in EVAL_COLUMNS))
             if trace is not None:
                 buf = io.BytesIO()
-                np.savez_compressed(buf, **{k: np.asarray(v, dtype=np.float32)
+                np.savez_compressed(buf, **{_TRACE_STORED_AS.get(k, k):
+                                            np.asarray(v, dtype=np.float32)
                                             for k, v in trace.items()})
                 self.db.execute("INSERT INTO traces VALUES (?, ?, ?, ?)",
                                 (int(row["run_id"]), int(row["generation"]),
@@ -199,7 +272,8 @@ class Ledger:
             raise LedgerError(f"no trace for run {run_id} generation {generation} "
                               f"individual {individual}")
         with np.load(io.BytesIO(row[0])) as z:
-            return {k: z[k] for k in z.files}
+            read_as = {v: k for k, v in _TRACE_STORED_AS.items()}
+            return {read_as.get(k, k): z[k] for k in z.files}
 
     # -- checkpoints --------------------------------------------------------------------
     def save_checkpoint(self, run_id: int, generation: int, blob: bytes) -> None:
@@ -210,6 +284,75 @@ class Ledger:
         row = self.db.execute("SELECT generation, algorithm FROM checkpoints WHERE run_id=? "
                               "ORDER BY generation DESC LIMIT 1", (int(run_id),)).fetchone()
         return None if row is None else (int(row[0]), bytes(row[1]))
+
+    # -- read-outs for Table I and its reports
+    def table1_records(self) -> list[dict[str, Any]]:
+        """Every movement as a Table I record (:mod:`wristsim.table1`): its evaluation row
+        (:meth:`evaluations`) with its run's ``mode``, ``criterion``, ``run_seed`` and
+        ``subject_info`` (the run's decoded subject), in (run, generation, individual) order."""
+        runs = {r["id"]: r for r in self.runs()}
+        return [{**e, "mode": runs[e["run_id"]]["mode"],
+                 "criterion": runs[e["run_id"]]["criterion"],
+                 "run_seed": runs[e["run_id"]]["seed"],
+                 "subject_info": runs[e["run_id"]]["subject"]} for e in self.evaluations()]
+
+    # -- sweeps (optim.scale) -----------------------------------------------------------
+    def sweep_meta(self) -> dict[str, Any]:
+        """The sweep's stored entries (``spec``, ``config``), JSON-decoded; empty if none."""
+        return {k: json.loads(v) for k, v in
+                self.db.execute("SELECT key, value FROM sweep_meta")}
+
+    def set_sweep_meta(self, entries: Mapping[str, Any]) -> None:
+        """Store the sweep's entries (JSON) in one transaction; an existing key is an error."""
+        with self.transaction():
+            for k, v in entries.items():
+                self.db.execute("INSERT INTO sweep_meta VALUES (?, ?)", (k, json.dumps(v)))
+
+    def add_sweep_run(self, run_id: int, key: Sequence[Any]) -> None:
+        """Place a run in the sweep's grid; ``key`` is :data:`SWEEP_KEY`'s values."""
+        self.db.execute("INSERT INTO sweep_runs VALUES (?, ?, ?, ?, ?, ?, ?)",
+                        (int(run_id), *key))
+
+    def sweep_runs(self) -> dict[int, dict[str, Any]]:
+        """The sweep's runs: ``run_id -> {run_id, population, subject, seed, mode, ...}``."""
+        rows = self.db.execute("SELECT * FROM sweep_runs ORDER BY run_id").fetchall()
+        return {int(r["run_id"]): dict(r) for r in rows}
+
+    def sweep_evaluation_count(self) -> int:
+        """Movements in the ledger of the sweep's runs."""
+        return int(self.db.execute("SELECT COUNT(*) FROM evaluations WHERE run_id IN "
+                                   "(SELECT run_id FROM sweep_runs)").fetchone()[0])
+
+    # -- the reference grid of wristsim methods -----------------------------------------
+    def reference_points(self, population: str | None = None, subject: int | None = None,
+                         completed: bool | None = None) -> list[dict[str, Any]]:
+        """Reference grid movements (:data:`REFERENCE_COLUMNS`), optionally of one subject
+        or only the completed ones, in (population, subject, point) order."""
+        sql, args = "SELECT * FROM reference_grid WHERE 1=1", []
+        for col, v in (("population", population), ("subject", subject),
+                       ("completed", completed)):
+            if v is not None:
+                sql += f" AND {col}=?"
+                args.append(int(v) if isinstance(v, bool) else v)
+        rows = self.db.execute(sql + " ORDER BY population, subject, point", args)
+        return [{**dict(r), "completed": bool(r["completed"]), "unstable": bool(r["unstable"])}
+                for r in rows]
+
+    def add_reference_points(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Commit reference grid movements (:data:`REFERENCE_COLUMNS`) in one transaction."""
+        with self.transaction():
+            for r in rows:
+                self.db.execute(f"INSERT INTO reference_grid VALUES "
+                                f"({', '.join('?' * len(REFERENCE_COLUMNS))})",
+                                tuple(_plain(r[c]) for c in REFERENCE_COLUMNS))
+
+
+def _run_row(row: sqlite3.Row) -> dict[str, Any]:
+    out = dict(row)
+    out["subject"] = json.loads(out["subject"])
+    out["config"] = json.loads(out["config"])
+    out["allow_non_passive"] = bool(out["allow_non_passive"])
+    return out
 
 
 def _plain(v: Any) -> Any:

@@ -1,4 +1,7 @@
-"""Optimizers beside the paper's NSGA-II, on the same ask-and-tell surface as the runner's.
+"""The optimizers: the paper's NSGA-II and the others, on the runner's ask-and-tell surface.
+
+This module holds the optimizers themselves; :mod:`optim.scale.methods` is their benchmark
+(every one on the same subjects and budget, scored against a dense passive grid).
 
 Every optimizer here is built by a factory ``(cfg, mode, criterion, seed) -> (algorithm,
 problem)`` (:data:`optim.runner.AlgorithmFactory`) and offers what :class:`optim.runner.Run`
@@ -20,12 +23,14 @@ checkpoints them after each generation and a killed run resumes with the same pr
 
 The constrained optimizers run in the ``constrained`` mode, so the runner's own check that no
 controller its criterion calls non-passive is evaluated applies to them as to NSGA-II.
+
+Optuna is a dependency of the package (``pyproject.toml``); it is imported where it is first
+used (its import costs ~0.2 s), so that a sweep without it does not pay for it.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib.util
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,7 +43,7 @@ from optim.problem import AdmittanceProblem
 from optim.repair import NoPassivePoint
 from optim.runner import AlgorithmFactory
 from optim.space import GainSpace
-from wristsim.config import Config
+from wristsim.config import MODES, Config
 from wristsim.errors import InputError
 from wristsim.passivity import margin
 
@@ -50,7 +55,7 @@ OPTIMIZERS: tuple[str, ...] = ("nsga2", "random", "optuna-nsga2", "optuna-tpe")
 
 #: The modes each optimizer runs in (the others search only the passive region).
 OPTIMIZER_MODES: dict[str, tuple[str, ...]] = {
-    "nsga2": ("fixed", "unconstrained", "constrained", "penalty"),
+    "nsga2": MODES,
     "random": ("constrained",),
     "optuna-nsga2": ("constrained",),
     "optuna-tpe": ("constrained",),
@@ -65,7 +70,7 @@ _REFUSED_OBJECTIVES = (1.0e3, 1.0e3)
 
 
 class UnknownOptimizer(InputError):
-    """An optimizer name that is not in :data:`OPTIMIZERS` (or needs a missing extra)."""
+    """An optimizer name that is not in :data:`OPTIMIZERS`."""
 
 
 def expand_optimizers(names: Sequence[str]) -> tuple[str, ...]:
@@ -77,8 +82,6 @@ def expand_optimizers(names: Sequence[str]) -> tuple[str, ...]:
             if n not in OPTIMIZERS:
                 raise UnknownOptimizer(f"unknown optimizer {name!r}; known: "
                                        f"{', '.join((*OPTIMIZERS, 'optuna'))}")
-            if n.startswith("optuna") and importlib.util.find_spec("optuna") is None:
-                raise UnknownOptimizer(f"optimizer {n!r} needs optuna (pip install optuna)")
             if n not in out:
                 out.append(n)
     return tuple(out)

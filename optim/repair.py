@@ -8,7 +8,10 @@ relative margin, keeping the search's information about ``K_y``.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
+from dataclasses import dataclass, field
 
 import numpy as np
 from pymoo.core.repair import Repair
@@ -16,7 +19,7 @@ from pymoo.core.repair import Repair
 from optim.space import GainSpace
 from wristsim.config import REPAIRS, Config
 from wristsim.errors import InputError
-from wristsim.passivity import is_passive, zwidth
+from wristsim.passivity import gain_grid, is_passive, zwidth
 
 __all__ = ["PROJECT_MARGIN", "NoPassivePoint", "PassiveRepair", "check_box_has_passive"]
 
@@ -29,22 +32,52 @@ class NoPassivePoint(InputError):
     """The search box holds no gains that the criterion calls passive."""
 
 
-#: Passive fractions already computed, by everything that decides them (a sweep creates
-#: hundreds of runs of one config; the sampled criterion costs ~1 s per 64 x 64 grid).
-_PASSIVE_FRACTION: dict[tuple, float] = {}
+@dataclass(frozen=True)
+class _Box:
+    """What decides a box's passive fraction (the key of :func:`_passive_fraction`'s cache):
+    every config section but ``optim``, the box's bounds, the criterion and the grid size.
+    ``cfg`` rides along outside the key."""
+
+    physics: str
+    bounds: tuple[float, float, float, float]
+    criterion: str
+    n: int
+    cfg: Config = field(compare=False, hash=False, repr=False)
+
+
+@functools.lru_cache(maxsize=64)
+def _passive_fraction(box: _Box) -> float:
+    B, K = gain_grid(box.cfg, box.n)
+    return float(np.mean(is_passive(box.cfg, B[None, :], K[:, None], box.criterion)))
 
 
 def check_box_has_passive(cfg: Config, criterion: str, n: int = 64) -> float:
-    """Fraction of a log grid over the box that is passive; raise if it is zero."""
+    """Fraction of an ``n x n`` log grid over the box that ``criterion`` calls passive; raise
+    :class:`NoPassivePoint` if it is zero.
+
+    Computed once per physics, box, criterion and ``n`` (a sweep creates hundreds of runs of
+    one config; the sampled criterion costs ~1 s per 64 x 64 grid).
+
+    Parameters
+    ----------
+    cfg : Config
+        The box is ``optim.B_min..B_max`` [Nms/rad] x ``optim.K_min..K_max`` [Nm/rad].
+    criterion : str
+        ``"paper"``, ``"exact"`` or ``"sampled"``.
+    n : int
+        Grid points per axis.
+
+    Returns
+    -------
+    float
+        The passive fraction, in (0, 1].
+    """
     o = cfg.optim
     physics = json.dumps({k: v for k, v in cfg.to_dict().items() if k != "optim"},
                          sort_keys=True)
-    key = (physics, o.B_min, o.B_max, o.K_min, o.K_max, criterion, n)
-    frac = _PASSIVE_FRACTION.get(key)
-    if frac is None:
-        B = np.logspace(np.log10(o.B_min), np.log10(o.B_max), n)[None, :]
-        K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), n)[:, None]
-        frac = _PASSIVE_FRACTION[key] = float(np.mean(is_passive(cfg, B, K, criterion)))
+    box = _Box(hashlib.sha256(physics.encode()).hexdigest(), (o.B_min, o.B_max, o.K_min, o.K_max),
+               criterion, int(n), cfg)
+    frac = _passive_fraction(box)
     if frac == 0.0:
         raise NoPassivePoint(
             f"no gains in the box B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, K in "

@@ -17,26 +17,27 @@ non-passive to the evaluator (checked here again, after the repair).
 from __future__ import annotations
 
 import pickle
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pymoo.core.population import Population
 
-from optim.algorithm import MODES, constraint_values, make_algorithm
+from optim.algorithm import constraint_values, make_algorithm
 from optim.ledger import Ledger, LedgerError
 from optim.protocol import EvalOutcome, EvalRequest, Evaluator, scatter_seed
 from optim.repair import PassiveRepair, check_box_has_passive
 from optim.space import GainSpace
-from wristsim.config import Config
+from wristsim.config import MODES, Config
 from wristsim.errors import InputError
 from wristsim.passivity import CRITERIA, margin
 from wristsim.sim.adaptation import expected_stiffness
 from wristsim.sim.subjects import Subjects
 
 __all__ = ["RUN_IDENTITY", "AlgorithmFactory", "ConfigMismatch", "Lockstep", "ResumeError", "Run",
-           "UnsafeController", "drive", "subject_record"]
+           "UnsafeController", "check_start", "drive", "resume_config", "subject_record"]
 
 #: Builds a set-up ask-and-tell algorithm and its problem: ``(cfg, mode, criterion, seed)``.
 #: The default is NSGA-II (:func:`optim.algorithm.make_algorithm`); other optimizers
@@ -58,6 +59,37 @@ class ResumeError(InputError):
 
 class UnsafeController(RuntimeError):
     """A constrained run was about to evaluate a controller its criterion calls non-passive."""
+
+
+def check_start(cfg: Config, mode: str, criterion: str) -> None:
+    """Refuse a run that cannot start: an unknown mode or criterion, or a ``constrained`` run
+    whose box holds no gains the criterion calls passive
+    (:func:`optim.repair.check_box_has_passive`, computed once per config and criterion).
+
+    :meth:`Run.create` calls it for every run; a command calls it before it writes anything.
+    """
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
+    if mode == "constrained":
+        check_box_has_passive(cfg, criterion)
+
+
+def resume_config(snapshot: Mapping[str, Any] | Config, config_file: str | Path | None = None,
+                  overrides: Mapping[str, Any] | None = None) -> Config:
+    """The config a resume asks for: a run's (or sweep's) stored snapshot, a config file and
+    dotted-key overrides on top (in that order).
+
+    Sections the snapshot predates get their shipped defaults (:meth:`Config.from_dict`).
+    Whether the result may differ from the snapshot is :meth:`Run.resume`'s decision.
+    """
+    cfg = snapshot if isinstance(snapshot, Config) else Config.from_dict(snapshot)
+    if config_file:
+        cfg = cfg.with_file(config_file)
+    if overrides:
+        cfg = cfg.with_overrides(overrides)
+    return cfg
 
 
 def subject_record(subjects: Subjects, population: str, subject_seed: int, index: int
@@ -147,17 +179,14 @@ class Run:
     # -- construction -------------------------------------------------------------------
     @classmethod
     def create(cls, ledger: Ledger, cfg: Config, mode: str, criterion: str, seed: int,
-               subject: dict[str, Any], factory: AlgorithmFactory | None = None) -> Run:
-        """Validate the mode, criterion and box, then insert a new run.
+               subject: dict[str, Any], factory: AlgorithmFactory | None = None, *,
+               allow_non_passive: bool = False) -> Run:
+        """Validate the mode, criterion and box (:func:`check_start`), then insert a new run.
 
         ``factory`` builds the run's algorithm (default NSGA-II); a resume must pass the same.
+        ``allow_non_passive`` is recorded with the run (the rig's ``--allow-non-passive``).
         """
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
-        if criterion not in CRITERIA:
-            raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
-        if mode == "constrained":
-            check_box_has_passive(cfg, criterion)
+        check_start(cfg, mode, criterion)
         # the snapshot states the run's identity too, so that the row and it cannot disagree
         cfg = cfg.with_overrides({"optim.mode": mode, "passivity.criterion": criterion,
                                   "optim.seed": int(seed)})
@@ -165,7 +194,7 @@ class Run:
         generations, pop = (1, o.fixed_movements) if mode == "fixed" else (o.generations,
                                                                           o.pop_size)
         run_id = ledger.create_run(mode, criterion, seed, subject, cfg.to_dict(),
-                                   cfg.digest(), generations, pop)
+                                   cfg.digest(), generations, pop, allow_non_passive)
         return cls(ledger, run_id, cfg, factory)
 
     @classmethod
@@ -178,9 +207,10 @@ class Run:
         """
         row = ledger.run(run_id)
         # with the sections the snapshot predates filled in (their shipped defaults)
-        snapshot = Config.from_dict(row["config"]).to_dict()
+        stored = resume_config(row["config"])
+        snapshot = stored.to_dict()
         if cfg is None:
-            cfg = Config.from_dict(snapshot)
+            cfg = stored
         diff = _config_diff(_comparable(snapshot), _comparable(cfg.to_dict()))
         identity = [d for d in diff if d.split(":")[0] in RUN_IDENTITY]
         if identity:

@@ -30,12 +30,13 @@ import time
 import numpy as np
 
 from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max_rate_hz
+from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
 from hardware.emulator import EmulatedRig
 from hardware.loop import run_movement
-from hardware.rig import CanRig, RigReading, SimRig
-from hardware.supervisor import Supervisor
+from hardware.rig import FLAGS, CanRig, RigReading, SimRig
+from hardware.supervisor import FLAG_REASONS, Supervisor
 from wristsim.config import load_config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 
 class CountingSupervisor(Supervisor):
@@ -68,7 +69,7 @@ class StillRig:
         return 0.0
 
     def read(self, k: int, deadline: float) -> RigReading:
-        return RigReading(0.0, 0.0, 0.0, 0.0, 0x27, 0)
+        return RigReading(0.0, 0.0, 0.0, 0.0, STATUSWORD[OPERATION_ENABLED], 0)
 
     def command_current(self, k: int, current_a: float) -> float:
         return current_a
@@ -77,9 +78,13 @@ class StillRig:
         return {}
 
 
+#: the flag bits of a cycle the CAN layer did not complete (each would stop a real movement)
+_INCOMPLETE = sum(FLAGS[name] for name in FLAG_REASONS)
+
+
 def _row(label: str, res, period: float) -> str:
     t = res.timing
-    incomplete = int(np.count_nonzero(res.rows["flags"] & 0b1111111))
+    incomplete = int(np.count_nonzero(res.rows["flags"] & _INCOMPLETE))
     return (f"{label:<28} {1e3 * t.jitter_p50:8.3f} {1e3 * t.jitter_p99:8.3f} "
             f"{1e3 * t.jitter_max:8.3f} {t.jitter_p99 / period:8.3f} {t.overruns:9d} "
             f"{1e3 * t.busy_p99:9.3f} {incomplete:6d} {t.n:7d}")

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from wristsim.config import load_config
-from wristsim.passivity import CRITERIA, margin
+from wristsim.passivity import CRITERIA, gain_grid, margin
 
 
 def main() -> None:
@@ -21,10 +21,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     cfg = load_config()
-    o = cfg.optim
     side = int(np.sqrt(args.pairs))
-    B = np.logspace(np.log10(o.B_min), np.log10(o.B_max), side)[None, :]
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), side)[:, None]
+    B, K = gain_grid(cfg, side)
+    B, K = B[None, :], K[:, None]
     n = side * side
     print(f"{n} gain pairs, best of {args.repeat}; sampled criterion on "
           f"{cfg.passivity.n_frequencies} frequencies")

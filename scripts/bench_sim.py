@@ -19,7 +19,7 @@ import numpy as np
 from wristsim.config import load_config
 from wristsim.sim.engine import SceneBatch, substeps_per_tick
 from wristsim.sim.movements import run_movements
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 
 def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:

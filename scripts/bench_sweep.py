@@ -24,17 +24,18 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import shutil
-import sqlite3
 import time
 from pathlib import Path
 
 import numpy as np
 
-from optim.scale.sweep import SweepSpec, run_sweep
+from optim.ledger import LEDGER_NAME, Ledger
+from optim.scale.spec import SweepSpec
+from optim.scale.sweep import run_sweep
 from wristsim.config import load_config
 from wristsim.sim.engine import substeps_per_tick
 from wristsim.sim.movements import run_movements
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 
 def _sweep(out: Path, spec: SweepSpec, **ex) -> tuple[float, int]:
@@ -49,10 +50,10 @@ def _sweep(out: Path, spec: SweepSpec, **ex) -> tuple[float, int]:
 def _sweep_steps(out: Path, cfg) -> int:
     """Physics steps of every movement of a sweep: ticks until its end times substeps."""
     n_sub = substeps_per_tick(cfg)
-    with sqlite3.connect(out / "ledger.sqlite") as db:
-        rows = db.execute("SELECT T_total, reason FROM evaluations").fetchall()
+    with Ledger(out / LEDGER_NAME) as ledger:
+        durations = [e["T_total"] for e in ledger.evaluations()]
     # T_total is the movement's duration [s] unless penalized (then the timeout bounds it)
-    ticks = [min(t, cfg.task.timeout) / cfg.control.period + 1 for t, _ in rows]
+    ticks = [min(t, cfg.task.timeout) / cfg.control.period + 1 for t in durations]
     return int(sum(ticks) * n_sub)
 
 

@@ -3,7 +3,7 @@
 Run: ``python scripts/fig_findings.py [--preset models/params/presets/paper-2021.toml]
 [--out docs/findings.png]``.
 
-(a) The rendered static stiffness ``lim_{s->0} s Z(s)`` (eq. Z1 of :mod:`wristsim.passivity`)
+(a) The rendered static stiffness ``lim_{s->0} s Z(s)`` (eq. Z1 of :mod:`wristsim.continuous`)
 against the admittance stiffness ``K_y``: the admittance spring sits in series with the inner
 position loop's ``k_r P``, so a ``K_y`` above ``k_r P`` is not rendered.
 (b) The share of the optimizer's box (a 40 x 40 log grid) that the ``sampled`` criterion calls
@@ -20,7 +20,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from wristsim.config import MODELS_DIR, Config, load_config
-from wristsim.passivity import impedance, is_passive
+from wristsim.continuous import impedance
+from wristsim.passivity import gain_grid, is_passive
 
 
 def static_stiffness(cfg: Config, K: np.ndarray, B: float) -> np.ndarray:
@@ -31,9 +32,7 @@ def static_stiffness(cfg: Config, K: np.ndarray, B: float) -> np.ndarray:
 
 def box_share(cfg: Config, n: int = 40) -> float:
     """Fraction of a log grid over the optimizer's box that ``sampled`` calls passive."""
-    o = cfg.optim
-    B = np.logspace(np.log10(o.B_min), np.log10(o.B_max), n)
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), n)
+    B, K = gain_grid(cfg, n)
     return float(is_passive(cfg, B[None, :], K[:, None], "sampled").mean())
 
 

@@ -9,7 +9,7 @@ Playwright, and saves PNGs into ``docs/``:
   ``sim_time`` timeline): angle and torque of every movement, the Z-width and objective
   planes;
 - ``rerun_zwidth.png``, ``rerun_objectives.png``, ``rerun_angle.png``, ``rerun_torque.png``:
-  each view alone, full window (a one-view blueprint from :func:`wristsim.viz.logger.blueprint`
+  each view alone, full window (a one-view blueprint from :func:`wristsim.viz.blueprint.blueprint`
   is sent to the served viewer);
 - ``rerun_zwidth_hover.png``: the Z-width view with the mouse on a dot of the last
   generation (found by its green halo) and the viewer's read-out of its gains.
@@ -42,7 +42,8 @@ import rerun as rr
 from PIL import Image
 from rerun.chunk import RrdReader
 
-from wristsim.viz.logger import TIMELINE, blueprint
+from wristsim.colors import PASSIVE
+from wristsim.viz.blueprint import TIMELINE, blueprint
 from wristsim.viz.server import RerunServer
 
 CHROMIUM = "/usr/bin/chromium"
@@ -51,8 +52,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDOW = {"width": 1600, "height": 1000}    # [CSS px]
 TOP_BAR_PX = 32                             # the viewer's top bar (latency counter) [CSS px]
-PASSIVE_HALO_RGB = (0, 200, 80)             # wristsim.viz.logger: current generation, passive
-SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.logger.VIEWS
+SINGLE_VIEWS = ("zwidth", "objectives", "angle", "torque")   # keys of wristsim.viz.blueprint.VIEWS
 
 
 def _optimize(out: Path, generations: int, pop: int) -> Path:
@@ -132,7 +132,7 @@ def _hover_a_current_point(page, png: bytes) -> tuple[int, int] | None:
     Returns the pixel hovered [CSS px], or None when no halo of the passive colour is seen.
     """
     rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
-    halo = (np.abs(rgb - np.array(PASSIVE_HALO_RGB)).max(axis=-1) < 12)
+    halo = (np.abs(rgb - np.array(PASSIVE)).max(axis=-1) < 12)
     halo[:TOP_BAR_PX + 30] = False                      # not the title bar
     rows, cols = np.nonzero(halo)
     if rows.size == 0:

@@ -14,7 +14,8 @@ from optim.runner import Run, drive, subject_record
 from wristsim.config import load_config
 from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
 from wristsim.sim.human import HumanModel
-from wristsim.sim.subjects import Subjects, nominal_subjects, sample_subjects
+from wristsim.sim.populations import nominal_subjects, sample_subjects
+from wristsim.sim.subjects import Subjects
 
 
 def test_constant_gains_converge_geometrically_to_the_learner_fixed_point():
@@ -47,7 +48,7 @@ def test_rendered_stiffness_is_the_admittance_in_series_with_the_inner_loop():
 
 
 def test_expected_stiffness_is_compensated_by_feedforward():
-    """At rest on the plan's endpoint (``q = x = 0.3`` rad, no target), eq. 3 of wristsim.sim.human
+    """At rest on the plan's endpoint (``q = x = 0.3`` rad, no target), (H3) of wristsim.sim.human
     gives ``(k_w + k_exp) x (1 + c n)``: the expected spring's torque is added, and with the
     same motor noise ``n`` nothing else changes."""
     base = nominal_subjects(n=2)

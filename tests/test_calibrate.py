@@ -18,10 +18,16 @@ import pytest
 
 from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
-from wristsim.riglogs.calibrate import SETTLE, calibrate, measure_task, write_population
-from wristsim.riglogs.format import write_movement_log
+from wristsim.riglogs.calibrate import (
+    SETTLE,
+    calibrate,
+    logged_cis,
+    measure_task,
+    write_population,
+)
 from wristsim.riglogs.synthetic import simulate_logs
-from wristsim.sim.subjects import load_population, sample_subjects
+from wristsim.riglogs.writer import write_movement_log
+from wristsim.sim.populations import load_population, sample_subjects
 
 PRESET = MODELS_DIR / "params" / "presets" / "paper-2021.toml"
 TRUE_FLEXION, TRUE_EXTENSION = 0.30, -0.15
@@ -39,9 +45,13 @@ def truth():
     return cfg, "healthy", logs, [f"S{i}" for i in who]
 
 
-def test_calibrate_recovers_the_known_targets(truth, tmp_path):
+def test_calibrate_recovers_the_known_targets(truth, tmp_path, capsys):
     cfg, _, logs, who = truth
-    result = calibrate(cfg, logs, who, n_subjects=4, n_movements=3, seed=1, progress=None)
+    lines: list[str] = []
+    result = calibrate(cfg, logs, who, n_subjects=4, n_movements=3, seed=1,
+                       progress=lines.append)
+    assert capsys.readouterr() == ("", "")           # a library prints nothing itself
+    assert len(lines) == result.iterations and lines[0].startswith("calibrate 1: s_a 1.000")
     assert result.passed
     for name in ("tau_rms", "T_total"):
         c = result.compare[name]
@@ -49,8 +59,12 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path):
     tol = cfg.task.tolerance
     assert result.task["target_flexion"] == pytest.approx(TRUE_FLEXION, abs=tol)
     assert result.task["target_extension"] == pytest.approx(TRUE_EXTENSION, abs=tol)
-    # the measured plateaus themselves lie within the band of the targets they held
+    # the logged CIs are the bootstrap's, from the generator seeded by `seed` (default)
     m = measure_task(logs, who)
+    cis = logged_cis(m, np.random.default_rng(1))
+    assert [result.compare[k]["logged_ci"] for k in ("tau_rms", "T_total")] == [
+        cis["tau_rms"], cis["T_total"]]
+    # the measured plateaus themselves lie within the band of the targets they held
     assert np.all(np.abs(m.flexion - TRUE_FLEXION) <= tol)
     out = tmp_path / "cal.toml"
     write_population(out, result, name="cal", provenance="test")
@@ -112,3 +126,32 @@ def test_a_spread_needs_repeated_movements(truth):
     with pytest.raises(ValueError, match="within-subject spread needs"):
         calibrate(cfg, [logs[0], logs[3]], [who[0], who[3]], n_subjects=2, n_movements=2,
                   progress=None)
+
+
+def test_logged_cis_are_a_seeded_bootstrap_of_the_mean(truth):
+    """The 95 % CI of the logged mean: a percentile bootstrap over the movements, as wide as
+    the normal approximation it replaced up to the bootstrap's plug-in sd and Monte Carlo
+    error, and the same for the same generator."""
+    _, _, logs, who = truth
+    m = measure_task(logs, who)
+    a = logged_cis(m, np.random.default_rng(4))
+    assert a == logged_cis(m, np.random.default_rng(4)) != logged_cis(m, np.random.default_rng(5))
+    for key in ("tau_rms", "T_total"):
+        x = getattr(m, key)
+        lo, hi = a[key]
+        assert lo < x.mean() < hi
+        half = 1.959963984540054 * x.std(ddof=1) / np.sqrt(x.size)
+        assert (hi - lo) / 2 == pytest.approx(half, rel=0.2)
+
+
+def test_predict_gains_is_silent_unless_given_progress(truth, capsys):
+    from wristsim.riglogs.predict import predict_gains
+
+    cfg, pop, _, _ = truth
+    lines: list[str] = []
+    pred = predict_gains(cfg, [0.5], [1.0], pop, n_subjects=10, chunk=6, progress=lines.append)
+    assert capsys.readouterr() == ("", "")
+    assert lines == ["predict: 6/10 simulated movements", "predict: 10/10 simulated movements"]
+    again = predict_gains(cfg, [0.5], [1.0], pop, n_subjects=10, chunk=6)
+    assert capsys.readouterr() == ("", "")
+    assert again.tau_rms.tolist() == pred.tau_rms.tolist()

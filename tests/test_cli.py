@@ -25,9 +25,11 @@ import pytest
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.passivity import is_passive, margin, sampled_impedance
+from wristsim.passivity import is_passive, margin
+from wristsim.sampled import sampled_impedance
 from wristsim.sim.movements import run_movements
-from wristsim.sim.subjects import Subjects, load_population, sample_subjects
+from wristsim.sim.populations import load_population, sample_subjects
+from wristsim.sim.subjects import Subjects
 
 CFG = load_config()
 EPS = float(np.finfo(float).eps)
@@ -407,7 +409,7 @@ def test_every_command_has_a_help_page(capsys):
 def test_a_population_file_is_as_good_as_its_name(capsys, tmp_path):
     """``--population FILE.toml`` (e.g. written by ``wristsim calibrate``) draws what the
     same file under its known name draws."""
-    from wristsim.sim.subjects import POPULATIONS_DIR
+    from wristsim.sim.populations import POPULATIONS_DIR
 
     copy = tmp_path / "mine.toml"
     copy.write_bytes((POPULATIONS_DIR / "impaired.toml").read_bytes())

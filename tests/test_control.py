@@ -3,7 +3,7 @@
 The controller (:class:`wristsim.control.AdmittanceController`) must be the discrete system
 that the ``sampled`` passivity criterion analyses: its steady-state response to sampled
 sinusoids is compared with the criterion's own transfer functions
-(``passivity._loop_polynomials``), for every form, derivative placement, delay and filter.
+(``sampled._loop_polynomials``), for every form, derivative placement, delay and filter.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 import pytest
 
-from wristsim import passivity
+from wristsim import sampled
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController, sensor_filter_alpha
 from wristsim.noise import WorldNoise
@@ -61,7 +61,7 @@ def test_steady_state_matches_criterion_transfer_functions(form, derivative, del
     T0 = np.array([w[4] for w in worlds], dtype=complex)
 
     # The criterion's discrete transfer functions, evaluated at each world's z.
-    tau_num, tau_den, cp = passivity._loop_polynomials(cfg, B, K)
+    tau_num, tau_den, cp = sampled._loop_polynomials(cfg, B, K)
     zinv = 1.0 / z
     c_tau = np.array([_eval_zinv(tau_num[i], zinv[i]) / _eval_zinv(tau_den[i], zinv[i])
                       for i in range(len(worlds))])

@@ -9,6 +9,16 @@ means and standard deviations to the tolerance derived below. An accidental chan
 behaviour (simulator, human model, controller, optimizer, repair, seeding, the table's
 pooling) moves them far beyond it and fails.
 
+What this test is, and is not. It is a regression detector: the golden file pins what one
+platform computed (its CPU, libm, BLAS and MuJoCo build), and the comparison is exact there
+up to the summation order of the table (below). It does not say the values are right: a
+result that is wrong but stable passes it, and on another platform the simulation may round
+differently from the first tick on and move the table beyond the tolerance with nothing
+wrong; there, check the behaviour and regenerate. Two checks here do not depend on the
+pinned numbers and fail a wrong result on any platform
+(:func:`test_golden_table1_is_physically_plausible`): the constrained runs execute nothing
+their criterion rejects, and the optimizers lower the torque below the fixed benchmark.
+
 After a deliberate change of behaviour, regenerate the golden file with one command, from
 the repository root, and commit it with the change that explains it::
 
@@ -94,6 +104,30 @@ def test_golden_table1(golden_run):
     # what the command prints is the table it wrote
     md = (out / "table1.md").read_text()
     assert md.strip() in printed
+
+
+def test_golden_table1_is_physically_plausible(golden_run):
+    """Checks of the golden run's own table that a wrong-but-stable result would fail.
+
+    - The constrained stages execute no controller their criterion calls non-passive (the
+      repair keeps every evaluated individual inside the boundary): ``non_passive == 0``.
+    - The optimizers lower the torque: the last generation's mean ``tau_rms`` of both modes
+      lies below the fixed benchmark's. Physically, the subject's interaction torque is set
+      by the stiffness and damping the robot renders against the reach, and the fixed
+      benchmark ``[B_y, K_y] = [0.5 Nms/rad, 1 Nm/rad]`` is stiffer and more damped than most
+      of the log-uniform search box, so a search that minimizes ``tau_rms`` from a random
+      first generation ends below it; a table where it does not has lost the objective, the
+      gains or the rendering. (The fall from the first to the last generation is not
+      asserted: with three individuals and two noisy generations it need not hold.)
+    """
+    out, _ = golden_run
+    rows = {r["stage"]: r for r in read_table(out / "table1.csv")}
+    for stage in ("1st gen. constrained", "last gen. constrained"):
+        assert int(rows[stage]["non_passive"]) == 0, stage
+    bench = float(rows["No optimization"]["tau_rms_mean"])
+    for mode in ("unconstrained", "constrained"):
+        last = float(rows[f"last gen. {mode}"]["tau_rms_mean"])
+        assert last < bench, (mode, last, bench)
 
 
 def test_movements_do_not_depend_on_threads_or_batch_order(golden_run):

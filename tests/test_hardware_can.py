@@ -11,22 +11,25 @@ import pytest
 
 from hardware.ati import AtiDriver
 from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max_rate_hz
-from hardware.emulator import EmulatedRig
-from hardware.emulator.ati import COUNTS_PER_TORQUE, GAUGE_OFFSETS, emulated_matrix
-from hardware.epos import (
+from hardware.cia402 import (
     CW_DISABLE_OPERATION,
     CW_DISABLE_VOLTAGE,
     CW_ENABLE_OPERATION,
     CW_QUICK_STOP,
     CW_SHUTDOWN,
     CW_SWITCH_ON,
-    EposUnits,
+    STATES,
+    STATUSWORD,
     statusword_state,
 )
-from hardware.rig import CanRig, SimRig
+from hardware.emulator import EmulatedRig
+from hardware.emulator.ati import COUNTS_PER_TORQUE, GAUGE_OFFSETS, emulated_matrix
+from hardware.epos import EposUnits
+from hardware.rig import FLAGS, CanRig, SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
+from wristsim.sim.sensor import SensorModel
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
 NODE = 1
@@ -173,6 +176,62 @@ def test_unit_conversion_at_the_edge():
     assert u.velocity(60) == pytest.approx(2 * np.pi / kr)           # 60 rpm = 1 rev/s
     assert u.counts(u.angle(12345)) == 12345
     assert u.rpm(u.velocity(-321)) == -321
+    # one encoder step for the drive and the simulated encoder: the config's
+    assert u.rad_per_qc == cfg.rig.encoder_step == SensorModel(cfg, None).angle_step
+    assert load_config(overrides={"rig.encoder_counts_per_rev": 0}).rig.encoder_step == 0.0
+    with pytest.raises(ValueError):
+        EposUnits.from_config(load_config(overrides={"rig.encoder_counts_per_rev": 0}))
+    # mA on the bus, A everywhere else; the set value saturates at int16
+    assert u.amps(1234) == pytest.approx(1.234) and u.milliamps(-1.2344) == -1234
+    assert u.milliamps(u.amps(-4321)) == -4321
+    assert u.milliamps(40.0) == 32767 and u.milliamps(-40.0) == -32768
+
+
+def test_the_drive_and_the_emulator_share_one_cia_402_table(tmp_path):
+    """Every state the emulated drive takes is read back over SDO and TPDO 1 as itself."""
+    assert [statusword_state(STATUSWORD[name]) for name, _, _ in STATES] == \
+        [name for name, _, _ in STATES]
+    cfg = _cfg()
+    with RigSession(cfg, realtime=False) as session:
+        rig, dev = session.rig, session.bench.epos
+        seen = {}
+        for cw in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION, CW_QUICK_STOP,
+                   CW_DISABLE_VOLTAGE):
+            rig.epos.node.sdo[0x6040].raw = cw
+            seen[dev.state] = statusword_state(rig.epos.statusword())
+        dev.fault()
+        r = rig.read(0, time.monotonic() + 1.0)              # TPDO 1 of one SYNC cycle
+        seen[dev.state] = statusword_state(r.statusword)
+        assert r.flags & FLAGS["drive-fault"]
+    assert seen == {name: name for name in ("READY TO SWITCH ON", "SWITCHED ON",
+                                            "OPERATION ENABLED", "QUICK STOP ACTIVE",
+                                            "SWITCH ON DISABLED", "FAULT")}
+
+
+def test_a_cycle_reads_drive_units_and_reports_si(tmp_path):
+    """The TPDOs carry qc, rpm and mA (:class:`hardware.epos.DriveSample`); the reading is
+    in rad, rad/s and A, through :class:`EposUnits` only."""
+    cfg = _cfg()
+    with EmulatedRig(cfg) as bench:
+        bench.attach(None)
+        rig = CanRig(cfg)
+        rig.open()
+        try:
+            u = rig.epos.units
+            bench.epos.current_a = 1.2341                    # the current actual value
+            bench.epos.position_offset_qc = 250              # the handler turned 250 qc
+            r = rig.read(0, time.monotonic() + 1.0)           # one SYNC cycle
+            d = rig.epos.wait_sample(time.monotonic())        # that cycle's TPDOs, as sent
+            assert (d.position_qc - rig.offset_qc, d.velocity_rpm, d.current_ma) == \
+                (250, 0, 1234)
+            assert r.q == u.angle(250) == pytest.approx(250 * cfg.rig.encoder_step)
+            assert r.qvel == 0.0 and r.current == u.amps(1234) == pytest.approx(1.234)
+            # the command: A out, mA on the bus, the A actually sent back
+            assert rig.command_current(1, 0.98765) == u.amps(988)
+            rig.angle_now()                                   # SDO round trip: seen
+            assert bench.recorder.current_commands(NODE)[-1][1] == 988
+        finally:
+            rig.close()
 
 
 def test_cycle_bus_budget():

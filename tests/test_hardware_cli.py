@@ -95,6 +95,42 @@ def test_rig_check_reports_both_devices_without_motion(capsys):
     assert 0.2 < s["bus"]["load"] < 0.3                                 # 100 Hz, 250 kbit/s
 
 
+def test_a_stopped_rig_optimization_prints_the_resume_hint_with_its_run_id(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["rig", "optimize", "--interface", "virtual", "--auto", "--generations", "1",
+            "--pop", "2", "--out", str(out), *FAST]
+    code, _, err = _main(capsys, *args)                      # run 1, finished
+    assert code == 0, err
+    code, _, err = _main(capsys, *args, "--fault", "drive-fault@0.1")   # run 2, stopped
+    assert code == 1
+    err = err.strip().splitlines()[-1]
+    assert err.startswith("error:") and "stopped by drive-fault" in err
+    assert err.endswith(f"Continue with: wristsim rig optimize --out {out} --resume 2"), err
+    code, _, err = _main(capsys, "rig", "optimize", "--interface", "virtual", "--auto",
+                         "--out", str(out), "--resume", "2")
+    assert code == 0, err
+    with sqlite3.connect(out / "ledger.sqlite") as db:
+        assert db.execute("SELECT id, status FROM runs ORDER BY id").fetchall() == [
+            (1, "finished"), (2, "finished")]
+
+
+def test_rig_subject_options_are_the_shared_ones():
+    import argparse
+
+    from hardware.cli import register
+
+    ap = argparse.ArgumentParser()
+    register(ap.add_subparsers(dest="command"), {})
+    trial = ap.parse_args(["rig", "trial", "--gains", "1", "1"])
+    assert (trial.population, trial.subject_seed, trial.seed) == ("healthy", 1, 0)
+    opt = ap.parse_args(["rig", "optimize"])
+    assert (opt.population, opt.subject_seed, opt.seed) == ("healthy", 1, None)
+    opt = ap.parse_args(["rig", "optimize", "--population", "impaired", "--subject-seed", "3",
+                         "--seed", "9", "--config", "c.toml", "--set", "a.b=1"])
+    assert (opt.population, opt.subject_seed, opt.seed) == ("impaired", 3, 9)
+    assert (opt.config, opt.set) == ("c.toml", ["a.b=1"])
+
+
 def _n_evaluations(path: Path) -> int:
     if not path.exists():
         return 0

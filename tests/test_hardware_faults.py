@@ -14,7 +14,7 @@ from hardware.optimize import rig_optimize
 from hardware.session import RigSession, stop_latency_periods
 from optim.ledger import Ledger
 from wristsim.config import load_config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
 REASON = {"sensor-silence": "sensor-timeout", "heartbeat-loss": "heartbeat-timeout",
@@ -37,10 +37,15 @@ def _meta(path):
 @pytest.mark.parametrize("kind", FAULT_KINDS)
 def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path, kind):
     assert set(REASON) == set(FAULT_KINDS)
-    # the heartbeat watch needs the consumer time (500 ms here) to see the loss
-    timeout = 3.0 if kind == "heartbeat-loss" else 0.5
+    # The heartbeat watch needs the consumer time (500 ms here) of wall time to see the loss,
+    # and the loop runs free (faster than real time, by how much depends on the machine): a
+    # hold the subject cannot complete keeps the movement going until the watch stops it
+    # (20 s of movement take about 2.5 s here, 4x the 0.7 s the detection needs).
+    heartbeat = kind == "heartbeat-loss"
+    timeout = 20.0 if heartbeat else 0.5
     cfg = load_config(overrides={**HW, "task.timeout": timeout, "optim.pop_size": 2,
-                                 "optim.generations": 1})
+                                 "optim.generations": 1,
+                                 **({"task.hold_time": 2 * timeout} if heartbeat else {})})
     T = cfg.control.period
 
     # 1. one movement, checked on the bus: the first zero current set value after which no
@@ -52,7 +57,7 @@ def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path
         run = session.movement(0.5, 1.0, tmp_path / "one.csv", meta, subject=subject,
                                rng=[(1, 1, 0)])
         bench = session.bench
-        injected = bench.fault_onset_tick(kind)
+        injected = bench.faults.started[kind]       # the session tick the fault began
         cmds = bench.recorder.current_commands(cfg.hardware.epos_node_id)
     res = run.result
     assert res.stopped_by == REASON[kind]

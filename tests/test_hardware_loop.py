@@ -11,7 +11,8 @@ from hardware.rig import SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
 from wristsim.sim.movements import run_movements
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
+from wristsim.sim.task import movement_ticks
 
 SEED = (7, 1, 0)
 #: The emulator shares one process (and two busy cores) with the master: a heartbeat thread
@@ -56,7 +57,8 @@ def test_pacing_to_real_time_does_not_change_the_movement():
         runs.append(run_movement(cfg, sim, 0.5, 1.0, theta0=sim.angle_now(),
                                  realtime=realtime))
     free, paced = runs
-    assert paced.n_ticks == free.n_ticks == 31
+    assert paced.n_ticks == free.n_ticks == 31 == movement_ticks(cfg)     # timed out
+    assert SimRig(cfg, subject, [SEED]).n_ticks == movement_ticks(cfg)  # the simulator's
     for key in ("q", "qvel", "tau", "current_cmd"):
         np.testing.assert_array_equal(paced.rows[key], free.rows[key])
     assert paced.timing.n == 31
@@ -150,4 +152,39 @@ def test_start_away_from_neutral_is_refused():
     sim = SimRig(cfg, subject, [SEED])
     with pytest.raises(StartRefused):
         run_movement(cfg, sim, 0.5, 1.0, theta0=0.02, realtime=False)
+    assert sim.plant._ticks == 0
+
+
+def test_the_gains_are_checked_once_per_rig_movement(tmp_path, monkeypatch, capsys):
+    """One passivity margin per movement: the session's (or the command line's, before the
+    bus opens) is the one the loop refuses on and the log records."""
+    import hardware.loop
+    from wristsim.cli.main import main
+    from wristsim.passivity import margin
+
+    calls = []
+
+    def counted(*args, **kw):                     # the real margin, counted
+        calls.append(args[1:3])
+        return margin(*args, **kw)
+
+    monkeypatch.setattr(hardware.loop, "margin", counted)
+    cfg = load_config(overrides={**HW, "task.timeout": 0.2})
+    meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "s",
+            "criterion": cfg.passivity.criterion}
+    with RigSession(cfg, realtime=False) as session:
+        run = session.movement(0.5, 1.0, tmp_path / "m.csv", meta, subject=_subject(),
+                               rng=[SEED])
+    assert calls == [(0.5, 1.0)]
+    assert run.margin == float(margin(cfg, 0.5, 1.0)) and run.result.stopped_by == ""
+    calls.clear()
+    code = main(["rig", "trial", "--gains", "0.5", "1.0", "--interface", "virtual", "--auto",
+                 "--json", "--log", str(tmp_path / "t.csv"), "--set", "task.timeout=0.2",
+                 "--set", "hardware.heartbeat_consumer_ms=500"])
+    assert code == 0, capsys.readouterr().err
+    assert calls == [(0.5, 1.0)]
+    # a margin passed in is still refused if negative
+    sim = SimRig(cfg, _subject(), [SEED])
+    with pytest.raises(NonPassiveRefused):
+        run_movement(cfg, sim, 0.5, 1.0, theta0=0.0, realtime=False, passivity_margin=-1e-3)
     assert sim.plant._ticks == 0

@@ -9,17 +9,28 @@ import threading
 import numpy as np
 import pytest
 
+from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
 from hardware.optimize import rig_optimize
 from hardware.rig import FLAGS, RigReading
 from hardware.session import RigSession
-from hardware.supervisor import RIG_FAULTS, STOP_REASONS, Supervisor
+from hardware.supervisor import (
+    CONTROLLER_STOPS,
+    FLAG_REASONS,
+    LIMIT_REASONS,
+    OPERATOR_ABORT,
+    READING_FAULTS,
+    RIG_FAULTS,
+    STOP_REASONS,
+    Supervisor,
+)
 from optim.ledger import Ledger
 from wristsim.config import load_config
-from wristsim.sim.subjects import sample_subjects
-from wristsim.sim.task import Task
+from wristsim.sim.populations import sample_subjects
+from wristsim.sim.task import REASONS, Task
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
-OK = RigReading(q=0.1, qvel=0.5, tau=0.05, current=0.5, statusword=0x27, flags=0)
+OK = RigReading(q=0.1, qvel=0.5, tau=0.05, current=0.5,
+                statusword=STATUSWORD[OPERATION_ENABLED], flags=0)
 
 
 def _reading(**kw) -> RigReading:
@@ -60,6 +71,22 @@ def test_each_condition_stops_and_the_first_listed_wins():
     assert s.check(_reading(q=0.99 * hw.encoder_jump)) == ""
 
 
+def test_stop_reasons_come_in_named_groups():
+    # the groups partition the reasons, in the supervisor's order (first listed wins)
+    assert STOP_REASONS == (*FLAG_REASONS, *READING_FAULTS, *LIMIT_REASONS, OPERATOR_ABORT)
+    assert len(set(STOP_REASONS)) == len(STOP_REASONS)
+    # every cycle flag but the loop's own (late, stop) is a flag reason
+    assert set(FLAG_REASONS) == set(FLAGS) - {"late", "stop"}
+    # faults of the rig: not scored; the controller's stops: scored as unstable
+    assert RIG_FAULTS == {"rx-exception", "heartbeat-timeout", "drive-timeout", "drive-fault",
+                          "sensor-timeout", "sensor-corrupt", "sensor-error", "non-finite",
+                          "absurd-torque", "encoder-jump", "operator-abort"}
+    assert CONTROLLER_STOPS == {"range-limit", "velocity-limit", "current-limit",
+                                "energy-bound"}
+    assert RIG_FAULTS | CONTROLLER_STOPS == set(STOP_REASONS)
+    assert not RIG_FAULTS & CONTROLLER_STOPS
+
+
 def test_passivity_observer_bound_and_task_instability_stop_the_motor():
     cfg = load_config()
     task = Task(cfg, 1)
@@ -75,6 +102,8 @@ def test_passivity_observer_bound_and_task_instability_stop_the_motor():
         k += 1
     assert reason == "energy-bound"
     assert task.energy[0] < -cfg.task.energy_bound <= task.energy[0] + 0.5 * T * 1.0 + 1e-12
+    # one bound for both: the task ended the movement on "energy" at the same tick
+    assert REASONS[task.reason_code[0]] == "energy" and task.t_end[0] == k * T
     assert "energy-bound" not in RIG_FAULTS and "operator-abort" in RIG_FAULTS
 
 

@@ -16,8 +16,10 @@ from wristsim.sim.human import (
     HumanOptions,
     minimum_jerk,
 )
-from wristsim.sim.model import WristModel, build_model, set_subject_parameters
-from wristsim.sim.subjects import Subjects, load_population, nominal_subjects, sample_subjects
+from wristsim.sim.mjcf import build_model
+from wristsim.sim.model import WristModel, set_subject_parameters
+from wristsim.sim.populations import load_population, nominal_subjects, sample_subjects
+from wristsim.sim.subjects import Subjects
 
 CFG = load_config()
 TARGET = CFG.task.target_flexion          # 0.8 rad

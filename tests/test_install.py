@@ -75,3 +75,21 @@ def test_installed_commands_run_from_another_folder(installed, tmp_path):
     for name in ("table1.md", "table1.csv", "fig5.png", "fig6.png", "recording.rrd",
                  "ledger.sqlite"):
         assert (out / name).stat().st_size > 0, name
+
+
+def test_the_version_is_stated_once(installed):
+    """``pyproject.toml`` reads the version from ``wristsim.__version__`` (no literal of its
+    own), and the built wheel carries that version."""
+    import tomllib
+
+    import wristsim
+
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in meta["project"] and "version" in meta["project"]["dynamic"]
+    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "wristsim.__version__"}
+    (dist_info,) = installed.glob("wristsim-*.dist-info")
+    assert dist_info.name == f"wristsim-{wristsim.__version__}.dist-info"
+    assert f"Version: {wristsim.__version__}" in (dist_info / "METADATA").read_text().splitlines()
+    stated = [p.relative_to(ROOT).as_posix() for p in sorted((ROOT / "wristsim").rglob("*.py"))
+              if "__version__ =" in p.read_text()]
+    assert stated == ["wristsim/__init__.py"]

@@ -20,18 +20,12 @@ import pytest
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.riglogs.format import (
-    RIG_GAIN_PERIOD_S,
-    LogFormatError,
-    MovementLog,
-    describe_path,
-    read_movement_log,
-    read_movement_logs,
-    subject_label,
-    write_movement_log,
-)
+from wristsim.riglogs.format import RIG_GAIN_PERIOD_S, LogFormatError, MovementLog
+from wristsim.riglogs.paths import describe_path, subject_label
+from wristsim.riglogs.reader import read_movement_log, read_movement_logs
 from wristsim.riglogs.synthetic import simulate_logs
-from wristsim.sim.subjects import sample_subjects
+from wristsim.riglogs.writer import write_movement_log
+from wristsim.sim.populations import sample_subjects
 
 B_SI, K_SI = 0.5, 1.0          # the paper's benchmark, 50 and 100 rig units x 0.01 s
 
@@ -268,6 +262,50 @@ def test_logs_summary_and_table1(sim_logs, tmp_path, capsys):
     assert t["T_total_mean"] == pytest.approx(np.mean([x["T_total"] for x in tenth]), rel=1e-12)
     assert (tmp_path / "figs" / "fig5_torque_profiles.png").stat().st_size > 10_000
     assert (tmp_path / "figs" / "fig6_generations.png").stat().st_size > 10_000
+
+
+def test_logs_figures_and_text_table(sim_logs, tmp_path, capsys):
+    """Figs. 5 and 6 of the logs as drawn (labels, titles, one line per subject and stage)
+    and the fixed-width text of ``logs table1``."""
+    from matplotlib.container import ErrorbarContainer
+
+    from wristsim.riglogs.stats import plot_fig5, plot_fig6, summarize
+    from wristsim.table1 import LOG_STAGES, PAPER_TABLE1
+
+    root = tmp_path / "logs"
+    root.mkdir()
+    _rig_folder(root, sim_logs)
+    logs, _ = read_movement_logs(root)
+    rows = summarize(logs, root)
+    alice, bob, carol = (subject_label(n) for n in ("alice", "bob", "carol"))
+    fig = plot_fig5(rows, logs)
+    assert [ax.get_title() for ax in fig.axes] == [st.label for st in LOG_STAGES]
+    assert fig.axes[0].get_ylabel() == "interaction torque [Nm]"
+    assert all(ax.get_xlabel() == "time [s]" for ax in fig.axes)
+    # the benchmark: each subject's latest day (alice's 31 Aug left out), 3 movements each
+    assert [ln.get_label() for ln in fig.axes[0].lines] == sorted([f"{alice} (n=3)",
+                                                                   f"{bob} (n=3)"])
+    assert all([ln.get_label() for ln in ax.lines] == [f"{carol} (n=5)"] for ax in fig.axes[1:])
+    fig = plot_fig6(rows)
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert titles == [f"{m}: {w}" for m in ("unconstrained", "constrained") for w in (
+        "K (solid), B (dashed)", "metrics per generation", "10th generation gains")]
+    for ax in fig.axes:
+        if ax.get_ylabel() == "gain [rig units]":
+            bars = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+            assert len(bars) == 2 and len(bars[0].lines[0].get_xdata()) == 10   # K, B
+        elif ax.get_ylabel() in ("tau_rms [Nm] (solid)", "T_total [s] (dashed)"):
+            assert len(ax.containers) == 1
+        else:
+            assert (ax.get_xlabel(), ax.get_ylabel()) == ("B_y [Nms/rad]", "K_y [Nm/rad]")
+            assert sum(len(c.get_offsets()) for c in ax.collections) == 5     # 10th gen.
+    assert sum(ax.get_ylabel() == "gain [rig units]" for ax in fig.axes) == 2
+    assert main(["logs", "table1", str(root)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == ("stage                      n subj     tau_rms [Nm]    T_total [s]   "
+                        "paper: tau_rms, T_total")
+    assert [ln[:24].rstrip() for ln in lines[1:]] == list(PAPER_TABLE1)
+    assert lines[1].endswith("   0.15 ± 0.02, 4.86 ± 0.57") and lines[1][25:28] == "  6"
 
 
 def test_bad_file_stops_the_command_unless_skip_bad(sim_logs, tmp_path, capsys):

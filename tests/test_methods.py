@@ -21,9 +21,10 @@ from optim.optimizers import OptunaSearch, PassiveRandomSearch, expand_optimizer
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalOutcome, EvalRequest
 from optim.runner import Run, drive, subject_record
+from optim.scale.methods import UnknownMethod, check_methods, methods_comparison
 from wristsim.config import load_config
 from wristsim.passivity import margin
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 # -- hypervolume against areas worked out by hand -----------------------------------------
 
@@ -162,11 +163,10 @@ def test_methods_command_json(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "wristsim", "methods", "--subjects", "1", "--budget", "4",
          "--grid", "3", "--processes", "0", "--out", str(out), "--json",
-         "--methods", "nsga2,random,optuna,nsga2-unconstrained,bo",
+         "--methods", "nsga2,random,optuna,nsga2-unconstrained",
          "--set", "optim.pop_size=2", "--set", "task.hold_time=0.3"],
         capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "method bo skipped" in proc.stderr
     summary = json.loads(proc.stdout)
     assert [s["method"] for s in summary] == ["nsga2", "random", "optuna-nsga2", "optuna-tpe",
                                               "nsga2-unconstrained"]
@@ -179,3 +179,66 @@ def test_methods_command_json(tmp_path):
             assert s["non_passive_executed"] == 0
     for name in ("methods.json", "methods.md", "methods_hv.png", "evaluations.parquet"):
         assert (out / name).stat().st_size > 0
+
+
+def test_bo_is_an_error_not_a_skip(tmp_path, capsys):
+    """No Bayesian optimizer exists yet: asking for one is one ``error:`` line, exit status 2,
+    nothing written (the command and the library alike)."""
+    from wristsim.cli.main import main
+
+    out = tmp_path / "m"
+    for methods, message in (("nsga2,bo", "method bo (Bayesian optimization) is not "
+                              "implemented"), ("bo", "not implemented"),
+                             ("nsga2,simplex", "unknown method(s) simplex")):
+        assert main(["methods", "--out", str(out), "--methods", methods]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
+        assert not lines[0].rstrip().endswith(", bo")        # no longer offered
+        assert not out.exists()
+    with pytest.raises(UnknownMethod, match="bo"):
+        methods_comparison(CFG, out, ["random", "bo"], n_subjects=1, budget=4, grid=3,
+                           processes=0)
+    assert not out.exists()
+    assert check_methods(["optuna", "nsga2", "optuna-tpe"]) == ("optuna-nsga2", "optuna-tpe",
+                                                                "nsga2")
+
+
+def test_optuna_is_a_dependency_not_an_option():
+    import tomllib
+    from pathlib import Path
+
+    import optim.optimizers
+
+    project = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    deps = project["project"]
+    assert any(d.startswith("optuna") for d in deps["dependencies"])
+    assert not any(d.startswith("optuna") for extra in deps["optional-dependencies"].values()
+                   for d in extra)
+    assert "find_spec" not in Path(optim.optimizers.__file__).read_text()
+
+
+def test_analyse_scores_a_method_against_the_reference_grid(tmp_path):
+    """``_analyse`` on a real ledger: the sweep's runs, their movements and a reference grid,
+    against hypervolumes worked out here from the same rows."""
+    from optim.scale.methods import _analyse
+
+    ledger = Ledger(tmp_path / "l.sqlite")
+    run = Run.create(ledger, CFG, "constrained", "sampled", 3, _subject(), factory("random"))
+    ledger.add_sweep_run(run.run_id, ("healthy", 0, 3, "constrained", "sampled", "random"))
+    drive([run], ClosedFormEvaluator())
+    grid = [(10 ** b, 10 ** k) for b in (-2.0, -1.0) for k in (-1.0, 0.0, 0.5)]
+    ledger.add_reference_points(
+        {"population": "healthy", "subject": 0, "point": j, "B": B, "K": K,
+         "tau_rms": (np.log10(B) + 1) ** 2 + 0.1 * np.log10(K) ** 2,
+         "T_total": (np.log10(B) + 3) ** 2 + (np.log10(K) - 0.5) ** 2, "completed": True,
+         "unstable": False, "reason": "completed"} for j, (B, K) in enumerate(grid))
+    summary, curves = _analyse(ledger, ["random", "optuna-tpe"], 10, "sampled")
+    G = np.array([[r["tau_rms"], r["T_total"]] for r in ledger.reference_points()])
+    point = G.max(axis=0) + 0.05 * (G.max(axis=0) - G.min(axis=0))
+    F = np.array([[r["tau_rms"], r["T_total"]] for r in ledger.evaluations(run.run_id)[:10]])
+    assert curves["random"].shape == (1, 10)
+    assert curves["random"][0, -1] == pytest.approx(hypervolume(F, point) / hypervolume(G, point))
+    s = {x["method"]: x for x in summary}
+    assert s["random"]["subjects"] == 1 and s["random"]["non_passive_executed"] == 0
+    assert s["random"]["hv_fraction_median"] == pytest.approx(curves["random"][0, -1])
+    assert s["optuna-tpe"]["subjects"] == 0 and s["optuna-tpe"]["hv_fraction_median"] is None

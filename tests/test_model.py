@@ -11,19 +11,16 @@ import pytest
 from mujoco import batch as mjbatch
 
 from wristsim.config import load_config
-from wristsim.sim.model import (
+from wristsim.sim.mjcf import (
     HANDLER_INERTIA_FLOOR,
     MODEL_DIR,
     SCENES,
     WELD_TIME_CONSTANT_STEPS,
-    ModelError,
-    WristModel,
     build_model,
     build_spec,
-    inertia_behind_sensor,
-    set_subject_parameters,
 )
-from wristsim.sim.subjects import nominal_subjects, sample_subjects
+from wristsim.sim.model import ModelError, WristModel, inertia_behind_sensor, set_subject_parameters
+from wristsim.sim.populations import nominal_subjects, sample_subjects
 
 EPS = np.finfo(float).eps
 

@@ -19,10 +19,18 @@ from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger, LedgerError
 from optim.paper.compare import STAGES
 from optim.repair import NoPassivePoint
-from optim.runner import ConfigMismatch, ResumeError, Run, drive, subject_record
+from optim.runner import (
+    ConfigMismatch,
+    ResumeError,
+    Run,
+    check_start,
+    drive,
+    resume_config,
+    subject_record,
+)
 from wristsim.config import Config, load_config
 from wristsim.passivity import margin
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 SMALL = {"optim.generations": 3, "optim.pop_size": 4}
 
@@ -161,6 +169,33 @@ def test_box_without_passive_point_is_refused(tmp_path):
     ledger = Ledger(tmp_path / "ledger.sqlite")
     with pytest.raises(NoPassivePoint, match="no gains in the box"):
         Run.create(ledger, cfg, "constrained", "sampled", 1, _subject())
+    assert ledger.runs() == []
+
+
+def test_the_box_check_is_computed_once_per_physics_box_and_criterion(tmp_path):
+    from optim import repair
+
+    cfg = load_config(overrides=SMALL)
+    repair._passive_fraction.cache_clear()
+    with Ledger(tmp_path / "l") as ledger:
+        for seed in range(3):       # runs of other seeds and modes: the same box, one grid
+            Run.create(ledger, cfg, "constrained", "sampled", seed, _subject())
+        check_start(cfg.with_overrides({"optim.mode": "penalty"}), "constrained", "sampled")
+    assert repair._passive_fraction.cache_info().misses == 1
+    assert 0 < repair.check_box_has_passive(cfg, "sampled") < 1
+    repair.check_box_has_passive(cfg, "paper")
+    repair.check_box_has_passive(cfg.with_overrides({"rig.damping": 0.5}), "sampled")
+    repair.check_box_has_passive(cfg.with_overrides({"optim.K_max": 5.0}), "sampled")
+    assert repair._passive_fraction.cache_info().misses == 4
+
+
+def test_resume_config_is_the_snapshot_then_the_file_then_the_overrides(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    (tmp_path / "c.toml").write_text("[control]\nkp = 0.02\n[optim]\npop_size = 6\n")
+    got = resume_config(cfg.to_dict(), tmp_path / "c.toml", {"optim.pop_size": 7})
+    assert (got.control.kp, got.optim.pop_size, got.optim.generations) == (0.02, 7, 3)
+    old = {k: v for k, v in cfg.to_dict().items() if k != "human"}
+    assert resume_config(old) == resume_config(cfg) == cfg
 
 
 # -- the command line: real processes ----------------------------------------------------
@@ -299,7 +334,8 @@ def test_compare_end_to_end_table(tmp_path):
         runs = {m: [r for r in range(1, 7) if ledger.run(r)["mode"] == m]
                 for m in ("fixed", "unconstrained", "constrained")}
         for r, st in zip(rows, STAGES, strict=True):
-            gen = ledger.run(runs[st.mode][0])["generations"] if st.last else 1
+            last = st.generation == "last"
+            gen = ledger.run(runs[st.mode][0])["generations"] if last else 1
             evs = [e for run_id in runs[st.mode] for e in ledger.evaluations(run_id, gen)]
             assert int(r["movements"]) == len(evs)
             assert int(r["non_passive"]) == sum(not e["passive"] for e in evs), st.label
@@ -408,3 +444,99 @@ def test_a_run_stored_before_an_added_config_section_resumes_unforced(tmp_path):
         again = Run.resume(ledger, run.run_id)
         assert again.cfg == cfg
         assert not any("forced resume" in e for e in ledger.events(run.run_id))
+
+
+# -- the ledger's schema: version 1 files open migrated and resume --------------------------
+
+#: The schema of version 1, verbatim: ``--allow-non-passive`` was an event text, not a column.
+V1_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    mode TEXT NOT NULL, criterion TEXT NOT NULL, seed INTEGER NOT NULL,
+    subject TEXT NOT NULL, config TEXT NOT NULL, config_digest TEXT NOT NULL,
+    schema_version INTEGER NOT NULL, status TEXT NOT NULL,
+    generations INTEGER NOT NULL, pop_size INTEGER NOT NULL, created REAL NOT NULL);
+CREATE TABLE evaluations (
+    run_id INTEGER NOT NULL REFERENCES runs(id), generation INTEGER NOT NULL,
+    individual INTEGER NOT NULL, B REAL NOT NULL, K REAL NOT NULL,
+    passive INTEGER NOT NULL, margin REAL, tau_rms REAL NOT NULL, T_total REAL NOT NULL,
+    unstable INTEGER NOT NULL, reason TEXT NOT NULL, completed INTEGER NOT NULL,
+    seed TEXT NOT NULL, created REAL NOT NULL,
+    PRIMARY KEY (run_id, generation, individual));
+CREATE TABLE traces (
+    run_id INTEGER NOT NULL, generation INTEGER NOT NULL, individual INTEGER NOT NULL,
+    data BLOB NOT NULL, PRIMARY KEY (run_id, generation, individual));
+CREATE TABLE checkpoints (
+    run_id INTEGER NOT NULL, generation INTEGER NOT NULL, algorithm BLOB NOT NULL,
+    created REAL NOT NULL, PRIMARY KEY (run_id, generation));
+CREATE TABLE events (run_id INTEGER NOT NULL, created REAL NOT NULL, text TEXT NOT NULL);
+INSERT INTO meta VALUES ('schema_version', '1');
+"""
+V1_ALLOW = "rig: --allow-non-passive: controllers the criterion calls non-passive may run"
+
+
+def _v1_copy(src: Path, dst: Path, allow: set[int]) -> Path:
+    """A version-1 ledger file ``dst`` holding the runs of ledger ``src`` (allow events for
+    the runs in ``allow``, as version 1 wrote them)."""
+    with sqlite3.connect(dst) as db:
+        db.executescript(V1_SCHEMA)
+        db.execute("ATTACH ? AS src", (str(src),))
+        db.execute("INSERT INTO runs SELECT id, mode, criterion, seed, subject, config, "
+                   "config_digest, 1, status, generations, pop_size, created FROM src.runs")
+        for table in ("evaluations", "traces", "checkpoints", "events"):
+            db.execute(f"INSERT INTO {table} SELECT * FROM src.{table}")
+        db.executemany("INSERT INTO events VALUES (?, 0.0, ?)", [(i, V1_ALLOW) for i in allow])
+    return dst
+
+
+def test_a_version_1_ledger_opens_migrated_and_resumes(tmp_path):
+    cfg = load_config(overrides=SMALL)
+    with Ledger(tmp_path / "ref.sqlite") as ledger:
+        ref = Run.create(ledger, cfg, "constrained", "sampled", 3, _subject())
+        drive([ref], AnalyticEvaluator())
+        expected = _evals(ledger, ref.run_id)
+    with Ledger(tmp_path / "cut.sqlite") as ledger:
+        for mode in ("constrained", "unconstrained"):
+            cut = Run.create(ledger, cfg.with_overrides({"optim.generations": 1}), mode,
+                             "sampled", 3, _subject())
+            drive([cut], AnalyticEvaluator())
+    old = _v1_copy(tmp_path / "cut.sqlite", tmp_path / "v1.sqlite", allow={2})
+    with Ledger(old) as ledger:
+        runs = ledger.runs()
+        assert [(r["id"], r["mode"], r["status"], r["allow_non_passive"]) for r in runs] == [
+            (1, "constrained", "finished", False), (2, "unconstrained", "finished", True)]
+        assert runs[0]["config"] == ledger.run(1)["config"]
+        resumed = Run.resume(ledger, 1, generations=3)
+        drive([resumed], AnalyticEvaluator())
+        assert _evals(ledger, 1) == expected
+    with Ledger(old) as ledger, sqlite3.connect(old) as db:      # opened again: no-op
+        assert [r["allow_non_passive"] for r in ledger.runs()] == [False, True]
+        assert db.execute("SELECT value FROM meta").fetchall() == [("2",)]
+    with sqlite3.connect(old) as db:
+        db.execute("UPDATE meta SET value='7'")
+    with pytest.raises(LedgerError, match="schema version 7"):
+        Ledger(old)
+
+
+def test_a_version_1_rig_run_resumes_with_its_allow_non_passive(tmp_path):
+    """The rig's ``--allow-non-passive`` comes from the run's column, migrated from the
+    version-1 event: a run that had it resumes without the flag, one that had not is refused."""
+    from hardware.loop import NonPassiveRefused
+    from hardware.optimize import rig_optimize
+
+    cfg = load_config(overrides={"hardware.heartbeat_consumer_ms": 500, "task.timeout": 0.2,
+                                 "optim.mode": "unconstrained", "optim.pop_size": 2,
+                                 "optim.generations": 1})
+    rig_optimize(tmp_path / "new", cfg, allow_non_passive=True, realtime=False)
+    for allow in (True, False):
+        out = tmp_path / f"v1-{allow}"
+        out.mkdir()
+        with sqlite3.connect(_v1_copy(tmp_path / "new" / LEDGER_NAME, out / LEDGER_NAME,
+                                      allow={1} if allow else set())) as db:
+            db.execute("DELETE FROM events WHERE text LIKE 'rig: --allow%' AND created > 0")
+        if allow:
+            assert rig_optimize(out, resume=1, realtime=False) == 1
+        else:
+            with pytest.raises(NonPassiveRefused, match="--allow-non-passive"):
+                rig_optimize(out, resume=1, realtime=False)

@@ -30,7 +30,7 @@ from optim.runner import Run, UnsafeController, drive, subject_record
 from optim.space import GainSpace
 from wristsim.config import load_config
 from wristsim.passivity import margin
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 ALPHA = 1e-3
 SEEDS = 12                       # wins_needed(12) = 12: P(Binomial(12, 1/2) = 12) = 2.4e-4

@@ -1,4 +1,5 @@
-"""Independent checks of :mod:`wristsim.passivity` (criteria ``paper``, ``exact``, ``sampled``).
+"""Independent checks of :mod:`wristsim.passivity` (criteria ``paper``, ``exact``, ``sampled``),
+:mod:`wristsim.continuous` and :mod:`wristsim.sampled`.
 
 Nothing here is copied from the implementation: the continuous impedance is re-derived with
 sympy from the block diagram (handler inertia ``J_h`` in front of the flange sensor; inertia
@@ -23,7 +24,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from wristsim import continuous as cont
 from wristsim import passivity as ps
+from wristsim import sampled as sd
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController
 
@@ -170,7 +173,7 @@ def test_realpart_numerator_equals_symbolic_derivation(form, der):
                     "rig.handler_inertia": _dyadic(rng, 0, 1), "rig.damping": b,
                     "control.kp": P, "control.kd": D}, form, der)
         assert rig_params(cfg)[0] == J
-        got = ps.realpart_numerator(cfg, B, K)
+        got = cont.realpart_numerator(cfg, B, K)
         vals = dict(zip(PARAMS, [sp.Rational(Fraction(v)) for v in (*rig_params(cfg), B, K)],
                         strict=True))
         for name, g, expr in zip(("a", "b1", "c"), got, model["abc"], strict=True):
@@ -190,7 +193,7 @@ def test_impedance_reduces_to_paper_eq2():
                     "rig.handler_inertia": 0.0, "rig.damping": 0.0, "control.kp": P,
                     "control.kd": D}, "paper", "error")
         J = rig_params(cfg)[0]
-        Z, poles = ps.impedance(cfg, B, K)
+        Z, poles = cont.impedance(cfg, B, K)
         num_eq2 = np.polymul([J, D * kr, P * kr], [B, K])
         den_eq2 = np.array([D * kr, B + P * kr, K, 0.0])
         num, den = np.asarray(Z.num_list[0][0]), np.asarray(Z.den_list[0][0])
@@ -258,7 +261,7 @@ def test_exact_against_dense_frequency_sweep(form, der):
         rig["J"][i] = rig_params(cfg)[0]          # the value the config really holds
         margin[i] = ps.margin(cfg, B[i], K[i], "exact")
         if i < 25:
-            z_tf[i] = [ps.impedance(cfg, B[i, j], K[i, j])[0] for j in range(m)]
+            z_tf[i] = [cont.impedance(cfg, B[i, j], K[i, j])[0] for j in range(m)]
 
     args = (*(np.broadcast_to(rig[k][:, None], (n, m)) for k in ("J", "Jh", "b", "kr", "P", "D")),
             B, K)
@@ -346,7 +349,7 @@ def test_impedance_has_no_spurious_cancellations():
     cfg = make({}, "spring_damper", "measurement")
     model = block_diagram("spring_damper", "measurement")
     B, K = 1.0, 1.0e4
-    Z, poles = ps.impedance(cfg, B, K)
+    Z, poles = cont.impedance(cfg, B, K)
     args = (*rig_params(cfg), B, K)
     w = np.logspace(1, 6, 11)
     z_ref = model["f_zc"](*args, 1j * w) + args[1] * 1j * w
@@ -398,7 +401,7 @@ def test_eq4_passive_while_low_frequency_damping_is_negative():
     assert K < P**2 * kr / D
     assert B**2 * D + K * (J * P - D**2 * kr) > 0
     assert ps.is_passive(cfg, B, K, "paper")
-    Z, _ = ps.impedance(cfg, B, K)
+    Z, _ = cont.impedance(cfg, B, K)
     limit = kr * (D - P**2 * kr / K)
     assert limit < -0.03
     # the stated limit is the block diagram's R(0)/|Delta(0)|^2
@@ -444,7 +447,7 @@ def test_sampled_impedance_converges_to_continuous_first_order(form, der, kd, de
                         "control.delay_samples": delay}, form, der)
             args = (*rig_params(cfg), B, K)
             z_c = model["f_zc"](*args, 1j * w) + args[1] * 1j * w
-            errs.append(np.abs(ps.sampled_impedance(cfg, B, K, w) - z_c))
+            errs.append(np.abs(sd.sampled_impedance(cfg, B, K, w) - z_c))
         num_c = [f(*args) for f in model["f_num"]]
         den_c = [f(*args) for f in model["f_delta"]]
         w_max = max(np.abs(np.roots(np.trim_zeros(np.asarray(num_c, float), "f"))).max(),
@@ -482,7 +485,7 @@ def _top_boundary(fn, lo, hi, n=600):
 
 def test_sampled_boundary_converges_to_exact_line_first_order():
     """Spring-damper, D on the measurement, b = 0.1 above the digital-PD limit, K = 0.01:
-    the exact boundary is the vertical line ``B = J P k_r / (b + k_r D)`` (eq. E2, derived
+    the exact boundary is the vertical line ``B = J P k_r / (b + k_r D)`` (eq. R2, derived
     above); the sampled one approaches it from above with an O(T) gap."""
     model = block_diagram("spring_damper", "measurement")
     gaps = []
@@ -548,7 +551,7 @@ def test_virtual_wall_limit_flips_at_the_single_sinusoid_bound(der, rate, delay,
     cfg0 = make({"control.kd": kd, "control.rate_hz": rate, "control.delay_samples": delay,
                  "rig.damping": 0.0}, form, der)
     _, _, _, kr, P, D = rig_params(cfg0)
-    w_grid = ps.sampled_frequencies(cfg0)
+    w_grid = sd.sampled_frequencies(cfg0)
     assert w_grid.min() > 0 and w_grid.max() < np.pi / T
     # b* from a dense grid of my own on (0, pi/T]
     theta = np.concatenate([np.logspace(-6, -1, 2000) * np.pi,
@@ -681,7 +684,7 @@ def test_sampled_inherits_low_frequency_non_passivity(der):
     for B in (1e2, 1e3):
         # below the corner K/B (1e-5 rad/s for B = 1e3), where Re Z(jw) ~ Re Z(0)
         w_low = np.array([1e-8, 1e-7])
-        re_t = ps.sampled_impedance(cfg, B, K, w_low).real
+        re_t = sd.sampled_impedance(cfg, B, K, w_low).real
         assert np.all(re_t < 0.5 * re0)              # the sampled loop is not passive
         assert ps.margin(cfg, B, K, "sampled") < 0, (B, float(ps.margin(cfg, B, K, "sampled")))
 
@@ -794,8 +797,8 @@ def test_sampled_matches_time_domain_simulation(rate, delay, form, der):
     Bs, Ks = Bs.ravel(), Ks.ravel()
     n_pairs = Bs.size
     margin = ps.margin(cfg, Bs, Ks, "sampled")
-    w_crit = ps.sampled_frequencies(cfg)
-    arg_min = w_crit[ps.sampled_impedance(cfg, Bs, Ks, w_crit).real.argmin(-1)]
+    w_crit = sd.sampled_frequencies(cfg)
+    arg_min = w_crit[sd.sampled_impedance(cfg, Bs, Ks, w_crit).real.argmin(-1)]
     p_min = np.clip(np.round(arg_min * n_win * T / (2 * np.pi)), 1, n_win // 2 - 1)
     p_log = np.unique(np.round(np.logspace(0, np.log10(n_win // 2 - 1), 16)))
     p = np.concatenate([np.broadcast_to(p_log, (n_pairs, p_log.size)), p_min[:, None],
@@ -830,7 +833,7 @@ def test_sampled_matches_time_domain_simulation(rate, delay, form, der):
     ws = w[:, :-1]
     norm = n_win * T * (Q * ws) ** 2 / 2
     re_sim = E[-1, :, :-1] / norm
-    z_ref = np.stack([ps.sampled_impedance(cfg, Bs[i], Ks[i], ws[i]) for i in range(n_pairs)])
+    z_ref = np.stack([sd.sampled_impedance(cfg, Bs[i], Ks[i], ws[i]) for i in range(n_pairs)])
     d_last = np.abs(E[-1, :, :-1] - E[-2, :, :-1])
     d_prev = np.abs(E[-2, :, :-1] - E[-3, :, :-1])
     tol = (2 * np.maximum(d_last, r[:, None] * d_prev) + n_win * EPS * absum[-1, :, :-1]) / norm
@@ -877,7 +880,7 @@ def _flip_and_zwidth(cfg, criterion, K, lo, hi):
         assert zw.passive.all() and zw.B_min[0] == pytest.approx(lo, rel=1e-12)
         return None, zw
     if not np.any(verdicts):
-        # nothing passive at this K: the paper form's low-frequency condition (E3, E4)
+        # nothing passive at this K: the paper form's low-frequency condition (R3, R4)
         # K >= P^2 k_r^2 / beta fails, whatever B; sampled inherits it as w -> 0
         _, _, b, kr, P, D = rig_params(cfg)
         assert cfg.control.admittance_form == "paper" and K < P**2 * kr**2 / (b + kr * D)
@@ -916,7 +919,7 @@ def test_paper_boundary_flips_at_eq4_root(name, K):
 
 
 def test_exact_boundaries_flip_and_match_zwidth():
-    # spring-damper, D on the measurement: the vertical line B = J P k_r / beta (E2)
+    # spring-damper, D on the measurement: the vertical line B = J P k_r / beta (R2)
     cfg = make({}, "spring_damper", "measurement")
     J, _, b, kr, P, D = rig_params(cfg)
     for K in (0.1, 1.0, 10.0):
@@ -973,7 +976,7 @@ def test_margin_broadcasts_like_the_scalar_loop(criterion, form, der):
     # blocking). At the sampled grid's lowest frequency w0 (1e-6 of Nyquist) the terms
     # (1 - z^-1) ~ w0 T cancel, so rounding is amplified by 1/(w0 T): allow 10 EPS times that
     # for `sampled`, ~1e3 EPS relative otherwise; -inf must match exactly
-    w0T = ps.sampled_frequencies(cfg)[0] / cfg.control.rate_hz
+    w0T = sd.sampled_frequencies(cfg)[0] / cfg.control.rate_hz
     rtol = 10 * EPS / w0T if criterion == "sampled" else 1e3 * EPS
     np.testing.assert_allclose(m, loop, rtol=rtol, atol=0)
     near0 = np.abs(loop) < 1e-12
@@ -997,3 +1000,19 @@ def test_margin_rejects_unknown_criterion():
     for bad in ("Exact", "colgate", ""):
         with pytest.raises(ValueError, match="criterion"):
             ps.margin(BASE, 0.5, 1.0, bad)
+
+
+def test_gain_grid_is_log_spaced_over_the_box():
+    """Both ends of the optimizer's box included, equal ratios between neighbours."""
+    o = BASE.optim
+    B, K = ps.gain_grid(BASE, 7, 4)
+    assert B.shape == (7,) and K.shape == (4,)
+    np.testing.assert_allclose([B[0], B[-1], K[0], K[-1]], [o.B_min, o.B_max, o.K_min, o.K_max],
+                               rtol=4 * EPS)
+    for v in (B, K):
+        ratio = v[1:] / v[:-1]
+        np.testing.assert_allclose(ratio, ratio[0], rtol=16 * EPS)
+    B5, K5 = ps.gain_grid(BASE, 5)
+    assert B5.shape == K5.shape == (5,)
+    # the Z-width's default stiffnesses are the grid's
+    np.testing.assert_array_equal(ps.zwidth(BASE, "paper", n_B=8).K, ps.gain_grid(BASE, 60)[1])

@@ -2,7 +2,7 @@
 
 :func:`wristsim.sim.probe.probe` imposes ``q = Q sin(w t)`` on the handler (probe weld) and
 measures ``Re Z_sim(w)``, the mean absorbed power per unit damper; the ``sampled`` criterion
-predicts it as ``Re Z_T(w)`` (:func:`wristsim.passivity.sampled_impedance`). Linear setting:
+predicts it as ``Re Z_T(w)`` (:func:`wristsim.sampled.sampled_impedance`). Linear setting:
 no sensor noise, ideal encoder.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wristsim import passivity
+from wristsim import passivity, sampled
 from wristsim.config import load_config
 from wristsim.sim.probe import probe
 
@@ -51,7 +51,7 @@ def test_probe_matches_the_sampled_criterion_and_converges_in_dt(cfg):
     # Gains on both sides of the boundary (the error is a property of the plant model,
     # not of the gains); settling is fast for both (imposed-motion poles |z| < 0.75).
     B, K = np.array([0.05, 1e-3]), np.array([1.0, 0.1])
-    assert np.all(np.abs(passivity.imposed_motion_poles(cfg, B, K)) < 0.81)
+    assert np.all(np.abs(sampled.imposed_motion_poles(cfg, B, K)) < 0.81)
     errs = []
     # twice the default step, then the default (1 ms and 0.5 ms; both divide T = 10 ms)
     for dt in (2 * cfg.sim.timestep, cfg.sim.timestep):
@@ -95,3 +95,18 @@ def test_probe_agrees_with_the_criterion_on_passivity(cfg):
     assert np.all(r.min_mean_power[:n_p] >= 0)
     assert np.all(r.mean_power[n_p:, -1] < 0)             # at the predicted worst frequency
     assert np.all(r.re_z[n_p:, -1] < 0)
+
+
+def test_probe_is_silent_and_reports_progress_to_its_callback(cfg, capfd):
+    """The library prints nothing; a ``progress`` callback gets ``(tick, n_ticks)`` every
+    ``n_ticks // 20`` ticks from 0, and the result does not depend on it."""
+    calls: list[tuple[int, int]] = []
+    kwargs = {"ticks_per_period": (3,), "targeted": False, "periods": 1, "settle_cap_s": 0.5}
+    quiet = probe(cfg, [0.05], [1.0], **kwargs)
+    told = probe(cfg, [0.05], [1.0], progress=lambda k, n: calls.append((k, n)), **kwargs)
+    out = capfd.readouterr()
+    assert out.out == "" and out.err == ""
+    np.testing.assert_array_equal(quiet.mean_power, told.mean_power)
+    ticks, totals = zip(*calls, strict=True)
+    (n,) = set(totals)
+    assert list(ticks) == list(range(0, n, max(1, n // 20)))

@@ -18,14 +18,15 @@ import pytest
 from mujoco import batch as mjbatch
 
 import wristsim.sim.engine
-from wristsim import passivity
+from wristsim import continuous, passivity
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController
 from wristsim.sim.engine import SceneBatch, closed_loop
 from wristsim.sim.movements import run_movements, substeps_per_tick
+from wristsim.sim.populations import sample_subjects
 from wristsim.sim.probe import probe
 from wristsim.sim.sensor import SensorModel
-from wristsim.sim.subjects import Subjects, sample_subjects
+from wristsim.sim.subjects import Subjects
 
 #: Seed of the default population used by the population tests and the table.
 SEED = 20240611
@@ -49,7 +50,7 @@ def _warning_counts(batch: mjbatch.Batch) -> np.ndarray:
 # tick, sensor model, controller.step, zero-order hold over the substeps). Z_sim(w) =
 # tau_h / qdot at the fundamental, over whole periods after the transient.
 #
-# Error bound. Model the digital loop as the continuous one (passivity module, eq. Z1) with
+# Error bound. Model the digital loop as the continuous one (wristsim.continuous, eq. Z1) with
 # the motor torque delayed: the sample-and-hold delays it by T/2, the computation by d T,
 # and the backward difference of the D term by another T/2, so the P path is late by
 # (d + 1/2) T and the D path by (d + 1) T; Tustin's admittance adds no delay (its frequency
@@ -180,7 +181,7 @@ def _rig_frequency_response(groups, w, amplitude=0.05, periods=2):
     for c, B, K in groups:
         assert c.rig == cfg.rig and c.sim == cfg.sim and c.control.rate_hz == cfg.control.rate_hz
         ctrls.append(AdmittanceController(c, B, K, n=nw))
-        Z, _ = passivity.impedance(c, B, K)
+        Z, _ = continuous.impedance(c, B, K)
         slowest = np.min(-Z.zeros().real)                # force-driven modes: zeros of Z
         assert slowest > 0, "the continuous rig under a torque source is unstable"
         settle.append(8.0 / slowest)
@@ -218,7 +219,7 @@ def test_rig_frequency_response_matches_continuous_impedance():
     z_sim, u_peak = _rig_frequency_response(groups, w)
     assert np.all(u_peak < base.rig.max_motor_torque)     # linear: the drive never clipped
     for (c, B, K), zs in zip(groups, z_sim, strict=True):
-        Z, _ = passivity.impedance(c, B, K)
+        Z, _ = continuous.impedance(c, B, K)
         z_ref = np.array([complex(Z(1j * x)) for x in w])
         # two float64 evaluations of one rational function (impedance's multiplied-out
         # polynomials, Horner; the block-diagram form above): each errs by a few EPS times
@@ -256,7 +257,7 @@ def test_rig_error_shrinks_linearly_with_the_sample_time():
         B, K = c.optim.fixed_B, c.optim.fixed_K
         zs, u_peak = _rig_frequency_response([(c, B, K)], w)
         assert u_peak[0] < c.rig.max_motor_torque
-        Z, _ = passivity.impedance(c, B, K)
+        Z, _ = continuous.impedance(c, B, K)
         z_ref = np.array([complex(Z(1j * x)) for x in w])
         errs[rate] = np.abs(zs[0] - z_ref) / np.abs(z_ref)
     slack = 2 * (w * 0.01 + 5e-5 / 1e-3)
@@ -333,7 +334,7 @@ def test_a_world_alone_equals_the_same_world_in_a_batch(population):
         alone = run_movements(cfg, B[i], K[i], subjects.take([i]), [seeds[i]])
         _metrics_equal(alone.metrics, batch.metrics, 0, slice(i, i + 1))
         m = int(alone.trace.active[0].sum())
-        for f in ("q", "qdot", "tau_meas", "tau_motor", "tau_human", "energy"):
+        for f in ("q", "qvel", "tau_meas", "tau_motor", "tau_human", "energy"):
             np.testing.assert_array_equal(getattr(alone.trace, f)[0, :m],
                                           getattr(batch.trace, f)[i, :m], f)
     # A Generator seeds world i with its i-th spawned child, whatever N is: world 0 alone

@@ -9,16 +9,14 @@ import pytest
 from scipy import stats
 
 from wristsim.config import load_config
-from wristsim.sim.subjects import (
+from wristsim.sim.populations import (
     POPULATIONS_DIR,
-    PopulationError,
-    Subjects,
     known_populations,
     load_population,
     nominal_subjects,
     sample_subjects,
-    subjects_table,
 )
+from wristsim.sim.subjects import PopulationError, Subjects, subjects_table
 
 
 def test_known_populations():

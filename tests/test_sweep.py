@@ -10,6 +10,7 @@ tests stay within a minute or two on a shared 2-core machine.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -22,10 +23,14 @@ import psutil
 import pyarrow.parquet as pq
 import pytest
 
-from optim.paper.report import bootstrap_mean_ci
+from optim.ledger import Ledger
+from optim.repair import NoPassivePoint
+from optim.scale.parquet import PARQUET_COLUMNS
 from optim.scale.report import table_rows, write_report
-from optim.scale.sweep import PARQUET_COLUMNS, SweepError, SweepSpec, run_sweep
-from wristsim.config import load_config
+from optim.scale.spec import SweepError, SweepSpec
+from optim.scale.sweep import open_sweep, run_sweep
+from wristsim.config import MODES, criterion_matters, load_config
+from wristsim.table1 import bootstrap_mean_ci
 
 SPEC_ARGS = ["--subjects", "4", "--generations", "2", "--pop", "2", "--group-runs", "3",
              "--traces", "none", "--set", "optim.fixed_movements=2", "--set", "task.hold_time=0.3"]
@@ -86,6 +91,41 @@ def test_run_grid_follows_the_spec():
     # subject-major: every population's subject 0 before any subject 1
     first_1 = next(i for i, k in enumerate(keys) if k[1] == 1)
     assert {k[0] for k in keys[:first_1]} == {"healthy", "impaired"}
+
+
+def test_one_rule_decides_which_modes_run_once_for_every_criterion():
+    assert [m for m in MODES if not criterion_matters(m)] == ["fixed", "unconstrained"]
+    with pytest.raises(ValueError, match="unknown mode"):
+        criterion_matters("sideways")
+    spec = SweepSpec(subjects=1, modes=MODES, criteria=("paper", "exact", "sampled"))
+    for mode in MODES:
+        crits = {k[4] for k in spec.run_keys(1) if k[3] == mode}
+        assert crits == ({"paper", "exact", "sampled"} if criterion_matters(mode)
+                         else {"paper"}), mode
+
+
+def test_the_ledger_owns_the_sweep_tables(tmp_path):
+    """A new sweep's spec and config are in the ledger's ``sweep_meta`` (created with the
+    ledger's schema), its grid in ``sweep_runs``; a box without passive gains is refused
+    before the ledger is written."""
+    with Ledger(tmp_path / "empty.sqlite") as ledger:
+        assert ledger.sweep_meta() == {} and ledger.sweep_runs() == {}
+        assert ledger.sweep_evaluation_count() == 0 and ledger.reference_points() == []
+    spec = SweepSpec(subjects=1, modes=("fixed", "constrained"), generations=1, pop=2)
+    sw = open_sweep(tmp_path, spec, _cfg(), resume=False)
+    with sw.ledger as ledger:
+        meta = ledger.sweep_meta()
+        assert SweepSpec(**meta["spec"]) == spec and meta["config"] == sw.cfg.to_dict()
+        assert [tuple(r[k] for k in ("population", "subject", "mode", "optimizer"))
+                for r in ledger.sweep_runs().values()] == [("healthy", 0, "fixed", "fixed"),
+                                                           ("healthy", 0, "constrained",
+                                                            "nsga2")]
+        assert [r["status"] for r in ledger.runs()] == ["running", "running"]
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    with pytest.raises(NoPassivePoint, match="no gains in the box"):
+        open_sweep(bad, spec, _cfg().with_overrides({"rig.damping": 0.0}), resume=False)
+    assert list(bad.iterdir()) == []
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -268,3 +308,79 @@ def test_report_tables_from_the_ledger(tmp_path, reference):
     for r in spec_rows:
         assert r["tau_rms_lo"] <= r["tau_rms_mean"] <= r["tau_rms_hi"]
         assert r["subjects"] == 4
+
+
+@pytest.fixture(scope="module")
+def traced(tmp_path_factory) -> Path:
+    """A sweep that keeps the traces of its stages (2 subjects, 20 stage movements)."""
+    out = tmp_path_factory.mktemp("traced")
+    spec = SweepSpec(subjects=2, generations=2, pop=2, group_runs=3, traces="stages")
+    assert run_sweep(out, spec, _cfg(), processes=0).movements == 2 * (2 + 4 + 4)
+    return out
+
+
+STAGE_LABELS = ["No optimization", "1st gen. unconstrained", "last gen. unconstrained",
+                "1st gen. constrained", "last gen. constrained"]
+
+
+def test_report_figures_show_what_they_plot(traced, tmp_path):
+    from matplotlib.collections import PolyCollection
+
+    figs: dict = {}
+    files = write_report(traced, tmp_path, n_boot=100, figures=figs)
+    assert set(figs) == {"fig5_healthy", "fig6_healthy"}
+    assert files["fig5_healthy"].stat().st_size > 10_000
+    fig5 = figs["fig5_healthy"]
+    assert fig5.get_suptitle() == "healthy: measured torque per stage"
+    assert [ax.get_title() for ax in fig5.axes] == STAGE_LABELS
+    assert fig5.axes[0].get_ylabel() == "measured torque [Nm]"
+    for ax in fig5.axes:
+        assert ax.get_xlabel() == "time [s]" and len(ax.lines) == 1
+        assert len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 1
+        assert [t.get_text() for t in ax.texts] == ["2 subjects, 95 % CI"]
+    fig6 = figs["fig6_healthy"]
+    assert [ax.get_ylabel() for ax in fig6.axes] == [
+        "$B_y$ [Nms/rad]", "$K_y$ [Nm/rad]", r"$\tau_{rms}$ [Nm]", "$T_{total}$ [s]"]
+    assert fig6.get_suptitle().startswith("healthy: 2 subjects, mean over subjects")
+    for ax in fig6.axes:
+        assert ax.get_xlabel() == "generation"
+        assert [ln.get_label() for ln in ax.lines] == ["unconstrained", "constrained (sampled)"]
+        assert len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 2
+        assert all(list(ln.get_xdata()) == [1, 2] for ln in ax.lines)
+    assert "no stored trace" not in files["table1_ci.md"].read_text()
+
+
+def test_report_counts_and_says_missing_traces(traced, tmp_path):
+    """A stage movement whose trace is not in the ledger is counted and named, in the
+    figure's panel and under the table; any other failure to read a trace stops the report."""
+    from optim.ledger import LedgerError
+
+    src = tmp_path / "src"
+    shutil.copytree(traced, src)
+    db = sqlite3.connect(src / "ledger.sqlite")
+    key = db.execute("SELECT t.run_id, t.generation, t.individual FROM traces t JOIN sweep_runs "
+                     "s ON s.run_id = t.run_id WHERE s.mode = 'constrained' AND t.generation = "
+                     "2 ORDER BY t.run_id LIMIT 1").fetchone()
+    db.execute("DELETE FROM traces WHERE run_id=? AND generation=? AND individual=?", key)
+    db.commit()
+    figs: dict = {}
+    (tmp_path / "rep1").mkdir()
+    files = write_report(src, tmp_path / "rep1", n_boot=100, figures=figs)
+    notes = {ax.get_title(): [t.get_text() for t in ax.texts] for ax in figs["fig5_healthy"].axes}
+    assert notes["last gen. constrained"] == ["2 subjects, 95 % CI; 1 of 4 traces missing"]
+    assert all(v == ["2 subjects, 95 % CI"] for k, v in notes.items()
+               if k != "last gen. constrained")
+    md = files["table1_ci.md"].read_text()
+    assert "Fig. 5 (healthy): 1 of 20 stage movements have no stored trace" in md
+    # the tables do not depend on the traces
+    (tmp_path / "ref").mkdir()
+    ref = write_report(traced, tmp_path / "ref", n_boot=100)
+    assert files["table1_ci.csv"].read_text() == ref["table1_ci.csv"].read_text()
+    # a trace that is there but unreadable is an error, not a missing trace
+    db.execute("UPDATE traces SET data = x'00' WHERE run_id=? AND generation=1", key[:1])
+    db.commit()
+    db.close()
+    (tmp_path / "rep2").mkdir()
+    with pytest.raises(Exception) as err:
+        write_report(src, tmp_path / "rep2", n_boot=100)
+    assert not isinstance(err.value, LedgerError)

@@ -8,11 +8,11 @@ measured.
 
 Tolerances
 ----------
-- Controller, eq. (S1): the log holds exactly the inputs the simulated controller saw (encoder
+- Controller, eq. (I1): the log holds exactly the inputs the simulated controller saw (encoder
   angle, torque sample, the velocity its D term used) and the current it produced, and the
   candidate law ``spring_damper`` is the controller's own recursion: the regression is exact up
   to floating point (relative 1e-9), rows the drive clamped excepted (they are left out).
-- Plant, eq. (S2), at a 1 kHz log: the motor command is held over ``[kT, (k+1)T)`` while the
+- Plant, eq. (I2), at a 1 kHz log: the motor command is held over ``[kT, (k+1)T)`` while the
   angle derivatives are centred at ``kT``, a lag of ``T/2``. At the fastest motion in the log,
   the rotor's mode against the subject's grip (``sqrt(k_grip / J)/(2 pi)`` <= 60 Hz for the
   population's grip stiffness <= 100 Nm/rad), ``omega T / 2 <= 0.19`` rad: the in-phase error
@@ -37,11 +37,11 @@ import pytest
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
-from wristsim.riglogs.format import write_movement_log
 from wristsim.riglogs.replay import replay
 from wristsim.riglogs.synthetic import simulate_logs
 from wristsim.riglogs.sysid import identify_controller, identify_plant
-from wristsim.sim.subjects import sample_subjects
+from wristsim.riglogs.writer import write_movement_log
+from wristsim.sim.populations import sample_subjects
 
 TRUTH = {"control.kp": 0.4, "control.kd": 0.0025, "control.delay_samples": 3,
          "rig.damping": 0.01, "rig.coulomb_friction": 0.03, "rig.handler_inertia": 0.0}
@@ -118,7 +118,7 @@ def test_sysid_command_on_a_folder(rig_rate, tmp_path, capsys):
         write_movement_log(tmp_path / f"m{i}.csv", log)
     assert main(["sysid", str(tmp_path), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    for key in ("handler_inertia", "damping", "coulomb_friction", "kp", "kd"):
+    for key in ("inertia_behind_sensor", "damping", "coulomb_friction", "kp", "kd"):
         assert key in r and f"{key}_sd" in r and f"{key}_ci" in r
     assert r["admittance_law"] == "spring_damper" and r["delay_samples"] == 3
     assert r["kp"] == pytest.approx(TRUTH["control.kp"], rel=1e-9)

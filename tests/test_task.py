@@ -12,7 +12,7 @@ import pytest
 
 from wristsim.config import load_config
 from wristsim.sim.human import minimum_jerk
-from wristsim.sim.task import REASONS, Task
+from wristsim.sim.task import REASONS, Task, energy_bound_exceeded, movement_ticks
 
 
 @pytest.fixture(scope="module")
@@ -317,3 +317,43 @@ def test_targets_must_fit_inside_the_range_of_motion(cfg):
     with pytest.raises(ValueError):
         Task(cfg, 1, [[lim, -0.5]])
     Task(cfg, 1, [[lim - cfg.task.tolerance - 0.01, -0.5]])
+
+
+# -- the shared definitions: the energy bound and the tick count ------------------------------
+
+def test_energy_bound_is_strictly_below_minus_the_bound(cfg):
+    b = cfg.task.energy_bound
+    assert energy_bound_exceeded(cfg, -b - 1e-12) is True
+    assert energy_bound_exceeded(cfg, -b) is False              # reaching it is not enough
+    assert energy_bound_exceeded(cfg, 0.0) is False
+    np.testing.assert_array_equal(energy_bound_exceeded(cfg, [-2 * b, -b, b]),
+                                  [True, False, False])
+    # the task's "energy" stop is that test: a world returning energy at a constant rate
+    # stops at the first tick the observer's E_k (eq. T2) is below -bound, not one earlier
+    T = cfg.control.period
+    n = _ticks(cfg, 2.0)
+    tau, qd = np.full(n, -0.5), np.full(n, 1.0)
+    energy = np.cumsum(T * tau * qd)
+    k = _first(energy_bound_exceeded(cfg, energy))
+    task = _drive(cfg, np.zeros(n), qd, tau)
+    assert REASONS[task.reason_code[0]] == "energy"
+    assert task.t_end[0] == pytest.approx(k * T, abs=1e-12)
+    assert task.energy[0] < -b <= task.energy[0] + T * 0.5 + 1e-12
+
+
+@pytest.mark.parametrize("timeout, rate", [(8.0, 100.0), (0.3, 100.0), (0.305, 100.0),
+                                           (1.0, 333.0)])
+def test_movement_ticks_cover_the_timeout_tick(timeout, rate):
+    cfg = load_config(overrides={"task.timeout": timeout, "control.rate_hz": rate})
+    T = cfg.control.period
+    n = movement_ticks(cfg)
+    # ticks 0 .. n-1: the last one is at or after the timeout, the one before it is not
+    assert (n - 1) * T >= timeout - 1e-9 and (n - 2) * T < timeout
+    # a movement that never ends otherwise times out within those ticks (at its last one or
+    # the one before, where t >= timeout - T/2)
+    task = Task(cfg, 1)
+    for k in range(n):
+        task.update(k * T, [0.0], [0.0], [0.0])
+        if task.done[0]:
+            break
+    assert task.done[0] and REASONS[task.reason_code[0]] == "timeout" and k >= n - 2

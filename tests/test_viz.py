@@ -20,17 +20,10 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import Chunk, RrdReader
 
-from wristsim.viz.logger import (
-    _BOX_H,
-    _BOX_W,
-    LEGEND,
-    MOVEMENT_SERIES,
-    TIMELINE,
-    VIEWS,
-    RerunLogger,
-    _linear_ticks,
-    blueprint,
-)
+from wristsim import colors
+from wristsim.viz.axes import BOX_H, BOX_W, linear_ticks
+from wristsim.viz.blueprint import LEGEND, MOVEMENT_SERIES, TIMELINE, VIEWS, blueprint
+from wristsim.viz.logger import RerunLogger
 from wristsim.viz.server import listening
 
 RUN = "runA"
@@ -389,13 +382,13 @@ def test_frame_maps_onto_the_view_box(recording, plane):
     # p_view = translation + scale * p: lower-left tick corner -> (0, 0), upper-right ->
     # (W, -H) (y up: Rerun's 2D views draw +y downwards)
     corners = np.array([[x[0], y[0], 0.0], [x[-1], y[-1], 0.0]])
-    np.testing.assert_allclose(t + s * corners, [[0, 0, 0], [_BOX_W, -_BOX_H, 0]], atol=1e-5)
+    np.testing.assert_allclose(t + s * corners, [[0, 0, 0], [BOX_W, -BOX_H, 0]], atol=1e-5)
     # the blueprint's visual bounds hold the whole box
     (bounds,) = [v for v in _blueprint_column(recording[0], "VisualBounds2D:range").values()
                  if v is not None][:1]
     (b,) = bounds
-    assert b["x_range"][0] < 0 < _BOX_W < b["x_range"][1]
-    assert b["y_range"][0] < -_BOX_H < 0 < b["y_range"][1]
+    assert b["x_range"][0] < 0 < BOX_W < b["x_range"][1]
+    assert b["y_range"][0] < -BOX_H < 0 < b["y_range"][1]
 
 
 _LABEL = re.compile(r"gen (\d+): K (\S+) Nm/rad, B (\S+) Nms/rad, tau_rms (\S+) Nm, "
@@ -436,7 +429,7 @@ def test_linear_ticks_cover_with_round_steps(seed):
     rng = np.random.default_rng(seed)
     lo = rng.uniform(-100, 100) * 10.0 ** rng.integers(-4, 3)
     hi = lo + rng.uniform(1e-3, 10) * 10.0 ** rng.integers(-3, 3)
-    ticks = _linear_ticks(lo, hi)
+    ticks = linear_ticks(lo, hi)
     v = np.array(ticks.major)
     step = np.diff(v)
     assert v[0] <= lo and v[-1] >= hi                       # covers the data
@@ -446,3 +439,49 @@ def test_linear_ticks_cover_with_round_steps(seed):
     assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-6
     assert 3 <= len(step) <= 11                             # about 5 steps
     np.testing.assert_allclose([float(s) for s in ticks.labels], v, rtol=0, atol=step[0] / 10)
+
+
+# -- colours ----------------------------------------------------------------------------------
+def test_viridis_samples_are_matplotlibs():
+    """The generation colours' table is matplotlib's viridis at 0, 1/4, ..., 1, to 8 bits, and
+    the interpolation meets it at those points (first generation purple, last yellow)."""
+    import matplotlib
+
+    viridis = matplotlib.colormaps["viridis"]
+    x = np.linspace(0.0, 1.0, len(colors.VIRIDIS_SAMPLES))
+    expected = np.round(255 * np.array([viridis(v)[:3] for v in x])).astype(int)
+    np.testing.assert_array_equal(np.array(colors.VIRIDIS_SAMPLES), expected)
+    got = colors.generation_colors(np.arange(5), 4)
+    np.testing.assert_array_equal(got, expected)
+    # between the samples the five-point table approximates the colormap (its largest
+    # deviation, in the green between 1/2 and 3/4, is 27 of 255)
+    g = np.arange(101)
+    full = 255 * np.array([viridis(v)[:3] for v in g / 100])
+    assert np.abs(colors.generation_colors(g, 100) - full).max() < 28
+    np.testing.assert_array_equal(colors.generation_colors(np.zeros(3, np.int64), 0),
+                                  [expected[-1]] * 3)
+
+
+def test_named_colours_are_matplotlibs():
+    """The tab:* colours of the figures and the Rerun series match matplotlib's."""
+    from matplotlib.colors import to_rgb
+
+    def rgb8(name: str) -> tuple[int, ...]:
+        return tuple(round(255 * c) for c in to_rgb(name))
+
+    assert colors.CRITERION_COLORS == {"paper": rgb8("tab:blue"), "exact": rgb8("tab:green"),
+                                       "sampled": rgb8("tab:red")}
+    assert colors.SERIES_COLORS == tuple(rgb8(f"tab:{n}") for n in
+                                         ("blue", "gray", "red", "green", "purple"))
+    assert colors.BOUNDARY_PALETTE == tuple(rgb8(f"tab:{n}") for n in
+                                            ("purple", "brown", "pink", "cyan"))
+    assert colors.mpl((255, 0, 51)) == (1.0, 0.0, 0.2)
+
+
+def test_the_views_define_no_colours_of_their_own():
+    """Every colour of the Rerun views comes from wristsim.colors."""
+    viz = Path(__file__).resolve().parent.parent / "wristsim" / "viz"
+    rgb = re.compile(r"\(\s*\d{1,3}\s*,\s*\d{1,3}\s*,\s*\d{1,3}\s*\)")
+    found = [f"{p.name}: {m.group()}" for p in sorted(viz.glob("*.py"))
+             for m in rgb.finditer(p.read_text())]
+    assert not found, found

@@ -2,7 +2,8 @@
 
 Every quantity is SI at the handler axis unless its description says "motor side".
 The default values live in ``models/params/*.toml`` (their provenance in
-``models/README.md``); this module holds only the schema: type, unit, allowed range.
+``models/README.md``); this module holds only the schema: type, unit, allowed range (the
+fields and their checks are :mod:`wristsim.schema`'s).
 
 Where the torque sensor sits
 ----------------------------
@@ -24,12 +25,13 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from wristsim.errors import InputError
+from wristsim.schema import ConfigError, apply_overrides, check_value, merge_sections, read_toml
+from wristsim.schema import param as _p  # the field declarations below
 
 __all__ = [
     "CRITERIA",
@@ -46,6 +48,7 @@ __all__ = [
     "SensorConfig",
     "SimConfig",
     "TaskConfig",
+    "criterion_matters",
     "load_config",
     "parse_set_options",
 ]
@@ -69,19 +72,19 @@ ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
 CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled")
 #: Optimizer modes (:mod:`optim.algorithm`).
 MODES: tuple[str, ...] = ("fixed", "unconstrained", "constrained", "penalty")
+
+
+def criterion_matters(mode: str) -> bool:
+    """Whether a run of ``mode`` (one of :data:`MODES`) depends on its passivity criterion:
+    not ``fixed`` (constant gains) nor ``unconstrained`` (no boundary), so one such run
+    stands for every criterion; ``constrained`` and ``penalty`` do."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+    return mode not in ("fixed", "unconstrained")
+
+
 #: Repair strategies of the paper's Algorithm 1 (:mod:`optim.repair`).
 REPAIRS: tuple[str, ...] = ("resample", "project")
-
-
-class ConfigError(InputError):
-    """A configuration key, type or value is not allowed."""
-
-
-def _p(unit: str, lo: float | None = None, hi: float | None = None, *, doc: str,
-       choices: tuple[str, ...] | None = None, lo_open: bool = False) -> Any:
-    """A dataclass field carrying its unit, allowed range and description."""
-    return field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
-                           "choices": choices, "lo_open": lo_open})
 
 
 @dataclass(frozen=True)
@@ -107,8 +110,16 @@ class RigConfig:
 
     @property
     def total_inertia(self) -> float:
-        """Handler plus reflected rotor inertia [kg m^2]."""
+        """Handler plus reflected rotor inertia [kg m^2]. Public: the load inertia a subject
+        adapted to the robot expects (``HumanOptions.load_inertia``, :mod:`wristsim.sim.human`)."""
         return self.handler_inertia + self.reflected_rotor_inertia
+
+    @property
+    def encoder_step(self) -> float:
+        """Handler angle of one encoder count, ``2 pi / (cpr k_r)`` [rad] (0: ideal encoder);
+        the simulated encoder's and the drive unit conversion's (``hardware.epos``) step."""
+        cpr = self.encoder_counts_per_rev
+        return 2.0 * math.pi / (cpr * self.gear_ratio) if cpr else 0.0
 
     @property
     def max_motor_torque(self) -> float:
@@ -163,13 +174,13 @@ class TaskConfig:
     hold_time: float = _p("s", 0.0, 60.0, doc="dwell in the band to complete a target")
     timeout: float = _p("s", 0.0, 600.0, doc="longest movement before it is ended",
                         lo_open=True)
-    velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="|qdot| above this is unstable",
+    velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="|qvel| above this is unstable",
                                lo_open=True)
     rom_margin: float = _p("rad", 0.0, 1.0, doc="unstable within this of the stops")
     energy_bound: float = _p("J", 0.0, 100.0, doc="passivity observer: energy the robot may "
                              "return beyond what it absorbed", lo_open=True)
     oscillation_velocity: float = _p("rad/s", 0.0, 1000.0, doc="a velocity reversal counts "
-                                     "for oscillation if |qdot| peaked above this",
+                                     "for oscillation if |qvel| peaked above this",
                                      lo_open=True)
     oscillation_reversals: int = _p("-", 2, 1000, doc="reversals within the window that "
                                     "make a sustained oscillation")
@@ -298,13 +309,13 @@ class Config:
     def with_overrides(self, overrides: Mapping[str, Any]) -> Config:
         """A new validated config with dotted-key overrides applied."""
         raw = self.to_dict()
-        _apply_overrides(raw, overrides)
+        apply_overrides(raw, overrides, _SECTIONS)
         return _build(raw, source="overrides")
 
     def with_file(self, path: str | Path) -> Config:
         """A new validated config with the keys of a TOML file applied on top of this one."""
         raw = self.to_dict()
-        _merge(raw, _read_toml(Path(path)), str(path))
+        merge_sections(raw, read_toml(Path(path)), str(path), _SECTIONS)
         return _build(raw, source=str(path))
 
     @classmethod
@@ -319,48 +330,9 @@ class Config:
             shipped: dict[str, dict[str, Any]] = {}
             for name in missing:
                 rel = f"params/{name}.toml"
-                _merge(shipped, _read_toml(MODELS_DIR / rel), rel)
+                merge_sections(shipped, read_toml(MODELS_DIR / rel), rel, _SECTIONS)
             raw = {**raw, **shipped}
         return _build(raw, source="snapshot")
-
-
-def _check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
-    key = f"{section}.{f.name}"
-    meta = f.metadata
-    allowed = ""
-    if meta["lo"] is not None:
-        allowed = (f"; allowed range is {'(' if meta['lo_open'] else '['}{meta['lo']:g}, "
-                   f"{meta['hi']:g}] {meta['unit']}")
-    want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
-                                                      "bool": bool}[f.type]
-    if want is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected a number{allowed}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{key} = {value!r} ({source}): must be finite{allowed}")
-    elif want is int:
-        if isinstance(value, bool) or not (isinstance(value, int)
-                                           or (isinstance(value, float) and value.is_integer())):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected an integer{allowed}")
-        value = int(value)
-    elif want is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected true or false")
-    elif want is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{key} = {value!r} ({source}): expected a string")
-        if meta["choices"] and value not in meta["choices"]:
-            raise ConfigError(f"{key} = {value!r} ({source}): allowed values are "
-                              + ", ".join(repr(c) for c in meta["choices"]))
-    lo, hi = meta["lo"], meta["hi"]
-    if lo is not None:
-        lo_bad = value <= lo if meta["lo_open"] else value < lo
-        if lo_bad or value > hi:
-            bracket = "(" if meta["lo_open"] else "["
-            raise ConfigError(f"{key} = {value!r} ({source}): allowed range is "
-                              f"{bracket}{lo:g}, {hi:g}] {meta['unit']}")
-    return value
 
 
 def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
@@ -372,7 +344,7 @@ def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
         for fname, f in fields.items():
             if fname not in values:
                 raise ConfigError(f"{name}.{fname} is missing ({source})")
-            kwargs[fname] = _check_value(name, f, values[fname], source)
+            kwargs[fname] = check_value(name, f, values[fname], source)
         sections[name] = cls(**kwargs)
     cfg = Config(**sections)
     o = cfg.optim
@@ -388,41 +360,6 @@ def _build(raw: Mapping[str, Mapping[str, Any]], source: str) -> Config:
         raise ConfigError(f"optim box is empty: B in [{o.B_min:g}, {o.B_max:g}] Nms/rad, "
                           f"K in [{o.K_min:g}, {o.K_max:g}] Nm/rad ({source})")
     return cfg
-
-
-def _merge(base: dict[str, dict[str, Any]], extra: Mapping[str, Any], source: str) -> None:
-    for name, values in extra.items():
-        if name not in _SECTIONS:
-            raise ConfigError(f"unknown section [{name}] ({source}); known: "
-                              + ", ".join(_SECTIONS))
-        if not isinstance(values, Mapping):
-            raise ConfigError(f"[{name}] ({source}) must be a table of keys")
-        known = {f.name for f in dataclasses.fields(_SECTIONS[name])}
-        for key, value in values.items():
-            if key not in known:
-                raise ConfigError(f"unknown key {name}.{key} ({source}); known in [{name}]: "
-                                  + ", ".join(sorted(known)))
-            base.setdefault(name, {})[key] = value
-
-
-def _apply_overrides(raw: dict[str, dict[str, Any]], overrides: Mapping[str, Any]) -> None:
-    nested: dict[str, dict[str, Any]] = {}
-    for dotted, value in overrides.items():
-        section, _, key = dotted.partition(".")
-        if not section or not key or "." in key:
-            raise ConfigError(f"override key {dotted!r} must look like 'section.key'")
-        nested.setdefault(section, {})[key] = value
-    _merge(raw, nested, "overrides")
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
 
 
 def load_config(path: str | Path | None = None,
@@ -449,13 +386,13 @@ def load_config(path: str | Path | None = None,
     """
     raw: dict[str, dict[str, Any]] = {}
     for rel in DEFAULT_FILES:
-        _merge(raw, _read_toml(MODELS_DIR / rel), rel)
+        merge_sections(raw, read_toml(MODELS_DIR / rel), rel, _SECTIONS)
     source = "defaults"
     if path is not None:
-        _merge(raw, _read_toml(Path(path)), str(path))
+        merge_sections(raw, read_toml(Path(path)), str(path), _SECTIONS)
         source = str(path)
     if overrides:
-        _apply_overrides(raw, overrides)
+        apply_overrides(raw, overrides, _SECTIONS)
         source = "overrides"
     return _build(raw, source=source)
 

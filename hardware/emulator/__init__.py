@@ -19,7 +19,7 @@ import canopen
 from hardware.emulator.ati import AtiEmulator
 from hardware.emulator.epos import EposEmulator
 from hardware.emulator.faults import FAULT_KINDS, Fault, FaultSchedule, parse_fault
-from hardware.epos import RPDO1_FORMAT
+from hardware.epos_objects import RPDO1_FORMAT
 from hardware.rig import SimRig
 from wristsim.config import Config
 
@@ -73,6 +73,15 @@ class EmulatedRig:
         master (:class:`hardware.rig.CanRig`).
     faults : list of Fault
         Faults to inject (see :mod:`hardware.emulator.faults`).
+
+    Attributes
+    ----------
+    faults : FaultSchedule
+        The injected faults; ``faults.started[kind]`` is the session tick each one began.
+    recorder : FrameRecorder
+        Every frame the master sent.
+    epos, ati : EposEmulator, AtiEmulator
+        The two devices.
     """
 
     def __init__(self, cfg: Config, faults: list[Fault] | tuple[Fault, ...] = ()) -> None:
@@ -103,10 +112,6 @@ class EmulatedRig:
         if sim is not None:                # the first tick's sample, ready for its SYNC
             sim.sample(0)
             self.movement_tick = 0
-
-    def fault_onset_tick(self, kind: str) -> int | None:
-        """Session tick at which an injected fault began (None if it has not)."""
-        return self.faults.started.get(kind)
 
     def close(self) -> None:
         self.epos.node.nmt.stop_heartbeat()

@@ -4,7 +4,7 @@ The emulated sensor has a fixed calibration: ``M = 0.5 C`` with ``C`` the orthon
 DCT-II matrix (well conditioned and fully coupled, so that a driver that ignores the matrix
 or the bias fails), 2000 counts per N, 8000 counts per N m, units N and N m, gauge offsets
 of a few hundred counts (what the software bias must remove). A torque ``tau`` [Nm] becomes
-the wrench ``(0, 0, 0, 0, 0, torque_sign tau)``, eq. (A1): ``sg = round(M^-1 (FT *
+the wrench ``(0, 0, 0, 0, 0, torque_sign tau)``, eq. (G1): ``sg = round(M^-1 (FT *
 counts_per_unit)) + offset``, clipped to int16 (a clipped gauge sets status bit 15, as a
 saturated sensor does). The driver's ``FT = M (sg - bias) / counts_per_unit`` then differs
 from the simulated torque only by the rounding of each gauge: at most
@@ -74,7 +74,7 @@ class AtiEmulator:
             network.subscribe(frame_id(self.base, op), self._on_request)
 
     def gauges(self, tau: float) -> tuple[tuple[int, ...], int]:
-        """Strain gauges and status of a handler torque ``tau`` [Nm], eq. (A1)."""
+        """Strain gauges and status of a handler torque ``tau`` [Nm], eq. (G1)."""
         ft = np.zeros(6)
         ft[5] = self.sign * tau * COUNTS_PER_TORQUE
         raw = np.rint(self.inverse @ ft + GAUGE_OFFSETS)

@@ -30,27 +30,30 @@ from typing import TYPE_CHECKING
 
 import canopen
 
-from hardware.epos import (
-    MODE_CURRENT,
-    EposUnits,
-    epos_object_dictionary,
+from hardware.cia402 import (
+    DISABLE_VOLTAGE,
+    ENABLE_OPERATION,
+    FAULT,
+    OPERATION_ENABLED,
+    QUICK_STOP,
+    QUICK_STOP_ACTIVE,
+    READY_TO_SWITCH_ON,
+    SHUTDOWN,
+    STATUSWORD,
+    SWITCH_ON,
+    SWITCH_ON_DISABLED,
+    SWITCHED_ON,
+    controlword_command,
 )
+from hardware.epos import EposUnits
+from hardware.epos_objects import MODE_CURRENT, epos_object_dictionary
 from wristsim.config import Config
 
 if TYPE_CHECKING:
     from hardware.emulator import EmulatedRig
 
-__all__ = ["STATUSWORDS", "EposEmulator", "drive_lag_step"]
+__all__ = ["EposEmulator", "drive_lag_step"]
 
-#: statusword of each CiA 402 state the emulator takes
-STATUSWORDS = {
-    "SWITCH ON DISABLED": 0x0040,
-    "READY TO SWITCH ON": 0x0021,
-    "SWITCHED ON": 0x0023,
-    "OPERATION ENABLED": 0x0027,
-    "QUICK STOP ACTIVE": 0x0007,
-    "FAULT": 0x0008,
-}
 _FORMATS = {0x2030: "h", 0x6040: "H", 0x6041: "H", 0x6064: "i", 0x606C: "i", 0x6078: "h",
             0x2062: "i", 0x6060: "b", 0x6061: "b"}
 _EMCY_HEARTBEAT = 0x8130         # CiA 301: life guard or heartbeat error
@@ -58,7 +61,24 @@ _EMCY_HEARTBEAT = 0x8130         # CiA 301: life guard or heartbeat error
 
 def drive_lag_step(i0: float, i_set: float, period_s: float, tau_s: float
                    ) -> tuple[float, float]:
-    """Mean and end current [A] of the current loop over one period, eq. (E1)."""
+    """Mean and end current [A] of the current loop over one period, eq. (E1).
+
+    Parameters
+    ----------
+    i0 : float
+        Current at the start of the period [A].
+    i_set : float
+        Current set value held over the period [A].
+    period_s : float
+        The period T [s].
+    tau_s : float
+        Time constant of the current loop [s]; 0: no lag.
+
+    Returns
+    -------
+    mean, end : float
+        The period mean and the end value of the current [A].
+    """
     if tau_s <= 0.0:
         return i_set, i_set
     decay = math.exp(-period_s / tau_s)
@@ -81,7 +101,7 @@ class EposEmulator:
         self.node.add_read_callback(self._on_read)
         network.subscribe(0, self._on_nmt)
         network.subscribe(0x80, self._on_sync)
-        self.state = "SWITCH ON DISABLED"
+        self.state = SWITCH_ON_DISABLED
         self.states: list[tuple[int, str]] = []   # (session tick, state) on every change
         self.controlword = 0
         self.current_set_ma = 0
@@ -102,38 +122,41 @@ class EposEmulator:
             self.states.append((self.bench.session_tick, state))
 
     def apply_controlword(self, cw: int) -> None:
-        """One controlword through the CiA 402 state machine (device side)."""
+        """One controlword through the CiA 402 state machine (device side,
+        :mod:`hardware.cia402`)."""
         prev, self.controlword = self.controlword, cw
         s = self.state
-        if s == "FAULT":
+        if s == FAULT:
             if cw & 0x80 and not prev & 0x80:                   # fault reset: rising bit 7
-                self._set_state("SWITCH ON DISABLED")
+                self._set_state(SWITCH_ON_DISABLED)
             return
-        if cw & 0x82 == 0x00:                                   # disable voltage
-            self._set_state("SWITCH ON DISABLED")
-        elif cw & 0x86 == 0x02:                                 # quick stop
-            if s == "OPERATION ENABLED":
-                self._set_state("QUICK STOP ACTIVE")
-            elif s != "QUICK STOP ACTIVE":
-                self._set_state("SWITCH ON DISABLED")
-        elif cw & 0x87 == 0x06:                                 # shutdown
-            if s in ("SWITCH ON DISABLED", "SWITCHED ON", "OPERATION ENABLED"):
-                self._set_state("READY TO SWITCH ON")
-        elif cw & 0x8F == 0x07:                                 # switch on / disable operation
-            if s in ("READY TO SWITCH ON", "OPERATION ENABLED"):
-                self._set_state("SWITCHED ON")
-        elif cw & 0x8F == 0x0F:                                 # enable operation
-            if s == "SWITCHED ON" and self.mode == MODE_CURRENT:
-                self._set_state("OPERATION ENABLED")
+        command = controlword_command(cw)
+        if command == DISABLE_VOLTAGE:
+            self._set_state(SWITCH_ON_DISABLED)
+        elif command == QUICK_STOP:
+            if s == OPERATION_ENABLED:
+                self._set_state(QUICK_STOP_ACTIVE)
+            elif s != QUICK_STOP_ACTIVE:
+                self._set_state(SWITCH_ON_DISABLED)
+        elif command == SHUTDOWN:
+            if s in (SWITCH_ON_DISABLED, SWITCHED_ON, OPERATION_ENABLED):
+                self._set_state(READY_TO_SWITCH_ON)
+        elif command == SWITCH_ON:                              # switch on / disable operation
+            if s in (READY_TO_SWITCH_ON, OPERATION_ENABLED):
+                self._set_state(SWITCHED_ON)
+        elif command == ENABLE_OPERATION:
+            if s == SWITCHED_ON and self.mode == MODE_CURRENT:
+                self._set_state(OPERATION_ENABLED)
 
     def fault(self, code: int = 0x2310) -> None:
         """Enter FAULT: the bridge turns off and an EMCY frame (``code``) goes out."""
-        self._set_state("FAULT")
+        self._set_state(FAULT)
         self.network.send_message(0x80 + self.node_id, struct.pack("<HB5x", code, 0x01))
 
     @property
     def statusword(self) -> int:
-        return STATUSWORDS[self.state]
+        """The statusword (0x6041) of the current CiA 402 state."""
+        return STATUSWORD[self.state]
 
     # -- SDO ----------------------------------------------------------------------------
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
@@ -154,7 +177,7 @@ class EposEmulator:
         if index == 0x606C:
             return self._velocity_rpm()
         if index == 0x6078:
-            return round(self.current_a * 1000.0)
+            return self.units.milliamps(self.current_a)
         if index == 0x6040:
             return self.controlword
         return None
@@ -173,8 +196,8 @@ class EposEmulator:
             self.node.nmt.send_command(cmd)         # boot-up message
             self.node.nmt.send_command(0x80)        # pre-operational
             self.current_set_ma = 0
-            if self.state != "FAULT":
-                self._set_state("SWITCH ON DISABLED")
+            if self.state != FAULT:
+                self._set_state(SWITCH_ON_DISABLED)
         elif cmd == 0x01:                           # start: PDOs as the master mapped them
             self._read_pdo_config()
             consumer = int(self.node.sdo[0x1016][1].raw)
@@ -215,12 +238,12 @@ class EposEmulator:
         """Step the simulated rig over the running period with the current set value
         through the current loop, eq. (E1), and sample the next tick (once per period)."""
         bench = self.bench
-        driving = self.state == "OPERATION ENABLED"
-        i_set = self.current_set_ma / 1000.0 if driving else 0.0
-        if self.state in ("SWITCH ON DISABLED", "READY TO SWITCH ON", "FAULT"):
+        driving = self.state == OPERATION_ENABLED
+        i_set = self.units.amps(self.current_set_ma) if driving else 0.0
+        if self.state in (SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, FAULT):
             i_mean = i_end = 0.0                     # bridge off
         else:
-            limit = self.node.sdo[0x6410][2].raw / 1000.0
+            limit = self.units.amps(self.node.sdo[0x6410][2].raw)
             i_set = max(-limit, min(limit, i_set))
             i_mean, i_end = drive_lag_step(self.current_a, i_set, self.period, self.lag)
         sim = bench.sim
@@ -265,7 +288,7 @@ class EposEmulator:
         tick, faults = bench.session_tick, bench.faults
         if faults.onset("drive-fault", tick):
             self.fault()
-        elif self.master_lost() and self.state != "FAULT":
+        elif self.master_lost() and self.state != FAULT:
             self.fault(_EMCY_HEARTBEAT)
         if faults.onset("heartbeat-loss", tick):
             self.node.nmt.stop_heartbeat()
@@ -283,7 +306,7 @@ class EposEmulator:
             self.network.send_message(0x180 + self.node_id, b"\x00\x00\x00")
             return
         values = {0x6041: self.statusword, 0x6064: self._position_qc(),
-                  0x606C: self._velocity_rpm(), 0x6078: round(self.current_a * 1000.0),
+                  0x606C: self._velocity_rpm(), 0x6078: self.units.milliamps(self.current_a),
                   0x6061: self.mode}
         for cob, fmt, indices in self._tpdos:
             self.network.send_message(cob, fmt.pack(*(values[i] for i in indices)))

@@ -5,15 +5,14 @@ For each subject: the fixed benchmark (``optim.fixed_B``, ``optim.fixed_K``) for
 paper's Algorithm 1 with the configured criterion); each run its own algorithm, reset. All
 runs advance in lock-step, one MuJoCo batch per generation (:func:`optim.runner.drive`).
 
-Table I pools, for each stage, every movement of every subject (the paper: "all subjects
-were taken into account in the same mean and deviation"): mean +- sd of ``tau_rms`` [Nm]
-and ``T_total`` [s], and the stage's movements whose controller the criterion calls
-non-passive and those that went unstable.
+Table I (:mod:`wristsim.table1`) pools, for each stage, every movement of every subject (the
+paper: "all subjects were taken into account in the same mean and deviation"): mean +- sd of
+``tau_rms`` [Nm] and ``T_total`` [s], and the stage's movements whose controller the criterion
+calls non-passive and those that went unstable.
 """
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -22,39 +21,23 @@ import numpy as np
 
 from optim.evaluator import SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.paper.report import generation_figure, progress_line, torque_figure
+from optim.paper.report import fig5_from_ledger, fig6_from_rows, progress_line
 from optim.paper.views import RunViews
 from optim.protocol import EvalOutcome
-from optim.repair import check_box_has_passive
-from optim.runner import Run, drive, subject_record
+from optim.runner import Run, check_start, drive, subject_record
 from wristsim.config import Config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
+from wristsim.table1 import PAPER_STAGES, Column, Stage, markdown_table, num, pooled_row, write_csv
 
-__all__ = ["STAGES", "CompareResult", "Stage", "compare", "table_markdown", "table_rows"]
+__all__ = ["COLUMNS", "STAGES", "CompareResult", "compare", "records", "stage_pairs",
+           "table_markdown", "table_rows"]
 
-
-@dataclass(frozen=True)
-class Stage:
-    """One row of Table I: the movements of one generation of every run of one mode."""
-
-    label: str
-    mode: str           #: ``fixed``, ``unconstrained`` or ``constrained``
-    last: bool          #: the run's last generation (else its first)
-
-    def pairs(self, runs: list[Run]) -> list[tuple[int, int]]:
-        """``(run_id, generation)`` of the stage's movements among ``runs``."""
-        return [(r.run_id, r.generations if self.last else 1) for r in runs
-                if r.mode == self.mode]
-
-
-#: The paper's Table I rows, in order (also the panels of Fig. 5).
-STAGES: tuple[Stage, ...] = (
-    Stage("No optimization", "fixed", last=False),
-    Stage("1st gen. unconstrained", "unconstrained", last=False),
-    Stage("last gen. unconstrained", "unconstrained", last=True),
-    Stage("1st gen. constrained", "constrained", last=False),
-    Stage("last gen. constrained", "constrained", last=True),
-)
+#: The paper's Table I rows, in order (also the panels of Fig. 5):
+#: :data:`wristsim.table1.PAPER_STAGES`.
+STAGES: tuple[Stage, ...] = PAPER_STAGES
+#: ``table1.csv``'s columns, in order.
+COLUMNS = ("stage", "movements", "tau_rms_mean", "tau_rms_sd", "T_total_mean", "T_total_sd",
+           "non_passive", "unstable")
 
 
 @dataclass(frozen=True)
@@ -66,35 +49,34 @@ class CompareResult:
     files: dict[str, Path]
 
 
-def table_rows(ledger: Ledger, runs: list[Run]) -> list[dict[str, Any]]:
-    """Table I from the ledger: per stage, mean +- sd (ddof 1) and counts of its movements."""
-    out = []
-    for stage in STAGES:
-        rows = [e for run_id, g in stage.pairs(runs) for e in ledger.evaluations(run_id, g)]
-        tau = np.array([r["tau_rms"] for r in rows])
-        T = np.array([r["T_total"] for r in rows])
-        out.append({
-            "stage": stage.label, "movements": len(rows),
-            "tau_rms_mean": tau.mean(), "tau_rms_sd": tau.std(ddof=1) if tau.size > 1 else 0.0,
-            "T_total_mean": T.mean(), "T_total_sd": T.std(ddof=1) if T.size > 1 else 0.0,
-            "non_passive": sum(not e["passive"] for e in rows),
-            "unstable": sum(e["unstable"] for e in rows)})
-    return out
+def records(ledger: Ledger) -> list[dict[str, Any]]:
+    """The ledger's movements as Table I records, ``subject`` the subject's index."""
+    return [{**e, "subject": e["subject_info"].get("index", 0)}
+            for e in ledger.table1_records()]
+
+
+def table_rows(movements: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Table I from movement records (:func:`records`): per stage of :data:`STAGES`, mean +-
+    sd (ddof 1) and counts of its movements (:func:`wristsim.table1.pooled_row`)."""
+    return [{k: r[k] for k in COLUMNS} for r in (pooled_row(st, movements) for st in STAGES)]
+
+
+def _mean_sd(r: dict[str, Any], key: str, spec: str) -> str:
+    return f"{num(r[f'{key}_mean'], spec)} +- {num(r[f'{key}_sd'], spec)}"
 
 
 def table_markdown(rows: list[dict[str, Any]], cfg: Config, n_subjects: int) -> str:
     """Table I as Markdown, with a line saying how it was made."""
-    lines = [f"Table I layout: {n_subjects} simulated subjects, {cfg.optim.generations} "
-             f"generations x {cfg.optim.pop_size} individuals, constrained by the "
-             f"'{cfg.passivity.criterion}' criterion; mean +- sd over all movements of the "
-             "stage.", "",
-             "| stage | movements | tau_rms [Nm] | T_total [s] | non-passive | unstable |",
-             "|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['stage']} | {r['movements']} | {r['tau_rms_mean']:.3f} +- "
-                     f"{r['tau_rms_sd']:.3f} | {r['T_total_mean']:.2f} +- {r['T_total_sd']:.2f}"
-                     f" | {r['non_passive']} | {r['unstable']} |")
-    return "\n".join(lines)
+    columns = [Column("stage", lambda r: r["stage"]),
+               Column("movements", lambda r: str(r["movements"])),
+               Column("tau_rms [Nm]", lambda r: _mean_sd(r, "tau_rms", ".3f")),
+               Column("T_total [s]", lambda r: _mean_sd(r, "T_total", ".2f")),
+               Column("non-passive", lambda r: str(r["non_passive"])),
+               Column("unstable", lambda r: str(r["unstable"]))]
+    return (f"Table I layout: {n_subjects} simulated subjects, {cfg.optim.generations} "
+            f"generations x {cfg.optim.pop_size} individuals, constrained by the "
+            f"'{cfg.passivity.criterion}' criterion; mean +- sd over all movements of the "
+            "stage.\n\n" + markdown_table(rows, columns))
 
 
 def compare(cfg: Config, out: Path, n_subjects: int = 3, population: str = "healthy",
@@ -108,7 +90,7 @@ def compare(cfg: Config, out: Path, n_subjects: int = 3, population: str = "heal
     """
     if n_subjects < 1:
         raise ValueError(f"compare needs at least one subject, got {n_subjects}")
-    check_box_has_passive(cfg, cfg.passivity.criterion)       # the constrained runs need it
+    check_start(cfg, "constrained", cfg.passivity.criterion)    # before any run is created
     subjects = sample_subjects(np.random.default_rng(subject_seed), n_subjects, population)
     out.mkdir(parents=True, exist_ok=True)
     files = {"table1.md": out / "table1.md", "table1.csv": out / "table1.csv",
@@ -138,14 +120,23 @@ def compare(cfg: Config, out: Path, n_subjects: int = 3, population: str = "heal
             drive(runs, SimEvaluator(cfg), on_generation=on_generation, on_outcome=on_outcome)
         finally:
             views.close()
-        rows = table_rows(ledger, runs)
+        movements = records(ledger)
+        rows = table_rows(movements)
         md = table_markdown(rows, cfg, n_subjects)
         files["table1.md"].write_text(md + "\n")
-        with files["table1.csv"].open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        generation_figure(cfg, {m: [ledger.evaluations(r.run_id) for r in runs if r.mode == m]
-                                for m in ("unconstrained", "constrained")}, files["fig6"])
-        torque_figure(ledger, {st.label: st.pairs(runs) for st in STAGES}, files["fig5"])
+        write_csv(files["table1.csv"], rows)
+        fig6_from_rows(cfg, {m: [ledger.evaluations(r.run_id) for r in runs if r.mode == m]
+                             for m in ("unconstrained", "constrained")}, files["fig6"])
+        fig5_from_ledger(ledger, {st.label: stage_pairs(st, movements) for st in STAGES},
+                         files["fig5"])
     return CompareResult(rows, md, files)
+
+
+def stage_pairs(stage: Stage, movements: list[dict[str, Any]]) -> list[tuple[int, int]]:
+    """``(run_id, generation)`` of the stage's movements, in order."""
+    out: list[tuple[int, int]] = []
+    for i in stage.select(movements):
+        pair = (movements[i]["run_id"], movements[i]["generation"])
+        if pair not in out:
+            out.append(pair)
+    return out

@@ -18,14 +18,13 @@ import numpy as np
 
 from optim.evaluator import SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.paper.report import generation_figure, progress_line, torque_figure
+from optim.paper.report import fig5_from_ledger, fig6_from_rows, progress_line
 from optim.paper.views import RunViews
 from optim.pareto import pareto_set
 from optim.protocol import EvalOutcome
-from optim.repair import check_box_has_passive
 from optim.runner import Run, drive, subject_record
 from wristsim.config import Config
-from wristsim.sim.subjects import sample_subjects
+from wristsim.sim.populations import sample_subjects
 
 __all__ = ["OptimizeResult", "optimize", "pareto_table"]
 
@@ -97,8 +96,6 @@ def optimize(out: Path, cfg: Config | None = None, population: str = "healthy",
     if resume is None:
         if cfg is None:
             raise ValueError("a new run needs a config")
-        if cfg.optim.mode == "constrained":
-            check_box_has_passive(cfg, cfg.passivity.criterion)
         subjects = sample_subjects(np.random.default_rng(subject_seed), 1, population)
         out.mkdir(parents=True, exist_ok=True)
         ledger = Ledger(out / LEDGER_NAME)
@@ -134,8 +131,8 @@ def optimize(out: Path, cfg: Config | None = None, population: str = "healthy",
         rows = ledger.evaluations(run.run_id)
         files = {"ledger": out / LEDGER_NAME, "rrd": rrd_path,
                  "fig6": out / f"{label}_fig6.png", "fig5": out / f"{label}_fig5.png"}
-        generation_figure(run.cfg, {run.mode: [rows]}, files["fig6"])
+        fig6_from_rows(run.cfg, {run.mode: [rows]}, files["fig6"])
         last = max(r["generation"] for r in rows)
-        torque_figure(ledger, {"1st generation": [(run.run_id, 1)],
-                               f"generation {last}": [(run.run_id, last)]}, files["fig5"])
+        fig5_from_ledger(ledger, {"1st generation": [(run.run_id, 1)],
+                                  f"generation {last}": [(run.run_id, last)]}, files["fig5"])
     return OptimizeResult(run.run_id, run.mode, run.criterion, run.seed, rows, files)

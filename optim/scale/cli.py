@@ -29,7 +29,7 @@ def _csv(text: str | None) -> tuple[str, ...] | None:
 
 
 def _spec_from_args(args: argparse.Namespace):
-    from optim.scale.sweep import SweepSpec
+    from optim.scale.spec import SweepSpec
 
     given = {
         "subjects": args.subjects, "populations": _csv(args.population),
@@ -105,16 +105,10 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_methods(args: argparse.Namespace) -> int:
-    from optim.scale.methods import METHODS, methods_comparison
+    from optim.scale.methods import METHODS, check_methods, methods_comparison
 
     ex = _executor_args(args)
-    methods = tuple(dict.fromkeys(
-        n for m in (_csv(args.methods) or tuple(METHODS))
-        for n in (("optuna-nsga2", "optuna-tpe") if m == "optuna" else (m,))))
-    unknown = [m for m in methods if m not in METHODS and m != "bo"]
-    if unknown:
-        raise UsageError(f"unknown method(s) {', '.join(unknown)}; known: "
-                         + ", ".join((*METHODS, "optuna", "bo")))
+    methods = check_methods(_csv(args.methods) or tuple(METHODS))
     if args.subjects < 1:
         raise UsageError("--subjects must be >= 1")
     if args.budget < 1:
@@ -187,7 +181,9 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     add_common_options(p)
     p.add_argument("--subjects", type=int, default=4)
     p.add_argument("--budget", type=int, default=50, help="movements per method and subject")
-    p.add_argument("--methods", help="comma-separated (default: all installed)")
+    p.add_argument("--methods", help="comma-separated of nsga2, nsga2-penalty, "
+                   "nsga2-unconstrained, random, optuna-nsga2, optuna-tpe, optuna (= both) "
+                   "(default: all)")
     p.add_argument("--population", default="healthy")
     p.add_argument("--subject-seed", type=int, default=1)
     p.add_argument("--criterion", choices=CRITERIA, help="the boundary (default "

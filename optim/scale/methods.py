@@ -1,12 +1,14 @@
-"""Optimizers side by side on the same simulated subjects and the same movement budget.
+"""The benchmark of the optimizers: every one on the same simulated subjects and budget.
 
-Methods (:data:`METHODS`): the paper's NSGA-II in the project's modes (``nsga2`` =
-constrained by the criterion, Algorithm 1; ``nsga2-penalty``; ``nsga2-unconstrained``),
-random search in the passive region (``random``) and Optuna's NSGA-II and TPE samplers with
-the boundary as a constraint (``optuna-nsga2``, ``optuna-tpe``), all from
-:mod:`optim.optimizers`, all run as one sweep (:mod:`optim.scale.sweep`: same subjects, same seeds,
+The optimizers themselves are in :mod:`optim.optimizers`; this module runs and scores them
+(``wristsim methods``). Methods (:data:`METHODS`): the paper's NSGA-II in the project's modes
+(``nsga2`` = constrained by the criterion, Algorithm 1; ``nsga2-penalty``;
+``nsga2-unconstrained``), random search in the passive region (``random``) and Optuna's
+NSGA-II and TPE samplers with the boundary as a constraint (``optuna-nsga2``,
+``optuna-tpe``), all run as one sweep (:mod:`optim.scale.sweep`: same subjects, same seeds,
 every movement in the ledger). A method's movement ``(generation g, individual i)`` of a
-subject gets the noise seed ``(seed, g, i)``, the same for every method.
+subject gets the noise seed ``(seed, g, i)``, the same for every method. A Bayesian
+optimizer (``bo``) is not part of this version: asking for it is an error.
 
 Reference front. Per subject, a ``grid x grid`` log-spaced grid over the search box, kept
 where the criterion calls it passive, is simulated; grid point ``j`` gets the noise seed
@@ -25,7 +27,6 @@ exceed 1: the grid is a finite sample under noise too).
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import pickle
@@ -38,15 +39,19 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.paper.report import bootstrap_mean_ci
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalRequest, scatter_seed
-from optim.scale.sweep import SweepSpec, make_executor, run_sweep, sweep_runs
+from optim.scale.executors import Executor, make_executor
+from optim.scale.spec import SweepSpec
+from optim.scale.sweep import run_sweep
 from wristsim.config import Config
-from wristsim.passivity import is_passive
-from wristsim.sim.subjects import sample_subjects
+from wristsim.errors import InputError
+from wristsim.passivity import gain_grid, is_passive
+from wristsim.sim.populations import sample_subjects
+from wristsim.table1 import bootstrap_mean_ci
 
-__all__ = ["METHODS", "MethodsResult", "methods_comparison", "reference_grid"]
+__all__ = ["METHODS", "MethodsResult", "UnknownMethod", "check_methods", "methods_comparison",
+           "reference_grid"]
 
 #: Method name -> (optimizer of :mod:`optim.optimizers`, optimizer mode).
 METHODS: dict[str, tuple[str, str]] = {
@@ -58,13 +63,33 @@ METHODS: dict[str, tuple[str, str]] = {
     "optuna-tpe": ("optuna-tpe", "constrained"),
 }
 
-_GRID_SCHEMA = """
-CREATE TABLE IF NOT EXISTS reference_grid (
-    population TEXT NOT NULL, subject INTEGER NOT NULL, point INTEGER NOT NULL,
-    B REAL NOT NULL, K REAL NOT NULL, tau_rms REAL NOT NULL, T_total REAL NOT NULL,
-    completed INTEGER NOT NULL, unstable INTEGER NOT NULL, reason TEXT NOT NULL,
-    PRIMARY KEY (population, subject, point));
-"""
+
+
+class UnknownMethod(InputError):
+    """A method name that is not in :data:`METHODS` (``bo`` included: not implemented)."""
+
+
+def check_methods(names: Sequence[str]) -> tuple[str, ...]:
+    """Validate method names, ``optuna`` standing for both Optuna samplers; in order, once.
+
+    Raises
+    ------
+    UnknownMethod
+        A name not in :data:`METHODS`; ``bo`` (Bayesian optimization) is named as not
+        implemented in this version rather than skipped.
+    """
+    methods = tuple(dict.fromkeys(
+        n for m in names for n in (("optuna-nsga2", "optuna-tpe") if m == "optuna" else (m,))))
+    if "bo" in methods:
+        raise UnknownMethod("method bo (Bayesian optimization) is not implemented in this "
+                            "version; known: " + ", ".join((*METHODS, "optuna")))
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise UnknownMethod(f"unknown method(s) {', '.join(unknown)}; known: "
+                            + ", ".join((*METHODS, "optuna")))
+    if not methods:
+        raise UnknownMethod("no method to run")
+    return methods
 
 
 @dataclass(frozen=True)
@@ -78,17 +103,14 @@ class MethodsResult:
 
 def reference_grid(cfg: Config, criterion: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     """The passive points ``(B [Nms/rad], K [Nm/rad])`` of an ``n x n`` log grid of the box."""
-    o = cfg.optim
-    B, K = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), n),
-                       np.logspace(np.log10(o.K_min), np.log10(o.K_max), n))
+    B, K = np.meshgrid(*gain_grid(cfg, n))
     B, K = B.ravel(), K.ravel()
     keep = is_passive(cfg, B, K, criterion)
     return B[keep], K[keep]
 
 
 def _run_grid(ledger: Ledger, cfg: Config, spec: SweepSpec, criterion: str, grid: int,
-              executor: Any, progress: TextIO | None) -> None:
-    ledger.db.executescript(_GRID_SCHEMA)
+              executor: Executor, progress: TextIO | None) -> None:
     B, K = reference_grid(cfg, criterion, grid)
     pop, G, seed = spec.pop, spec.generations, cfg.optim.seed
     in_flight: dict[int, tuple[str, int]] = {}
@@ -96,9 +118,7 @@ def _run_grid(ledger: Ledger, cfg: Config, spec: SweepSpec, criterion: str, grid
         subjects = sample_subjects(np.random.default_rng(spec.subject_seed), spec.subjects,
                                    population)
         for s in range(spec.subjects):
-            done = {r[0] for r in ledger.db.execute(
-                "SELECT point FROM reference_grid WHERE population=? AND subject=?",
-                (population, s))}
+            done = {r["point"] for r in ledger.reference_points(population, s)}
             one = subjects.take([s])
             keys = {j: (seed, 1 + (j // pop) % G, j % pop) for j in range(B.size)
                     if j not in done}
@@ -113,13 +133,11 @@ def _run_grid(ledger: Ledger, cfg: Config, spec: SweepSpec, criterion: str, grid
             population, s = in_flight.pop(handle)
             if exc is not None:
                 raise exc
-            with ledger.db:
-                ledger.db.execute("BEGIN IMMEDIATE")
-                for o in outcomes:
-                    q = o.request
-                    ledger.db.execute("INSERT INTO reference_grid VALUES (?,?,?,?,?,?,?,?,?,?)",
-                                      (population, s, q.individual, q.B, q.K, o.tau_rms,
-                                       o.T_total, int(o.completed), int(o.unstable), o.reason))
+            ledger.add_reference_points(
+                {"population": population, "subject": s, "point": o.request.individual,
+                 "B": o.request.B, "K": o.request.K, "tau_rms": o.tau_rms,
+                 "T_total": o.T_total, "completed": o.completed, "unstable": o.unstable,
+                 "reason": o.reason} for o in outcomes)
             if progress is not None:
                 print(f"reference grid: {total - len(in_flight)}/{total} subjects "
                       f"({len(outcomes)} passive grid points each)", file=progress, flush=True)
@@ -135,15 +153,14 @@ def _median_or_none(values: Sequence[float]) -> float | None:
     return m if math.isfinite(m) else None
 
 
-def _analyse(ledger: Ledger, cfg: Config, spec: SweepSpec, methods: Sequence[str],
-             budget: int, criterion: str, rng: np.random.Generator, n_boot: int
+def _analyse(ledger: Ledger, methods: Sequence[str], budget: int, criterion: str
              ) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
-    runs = sweep_runs(ledger)
-    grid_rows = ledger.db.execute("SELECT population, subject, tau_rms, T_total FROM "
-                                  "reference_grid WHERE completed=1").fetchall()
+    runs = ledger.sweep_runs()
+    grid_rows = ledger.reference_points(completed=True)
     ref: dict[tuple[str, int], tuple[np.ndarray, float]] = {}
-    for key in {(r[0], r[1]) for r in grid_rows}:
-        F = np.array([[r[2], r[3]] for r in grid_rows if (r[0], r[1]) == key])
+    for key in {(r["population"], r["subject"]) for r in grid_rows}:
+        F = np.array([[r["tau_rms"], r["T_total"]] for r in grid_rows
+                      if (r["population"], r["subject"]) == key])
         point = F.max(axis=0) + 0.05 * (F.max(axis=0) - F.min(axis=0))
         ref[key] = (point, hypervolume(F, point))
     summary, curves = [], {}
@@ -226,18 +243,11 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
 
     Writes ``ledger.sqlite`` and ``evaluations.parquet`` (the sweep), ``methods.json``,
     ``methods.md`` and ``methods_hv.png`` (hypervolume fraction versus movements, mean over
-    subjects with a 95 % bootstrap band) to ``out``. ``bo`` is skipped with a message: the
-    Bayesian optimizer is not part of this version (BoTorch/Ax would come as an extra).
+    subjects with a 95 % bootstrap band) to ``out``. ``methods`` are checked first
+    (:func:`check_methods`: an unknown one, or ``bo``, raises :class:`UnknownMethod`).
     """
+    methods = check_methods(methods)
     criterion = criterion or cfg.passivity.criterion
-    skipped = [m for m in methods if m == "bo"]
-    methods = [m for m in methods if m != "bo"]
-    if skipped and progress is not None:
-        why = ("BoTorch/Ax are not installed" if importlib.util.find_spec("botorch") is None
-               else "the Bayesian optimizer is not implemented in this version")
-        print(f"method bo skipped: {why}", file=progress, flush=True)
-    if not methods:
-        raise ValueError("no method to run")
     pop = cfg.optim.pop_size
     spec = SweepSpec(subjects=n_subjects, populations=(population,),
                      subject_seed=subject_seed, seeds=1,
@@ -245,7 +255,6 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
                      criteria=(criterion,),
                      optimizers=tuple(dict.fromkeys(METHODS[m][0] for m in methods)),
                      generations=math.ceil(budget / pop), pop=pop, traces="none")
-    spec.check(spec.config(cfg))
     run_sweep(out, spec, cfg, processes=processes, workers=workers, scheduler=scheduler,
               progress=progress)
     rng = np.random.default_rng(boot_seed)
@@ -255,7 +264,7 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
             _run_grid(ledger, spec.config(cfg), spec, criterion, grid, executor, progress)
         finally:
             executor.close()
-        summary, curves = _analyse(ledger, cfg, spec, methods, budget, criterion, rng, n_boot)
+        summary, curves = _analyse(ledger, methods, budget, criterion)
     files = {"json": out / "methods.json", "md": out / "methods.md",
              "figure": out / "methods_hv.png"}
     md = _markdown(summary, budget, n_subjects, criterion)

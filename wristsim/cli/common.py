@@ -6,14 +6,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from wristsim.config import Config, load_config, parse_set_options
 from wristsim.errors import InputError
 
-__all__ = ["UsageError", "add_common_options", "add_subject_options", "check_population",
-           "config_from_args", "gain_pairs", "json_number", "prepare_out_dir",
+__all__ = ["UsageError", "add_command", "add_common_options", "add_subject_options",
+           "check_population", "config_from_args", "gain_pairs", "json_number", "prepare_out_dir",
            "prepare_out_file"]
 
 
@@ -92,7 +92,8 @@ def json_number(x: float) -> float | None:
 def check_population(name: str) -> str:
     """A known population's name, or the path of a population file (e.g. one written by
     ``wristsim calibrate``); anything else is a usage error naming the known ones."""
-    from wristsim.sim.subjects import PopulationError, known_populations, load_population
+    from wristsim.sim.populations import known_populations, load_population
+    from wristsim.sim.subjects import PopulationError
 
     if name in known_populations():
         return name
@@ -122,3 +123,15 @@ def add_subject_options(p: argparse.ArgumentParser, *, seed_default: int | None 
                    help="population name (models/populations) or a population file")
     p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
     p.add_argument("--seed", type=int, default=seed_default, help=seed_help)
+
+
+def add_command(sub: argparse._SubParsersAction, handlers: dict, name: str,
+                handler: Callable[[argparse.Namespace], int], help: str, *,
+                common: bool = True) -> argparse.ArgumentParser:
+    """Add the subcommand ``name`` run by ``handler``; with ``common``, its ``--config`` and
+    ``--set`` options. Returns its parser for the command's own options."""
+    p = sub.add_parser(name, help=help)
+    if common:
+        add_common_options(p)
+    handlers[name] = handler
+    return p

@@ -25,7 +25,8 @@ __all__ = ["register"]
 
 
 def _read_folder(path: str, skip_bad: bool):
-    from wristsim.riglogs.format import LogFormatError, read_movement_logs
+    from wristsim.riglogs.format import LogFormatError
+    from wristsim.riglogs.reader import read_movement_logs
 
     root = Path(path)
     if not root.is_dir():
@@ -54,6 +55,11 @@ def _benchmark_window(text: str | None) -> tuple[int, int] | None:
     return window
 
 
+def _to_stderr(line: str) -> None:
+    """A library's progress line, printed to stderr."""
+    print(line, file=sys.stderr)
+
+
 def _num(x, fmt: str) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
@@ -79,7 +85,7 @@ def cmd_logs_summary(args: argparse.Namespace) -> int:
 
 def cmd_logs_table1(args: argparse.Namespace) -> int:
     """The paper's Table I (and with --out, Figs. 5 and 6) from the logs under DIR."""
-    from wristsim.riglogs.stats import PAPER_TABLE1, plot_fig5, plot_fig6, summarize, table1
+    from wristsim.riglogs.stats import plot_fig5, plot_fig6, summarize, table1, table1_text
 
     window = _benchmark_window(args.benchmark_movements)
     out = prepare_out_dir(args.out) if args.out is not None else None
@@ -94,20 +100,13 @@ def cmd_logs_table1(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(table, indent=1))
         return 0
-    print(f"{'stage':24} {'n':>3} {'subj':>4}  {'tau_rms [Nm]':>15}  {'T_total [s]':>13}   "
-          f"paper: tau_rms, T_total")
-    for r in table:
-        p = PAPER_TABLE1[r["stage"]]
-        print(f"{r['stage']:24} {r['n_movements']:>3} {r['n_subjects']:>4}  "
-              f"{_num(r['tau_rms_mean'], '.3f'):>7} ± {_num(r['tau_rms_sd'], '.3f'):<5}  "
-              f"{_num(r['T_total_mean'], '.2f'):>5} ± {_num(r['T_total_sd'], '.2f'):<5}   "
-              f"{p[0]:.2f} ± {p[1]:.2f}, {p[2]:.2f} ± {p[3]:.2f}")
+    print(table1_text(table))
     return 0
 
 
 def _unique_movements(logs):
     """Drop byte-identical copies (a surviving individual's re-saved file) and non-movements."""
-    from wristsim.riglogs.format import file_digest
+    from wristsim.riglogs.paths import file_digest
 
     seen, out = set(), []
     for log in logs:
@@ -141,11 +140,12 @@ def sysid_report(cfg, logs) -> dict:
             "D_mA": float(np.median(c.per_file_D_mA[sel])),
             "r2": float(np.median(c.per_file_r2[sel]))}
     return {
-        "handler_inertia": p.inertia, "handler_inertia_sd": p.inertia_sd,
-        "handler_inertia_ci": _ci(p.inertia_ci),
-        "handler_inertia_meaning": "inertia behind the flange sensor [kg m^2] (rotor, gearbox, "
-                                   "shaft: rig.gear_ratio**2 * rig.rotor_inertia); the handler "
-                                   "in front of the sensor does not enter the fit",
+        "inertia_behind_sensor": p.inertia, "inertia_behind_sensor_sd": p.inertia_sd,
+        "inertia_behind_sensor_ci": _ci(p.inertia_ci),
+        "inertia_behind_sensor_meaning": "inertia behind the flange sensor [kg m^2] (rotor, "
+                                         "gearbox, shaft: rig.gear_ratio**2 * "
+                                         "rig.rotor_inertia); the handler in front of the "
+                                         "sensor does not enter the fit",
         "damping": p.damping, "damping_sd": p.damping_sd, "damping_ci": _ci(p.damping_ci),
         "coulomb_friction": p.coulomb_friction, "coulomb_friction_sd": p.coulomb_friction_sd,
         "coulomb_friction_ci": _ci(p.coulomb_friction_ci), "torque_bias": p.bias,
@@ -174,7 +174,7 @@ def cmd_sysid(args: argparse.Namespace) -> int:
         from wristsim.plots.boundary import plot_boundary_uncertainty
 
         ident = cfg.with_overrides({
-            "rig.rotor_inertia": report["handler_inertia"] / cfg.rig.gear_ratio**2,
+            "rig.rotor_inertia": report["inertia_behind_sensor"] / cfg.rig.gear_ratio**2,
             "rig.damping": max(report["damping"], 0.0),
             "rig.coulomb_friction": max(report["coulomb_friction"], 0.0),
             "control.kp": report["kp"], "control.kd": max(report["kd"], 0.0),
@@ -205,7 +205,7 @@ def cmd_sysid(args: argparse.Namespace) -> int:
     print(f"  largest |current| {r['current_max_abs']:.3f} A; clamp: {clamp}")
     print(f"plant behind the sensor ({r['plant_n_files']} files, {r['plant_n_rows']} moving "
           f"rows, median r2 {r['plant_r2']:.3f}):")
-    for key, unit in (("handler_inertia", "kg m^2"), ("damping", "Nms/rad"),
+    for key, unit in (("inertia_behind_sensor", "kg m^2"), ("damping", "Nms/rad"),
                       ("coulomb_friction", "Nm")):
         print(f"  {key} = {r[key]:.4g} ± {r[key + '_sd']:.2g} {unit} (CI of the median "
               f"{r[key + '_ci'][0]:.4g}..{r[key + '_ci'][1]:.4g})")
@@ -220,7 +220,7 @@ def cmd_sysid(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay one log on the rig model, re-initialized every window."""
-    from wristsim.riglogs.format import read_movement_log
+    from wristsim.riglogs.reader import read_movement_log
     from wristsim.riglogs.replay import plot_replay, replay
 
     cfg = config_from_args(args)
@@ -270,7 +270,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     bench, who = _benchmark(root, logs, _benchmark_window(args.benchmark_movements))
     try:
         result = calibrate(cfg, bench, who, base=args.base, n_subjects=args.subjects,
-                           n_movements=args.movements, seed=args.seed)
+                           n_movements=args.movements, seed=args.seed,
+                           rng=np.random.default_rng(args.seed), progress=_to_stderr)
     except ValueError as exc:   # too few benchmark movements per subject for a spread
         raise UsageError(str(exc)) from None
     write_population(out, result, name=out.stem,
@@ -326,7 +327,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
     pairs = sorted({gains[str(root / r.path)] for r in rows})
     pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], args.population,
-                         n_subjects=args.subjects, seed=args.seed)
+                         n_subjects=args.subjects, seed=args.seed, progress=_to_stderr)
     at = {p: i for i, p in enumerate(pairs)}
     out = []
     for r in rows:

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import numpy as np
 
 from wristsim.cli.common import (
     UsageError,
-    add_common_options,
+    add_command,
+    add_subject_options,
     check_population,
     config_from_args,
     gain_pairs,
@@ -19,6 +21,11 @@ from wristsim.cli.common import (
 from wristsim.config import CRITERIA
 
 __all__ = ["register"]
+
+
+def _probe_progress(tick: int, n_ticks: int) -> None:
+    """The energy probe's progress on stderr, ``probe:  12.3 % of N ticks``."""
+    print(f"probe: {100 * tick / n_ticks:5.1f} % of {n_ticks} ticks", file=sys.stderr)
 
 
 def cmd_passivity(args: argparse.Namespace) -> int:
@@ -56,7 +63,8 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     if args.empirical:
         from wristsim.sim.probe import probe_grid  # the simulator's energy probe
 
-        overlay = probe_grid(cfg, np.random.default_rng(args.seed), progress=not args.quiet)
+        overlay = probe_grid(cfg, np.random.default_rng(args.seed),
+                             progress=None if args.quiet else _probe_progress)
     panels = zwidth_figure(cfg, out, crit, overlay=overlay)
     csv_path = out.with_suffix(".csv")
     write_curves_csv(csv_path, panels)
@@ -72,7 +80,8 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 
 def cmd_subjects(args: argparse.Namespace) -> int:
     """Print N sampled subjects of a population as a table."""
-    from wristsim.sim.subjects import load_population, sample_subjects, subjects_table
+    from wristsim.sim.populations import load_population, sample_subjects
+    from wristsim.sim.subjects import subjects_table
 
     config_from_args(args)
     if args.n < 1:
@@ -88,7 +97,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     """Simulate one movement per world with the given gains and print its metrics."""
     from wristsim.passivity import is_passive
     from wristsim.sim.movements import run_movements
-    from wristsim.sim.subjects import sample_subjects
+    from wristsim.sim.populations import sample_subjects
 
     cfg = config_from_args(args)
     ((B, K),) = gain_pairs([args.gains])
@@ -121,7 +130,8 @@ def cmd_probe(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     pairs = gain_pairs(args.gains)
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
-    res = probe(cfg, B, K, rng=np.random.default_rng(args.seed), progress=not args.json)
+    res = probe(cfg, B, K, rng=np.random.default_rng(args.seed),
+                progress=None if args.json else _probe_progress)
     rows = []
     for i in range(B.size):
         rows.append({"B": float(B[i]), "K": float(K[i]),
@@ -149,17 +159,16 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add the simulator's commands to the ``wristsim`` command line."""
-    p = sub.add_parser("passivity", help="passivity verdict and margin of admittance gains")
-    add_common_options(p)
+    p = add_command(sub, handlers, "passivity", cmd_passivity,
+                    help="passivity verdict and margin of admittance gains")
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
     p.add_argument("--criterion", choices=CRITERIA,
                    help="default: passivity.criterion of the config")
     p.add_argument("--json", action="store_true", help="print a JSON list")
-    handlers["passivity"] = cmd_passivity
 
-    p = sub.add_parser("zwidth", help="Z-width figure (PNG) and curves (CSV)")
-    add_common_options(p)
+    p = add_command(sub, handlers, "zwidth", cmd_zwidth,
+                    help="Z-width figure (PNG) and curves (CSV)")
     p.add_argument("--criterion", choices=CRITERIA,
                    help="criterion of the first panel (default: paper, eq. 4)")
     p.add_argument("--out", default="zwidth.png", help="PNG path; the CSV goes beside it")
@@ -167,32 +176,26 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
                    help="overlay the simulator's energy probe on a gain grid")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--seed", type=int, default=0, help="seed of the probe's sensor noise")
-    handlers["zwidth"] = cmd_zwidth
 
-    p = sub.add_parser("subjects", help="sample subjects of a population and print them")
-    add_common_options(p)
+    p = add_command(sub, handlers, "subjects", cmd_subjects,
+                    help="sample subjects of a population and print them")
     p.add_argument("--n", type=int, default=10, help="number of subjects")
     p.add_argument("--seed", type=int, default=1, help="seed of the subject generator")
     p.add_argument("--population", default="healthy", help="population name (models/populations)")
-    handlers["subjects"] = cmd_subjects
 
-    p = sub.add_parser("trial", help="simulate movements with fixed admittance gains")
-    add_common_options(p)
+    p = add_command(sub, handlers, "trial", cmd_trial,
+                    help="simulate movements with fixed admittance gains")
     p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad]")
-    p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
-    p.add_argument("--population", default="healthy")
+    add_subject_options(p, seed_default=0, seed_help="seed of sensor and motor noise")
     p.add_argument("--n", type=int, default=1, help="worlds (subjects), run as one batch")
-    p.add_argument("--seed", type=int, default=0, help="seed of sensor and motor noise")
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per world")
-    handlers["trial"] = cmd_trial
 
-    p = sub.add_parser("probe", help="empirical passivity: energy under imposed port motion")
-    add_common_options(p)
+    p = add_command(sub, handlers, "probe", cmd_probe,
+                    help="empirical passivity: energy under imposed port motion")
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list with keys B, K, min_mean_power, passive, ...")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
-    handlers["probe"] = cmd_probe
 

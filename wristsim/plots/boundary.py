@@ -2,7 +2,7 @@ r"""The sampled passivity boundary of the identified rig, and how it moves withi
 
 Coulomb friction is not viscous damping. Under the imposed sinusoidal port motion of the
 sampled criterion, ``q = A sin(w t)`` with velocity amplitude ``V = A w``, Coulomb friction
-``F_c sign(qdot)`` dissipates ``4 F_c A`` per cycle and a viscous damper ``b`` dissipates
+``F_c sign(qvel)`` dissipates ``4 F_c A`` per cycle and a viscous damper ``b`` dissipates
 ``pi b w A^2 = pi b V A``; they dissipate the same when, eq. (F1),
 
 .. math::
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from wristsim.config import Config
-from wristsim.passivity import zwidth
+from wristsim.passivity import gain_grid, zwidth
 
 __all__ = ["coulomb_equivalent_damping", "plot_boundary_uncertainty"]
 
@@ -66,7 +66,7 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
     from matplotlib.figure import Figure
 
     o = cfg.optim
-    K = np.logspace(np.log10(o.K_min), np.log10(o.K_max), 40)
+    Bg, K = gain_grid(cfg, 60, 40)
     b0 = cfg.rig.damping
     d0 = cfg.control.delay_samples
     cases: list[tuple[str, dict, str, str]] = [
@@ -83,7 +83,6 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
     fig = Figure(figsize=(7.5, 5.2))
     ax = fig.subplots()
     shares = {}
-    Bg = np.logspace(np.log10(o.B_min), np.log10(o.B_max), 60)
     for label, over, color, ls in cases:
         c = cfg.with_overrides({**over, "passivity.criterion": "sampled"}) if over else \
             cfg.with_overrides({"passivity.criterion": "sampled"})

@@ -45,8 +45,9 @@ The six scales (:data:`SCALES`, all 1 at the start) are found by a multiplicativ
 iteration on simulated benchmark sessions (``n_subjects`` x ``n_movements`` worlds, one batch
 per iteration, the same random numbers in every iteration): ``s_a`` and ``s_t`` until the
 simulated means of ``tau_rms`` and ``T_total`` fall in the middle half of the logged 95 % CIs
-(the check is that they are inside; the middle half makes the result independent of the path
-the iteration took), the four
+(percentile bootstrap over the benchmark movements from a seeded generator,
+:func:`logged_cis`; the check is that they are inside; the middle half makes the result
+independent of the path the iteration took), the four
 spread scales until the simulated sds over movements and of the subject means lie within a
 factor of 1.5 of the logged ones (each moves by the ratio of logged to simulated sd while it is
 outside). The result reports all of them; a scale far from 1 marks a part of the model the logs
@@ -65,11 +66,9 @@ torque at its start is zero. ``s_a`` and ``s_t`` absorb that difference.
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,7 +76,10 @@ from numpy.typing import NDArray
 from wristsim.config import Config
 from wristsim.riglogs.format import MovementLog
 from wristsim.sim.adaptation import expected_stiffness
-from wristsim.sim.subjects import Subjects, load_population, sample_subjects
+from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
+from wristsim.sim.populations import load_population, sample_subjects
+from wristsim.sim.subjects import Subjects
+from wristsim.table1 import bootstrap_mean_ci
 
 __all__ = [
     "MIN_JERK_RISE_FRACTION",
@@ -87,6 +89,7 @@ __all__ = [
     "TaskMeasurement",
     "WithinSubject",
     "calibrate",
+    "logged_cis",
     "measure_task",
     "write_population",
 ]
@@ -98,8 +101,6 @@ MIN_JERK_RISE_FRACTION: float = 0.6
 #: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
 #: tremor, about 0.01 rad peak to peak in the logs).
 SETTLE: float = 0.02
-#: The human model's reference amplitude and duration exponent (wristsim.sim.human defaults).
-_A_REF, _P = 0.8, 0.5
 
 
 @dataclass(frozen=True)
@@ -186,18 +187,30 @@ def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float]:
     return float(x.std(ddof=1)), float(means.std(ddof=1)) if len(subs) > 1 else 0.0
 
 
-def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArray) -> dict:
+def logged_cis(m: TaskMeasurement, rng: np.random.Generator, n_boot: int = 4000
+               ) -> dict[str, list[float]]:
+    """95 % percentile-bootstrap CIs of the logged mean ``tau_rms`` [Nm] and ``T_total`` [s]
+    over the benchmark movements (:func:`wristsim.table1.bootstrap_mean_ci`; ``tau_rms``
+    drawn first)."""
+    out = {}
+    for name in ("tau_rms", "T_total"):
+        _, lo, hi = bootstrap_mean_ci(getattr(m, name), rng, n_boot)
+        out[name] = [float(lo), float(hi)]
+    return out
+
+
+def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArray,
+             cis: dict[str, list[float]]) -> dict:
     out = {}
     for name, sim in (("tau_rms", tau), ("T_total", T)):
         x = getattr(logged, name)
-        n = x.size
-        half = 1.959963984540054 * x.std(ddof=1) / math.sqrt(n)
+        lo, hi = cis[name]
         mv_log, sb_log = _spreads(x, logged.subject)
         mv_sim, sb_sim = _spreads(sim, who)
         out[name] = {"logged_mean": float(x.mean()),
-                     "logged_ci": [x.mean() - half, x.mean() + half],
+                     "logged_ci": [lo, hi],
                      "sim_mean": float(sim.mean()),
-                     "mean_in_ci": bool(abs(sim.mean() - x.mean()) <= half),
+                     "mean_in_ci": bool(lo <= sim.mean() <= hi),
                      "logged_sd_movements": mv_log, "sim_sd_movements": mv_sim,
                      "logged_sd_subjects": sb_log, "sim_sd_subjects": sb_sim,
                      "sd_movements_within_1.5x": bool(1 / 1.5 <= mv_sim / mv_log <= 1.5),
@@ -223,9 +236,9 @@ def _log_sd_between(x: FloatArray, who: NDArray) -> float:
 
 def _durations(m: TaskMeasurement) -> FloatArray:
     """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
-    duration whose 10-90 % rise is the logged one, scaled by eq. 2 of wristsim.sim.human."""
+    duration whose 10-90 % rise is the logged one, scaled by eq. (H2) of wristsim.sim.human."""
     amp = float(m.flexion.mean() - m.extension.mean())
-    return m.rise / MIN_JERK_RISE_FRACTION / (amp / _A_REF) ** _P
+    return m.rise / MIN_JERK_RISE_FRACTION / (amp / REFERENCE_AMPLITUDE) ** DURATION_EXPONENT
 
 
 def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
@@ -313,10 +326,48 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
     Path(path).write_text("\n".join(lines) + "\n")
 
 
+def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
+              n_movements: int, seed: int) -> tuple[FloatArray, FloatArray]:
+    """``tau_rms`` [Nm] and ``T_total`` [s] of the simulated benchmark session: the
+    population at ``path``, each subject repeated for its movements (the scatter is drawn
+    per world), the same random numbers for every population."""
+    from wristsim.sim.movements import run_movements
+
+    base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
+    worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
+    if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
+        k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
+        worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": np.tile(k, n_subjects)})
+    cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
+    res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
+                        list(range(seed, seed + len(worlds))), record=False)
+    return res.metrics.tau_rms, res.metrics.T_total
+
+
+def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMeasurement,
+             tau: FloatArray, T: FloatArray, holds: float) -> None:
+    """One step of the fixed-point iteration (module docstring), in place."""
+    if not centred["tau_rms"]:
+        sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
+    if not centred["T_total"]:
+        sc["s_t"] *= float(np.clip((m.T_total.mean() - holds) / max(T.mean() - holds, 0.1),
+                                   0.5, 2.0))
+    # spreads: move each scale by the ratio of logged to simulated sd (a spread grows about
+    # linearly with the scatter that causes it)
+    for key, cc, sd in (("s_v", c["tau_rms"], "sd_movements"),
+                        ("s_w", c["T_total"], "sd_movements"),
+                        ("s_g", c["tau_rms"], "sd_subjects"),
+                        ("s_h", c["T_total"], "sd_subjects")):
+        if not cc[f"{sd}_within_1.5x"]:
+            ratio = cc[f"logged_{sd}"] / max(cc[f"sim_{sd}"], 1e-9)
+            sc[key] *= float(np.clip(ratio, 0.5, 2.0))
+
+
 def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
               base: str = "healthy", n_subjects: int = 50, n_movements: int = 5,
               max_iterations: int = 8, seed: int = 0, tmp_dir: str | Path | None = None,
-              progress: TextIO | None = sys.stderr) -> CalibrationResult:
+              rng: np.random.Generator | None = None, n_boot: int = 4000,
+              progress: Callable[[str], None] | None = None) -> CalibrationResult:
     """Calibrate a population on benchmark movements (module docstring).
 
     Parameters
@@ -335,44 +386,37 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
         Seed of the subject draws and the simulation noise (the same in every iteration).
     tmp_dir : path, optional
         Where the intermediate population files go (default: a temporary folder).
+    rng : numpy.random.Generator, optional
+        Draws the bootstrap of the logged means' 95 % CIs (:func:`logged_cis`, once; default
+        ``numpy.random.default_rng(seed)``).
+    n_boot : int
+        Bootstrap resamples of those CIs.
+    progress : callable, optional
+        Called with one line per iteration (default: silent).
     """
     import tempfile
 
-    from wristsim.sim.movements import run_movements
-
     m = measure_task(logs, subjects)
     within = _within(m)
+    cis = logged_cis(m, rng if rng is not None else np.random.default_rng(seed), n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
-    holds = 2.0 * cfg.task.hold_time
     result = None
     who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
-            tables = _population_tables(base, m, within, sc)
             task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
                     "target_extension": sc["s_a"] * float(m.extension.mean())}
-            result = CalibrationResult(parameters=tables, task=task, within=within,
-                                       scales=dict(sc), iterations=it, base=base)
+            result = CalibrationResult(parameters=_population_tables(base, m, within, sc),
+                                       task=task, within=within, scales=dict(sc),
+                                       iterations=it, base=base)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
-            # each subject repeated for its movements; the scatter is drawn per world
-            base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
-            worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
-            if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
-                k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
-                worlds = Subjects(**{**worlds.to_dict(),
-                                     "expected_stiffness": np.tile(k, n_subjects)})
-            n = len(worlds)
-            cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
-            res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
-                                list(range(seed, seed + n)), record=False)
-            tau, T = res.metrics.tau_rms, res.metrics.T_total
-            result.compare = c = _compare(m, tau, T, who)
+            tau, T = _simulate(cfg, path, task, n_subjects, n_movements, seed)
+            result.compare = c = _compare(m, tau, T, who, cis)
             if progress is not None:
-                print(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
-                      + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
-                      f"T_total {T.mean():.3f} s (logged {m.T_total.mean():.3f})",
-                      file=progress)
+                progress(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
+                         + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
+                         f"T_total {T.mean():.3f} s (logged {m.T_total.mean():.3f})")
             result.passed = all(c[k]["mean_in_ci"] and c[k]["sd_movements_within_1.5x"]
                                 and c[k]["sd_subjects_within_1.5x"] for k in c)
             # iterate until the means sit in the middle half of the CIs, not just inside
@@ -380,17 +424,5 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
                        <= 0.25 * (c[k]["logged_ci"][1] - c[k]["logged_ci"][0]) for k in c}
             if result.passed and all(centred.values()):
                 break
-            ct, cT = c["tau_rms"], c["T_total"]
-            if not centred["tau_rms"]:
-                sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
-            if not centred["T_total"]:
-                sc["s_t"] *= float(np.clip((m.T_total.mean() - holds)
-                                           / max(T.mean() - holds, 0.1), 0.5, 2.0))
-            # spreads: move each scale by the ratio of logged to simulated sd (a spread
-            # grows about linearly with the scatter that causes it)
-            for key, cc, sd in (("s_v", ct, "sd_movements"), ("s_w", cT, "sd_movements"),
-                                ("s_g", ct, "sd_subjects"), ("s_h", cT, "sd_subjects")):
-                if not cc[f"{sd}_within_1.5x"]:
-                    ratio = cc[f"logged_{sd}"] / max(cc[f"sim_{sd}"], 1e-9)
-                    sc[key] *= float(np.clip(ratio, 0.5, 2.0))
+            _rescale(sc, c, centred, m, tau, T, 2.0 * cfg.task.hold_time)
     return result

@@ -13,11 +13,9 @@ Nothing is fitted to the logged values here.
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,10 +42,15 @@ class Prediction:
 
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
                   *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
-                  progress: TextIO | None = sys.stderr) -> Prediction:
-    """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics."""
+                  progress: Callable[[str], None] | None = None) -> Prediction:
+    """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics.
+
+    ``B`` [Nms/rad] and ``K`` [Nm/rad] are the gain pairs; the movements run in batches of
+    ``chunk`` worlds on ``nthread`` MuJoCo threads; ``progress`` (default: silent) is called
+    with a line after every batch.
+    """
     from wristsim.sim.movements import run_movements
-    from wristsim.sim.subjects import sample_subjects
+    from wristsim.sim.populations import sample_subjects
 
     B = np.asarray(B, dtype=float)
     K = np.asarray(K, dtype=float)
@@ -64,7 +67,7 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
                             [seed + 1 + int(s) for s in si[sl]], record=False, nthread=nthread)
         tau[sl], T[sl], bad[sl] = res.metrics.tau_rms, res.metrics.T_total, res.metrics.unstable
         if progress is not None:
-            print(f"predict: {sl.stop}/{gi.size} simulated movements", file=progress)
+            progress(f"predict: {sl.stop}/{gi.size} simulated movements")
     shape = (n_pairs, n_subjects)
     return Prediction(B=B, K=K, tau_rms=tau.reshape(shape).mean(1),
                       T_total=T.reshape(shape).mean(1),

@@ -1,6 +1,6 @@
 """Replay a movement log on the rig model: does the identified plant move as the rig did?
 
-No human and no controller: the rig model (``"rig"`` scene of :mod:`wristsim.sim.model`) is driven
+No human and no controller: the rig model (``"rig"`` scene of :mod:`wristsim.sim.mjcf`) is driven
 with the logged measured current as the motor command (through the drive: ``k_t`` times the
 current, clipped at ``rig.current_limit``) and with the logged interaction torque as an
 external torque on the handler. The logged torque is the torque the handler transmits to the
@@ -29,7 +29,8 @@ from numpy.typing import NDArray
 from wristsim.config import Config
 from wristsim.riglogs.format import MovementLog
 from wristsim.riglogs.sysid import smooth_derivatives
-from wristsim.sim.model import WristModel, build_model
+from wristsim.sim.mjcf import build_model
+from wristsim.sim.model import WristModel
 
 __all__ = ["WINDOW_S", "ReplayResult", "plot_replay", "replay"]
 
@@ -75,7 +76,7 @@ def replay(cfg: Config, log: MovementLog, window_s: float = WINDOW_S,
         Re-initialization interval [s].
     torque_bias : float
         Constant torque [Nm] to subtract from the logged torque (the plant fit's ``bias``,
-        eq. (S2) of :mod:`wristsim.riglogs.sysid`: what the sensor reads when nothing pushes).
+        eq. (I2) of :mod:`wristsim.riglogs.sysid`: what the sensor reads when nothing pushes).
 
     Raises
     ------

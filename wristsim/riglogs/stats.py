@@ -13,7 +13,9 @@ How the paper aggregated (worked out from its raw logs; the README, "Against the
   earlier measurement again under the new generation (byte-identical files; the summary's
   ``copy_of`` names the first). They count, as members of the population.
 - "1st gen." is generation 0 (all its files: a restarted run's gen-0 files all count), "10th
-  gen." generation 9 (0-based), also for runs that went on longer.
+  gen." generation 9 (0-based), also for runs that went on longer
+  (:data:`wristsim.table1.LOG_STAGES`; the rows are computed by
+  :func:`wristsim.table1.pooled_row`).
 - "No optimization" is the fixed-gain (K = 100, B = 50 rig units) sessions of each subject's
   latest day: the rig's controller changed between the two days (its inner-loop P is about
   four times larger on the later day, :mod:`wristsim.riglogs.sysid`), and the later day is the one
@@ -27,38 +29,35 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wristsim.riglogs.format import MovementLog, describe_path, file_digest
+from wristsim.riglogs.format import RIG_GAIN_PERIOD_S, MovementLog
+from wristsim.riglogs.paths import describe_path, file_digest
+from wristsim.table1 import (
+    LOG_LAST_GENERATION,
+    LOG_STAGES,
+    PAPER_TABLE1,
+    Column,
+    num,
+    pooled_row,
+    text_table,
+)
+
+# matplotlib only for the figures: `logs summary` and `logs table1` without --out do not load it
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
-    "PAPER_TABLE1",
-    "STAGES",
     "SummaryRow",
     "plot_fig5",
     "plot_fig6",
     "stage_rows",
     "summarize",
     "table1",
+    "table1_text",
 ]
-
-#: (stage, mode, generation); ``None``: the fixed-gain benchmark.
-STAGES: tuple[tuple[str, str, int | None], ...] = (
-    ("No optimization", "fixed", None),
-    ("1st gen. unconstrained", "unconstrained", 0),
-    ("10th gen. unconstrained", "unconstrained", 9),
-    ("1st gen. constrained", "constrained", 0),
-    ("10th gen. constrained", "constrained", 9),
-)
-#: The paper's Table I: stage -> (tau_rms mean, sd [Nm], T_total mean, sd [s]).
-PAPER_TABLE1: dict[str, tuple[float, float, float, float]] = {
-    "No optimization": (0.15, 0.02, 4.86, 0.57),
-    "1st gen. unconstrained": (0.13, 0.04, 5.48, 0.91),
-    "10th gen. unconstrained": (0.09, 0.04, 4.53, 0.53),
-    "1st gen. constrained": (0.14, 0.02, 5.23, 0.73),
-    "10th gen. constrained": (0.12, 0.02, 4.83, 0.66),
-}
 
 
 @dataclass(frozen=True)
@@ -119,142 +118,135 @@ def summarize(logs: Sequence[MovementLog], root: str | Path) -> list[SummaryRow]
     return rows
 
 
+def _eligible(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None
+              ) -> list[int]:
+    """Indices of the movements Table I may use: every movement of a subject, the fixed-gain
+    ones only from the subject's latest session (and ``benchmark_movements``' numbers)."""
+    movement = [i for i, r in enumerate(rows) if r.kind == "movement" and r.subject]
+    latest: dict[str, str] = {}
+    for i in movement:
+        if rows[i].mode == "fixed":
+            latest[rows[i].subject] = max(latest.get(rows[i].subject, ""), rows[i].session)
+
+    def keep(r: SummaryRow) -> bool:
+        if r.mode != "fixed":
+            return True
+        if r.session != latest[r.subject]:
+            return False
+        if benchmark_movements is None:
+            return True
+        lo, hi = benchmark_movements
+        return r.individual is not None and lo <= r.individual <= hi
+
+    return [i for i in movement if keep(rows[i])]
+
+
 def stage_rows(rows: Sequence[SummaryRow], stage: str,
                benchmark_movements: tuple[int, int] | None = None) -> list[int]:
     """Indices of the movements of a Table I stage (module docstring)."""
-    spec = {s: (m, g) for s, m, g in STAGES}
+    spec = {s.label: s for s in LOG_STAGES}
     if stage not in spec:
         raise ValueError(f"unknown stage {stage!r}")
-    mode, gen = spec[stage]
-    movement = [i for i, r in enumerate(rows) if r.kind == "movement" and r.subject]
-    if gen is not None:
-        return [i for i in movement if rows[i].mode == mode and rows[i].generation == gen]
-    fixed = [i for i in movement if rows[i].mode == "fixed"]
-    latest: dict[str, str] = {}
-    for i in fixed:
-        latest[rows[i].subject] = max(latest.get(rows[i].subject, ""), rows[i].session)
-    out = [i for i in fixed if rows[i].session == latest[rows[i].subject]]
-    if benchmark_movements is not None:
-        lo, hi = benchmark_movements
-        out = [i for i in out if rows[i].individual is not None and lo <= rows[i].individual <= hi]
-    return out
-
-
-def _mean_sd(x: np.ndarray) -> tuple[float | None, float | None]:
-    if x.size == 0:
-        return None, None
-    return float(x.mean()), (float(x.std(ddof=1)) if x.size > 1 else None)
+    idx = _eligible(rows, benchmark_movements)
+    return [idx[j] for j in spec[stage].select([rows[i] for i in idx])]
 
 
 def table1(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None = None
            ) -> list[dict]:
-    """The paper's Table I from the logs: one dict per stage of :data:`STAGES`.
+    """The paper's Table I from the logs: one dict per stage of
+    :data:`wristsim.table1.LOG_STAGES`.
 
     Keys: ``stage``, ``n_movements``, ``n_subjects``, ``tau_rms_mean``, ``tau_rms_sd`` [Nm],
     ``T_total_mean``, ``T_total_sd`` [s] (``None`` where a stage has no movements), pooled over
     the movements of all subjects, sample sd.
     """
+    recs = [rows[i] for i in _eligible(rows, benchmark_movements)]
     out = []
-    for stage, _, _ in STAGES:
-        idx = stage_rows(rows, stage, benchmark_movements)
-        tau = np.array([rows[i].tau_rms for i in idx])
-        T = np.array([rows[i].T_total for i in idx])
-        tm, ts = _mean_sd(tau)
-        Tm, Ts = _mean_sd(T)
-        out.append({"stage": stage, "n_movements": len(idx),
-                    "n_subjects": len({rows[i].subject for i in idx}),
-                    "tau_rms_mean": tm, "tau_rms_sd": ts, "T_total_mean": Tm, "T_total_sd": Ts})
+    for stage in LOG_STAGES:
+        r = pooled_row(stage, recs)
+        out.append({"stage": r["stage"], "n_movements": r["movements"],
+                    "n_subjects": r["subjects"],
+                    **{k: r[k] for k in ("tau_rms_mean", "tau_rms_sd", "T_total_mean",
+                                         "T_total_sd")}})
     return out
 
 
-def _subjects(rows: Sequence[SummaryRow], idx: Sequence[int]) -> list[str]:
-    return sorted({rows[i].subject for i in idx})
+def _paper(r: dict) -> str:
+    p = PAPER_TABLE1[r["stage"]]
+    return f"{p[0]:.2f} ± {p[1]:.2f}, {p[2]:.2f} ± {p[3]:.2f}"
 
 
-def plot_fig5(rows: Sequence[SummaryRow], logs: Sequence[MovementLog], path: str | Path,
+#: ``logs table1``'s text table: the stage's counts, mean ± sd and the paper's values.
+TEXT_COLUMNS: tuple[Column, ...] = (
+    Column("stage", lambda r: r["stage"], 24),
+    Column("n", lambda r: str(r["n_movements"]), 3, ">"),
+    Column("subj", lambda r: str(r["n_subjects"]), 4, ">"),
+    Column("tau_rms [Nm]", lambda r: f"{num(r['tau_rms_mean'], '.3f'):>7} ± "
+                                     f"{num(r['tau_rms_sd'], '.3f'):<5}", 15, ">", "  "),
+    Column("T_total [s]", lambda r: f"{num(r['T_total_mean'], '.2f'):>5} ± "
+                                    f"{num(r['T_total_sd'], '.2f'):<5}", 13, ">", "  "),
+    Column("paper: tau_rms, T_total", _paper, sep="   "),
+)
+
+
+def table1_text(table: Sequence[dict]) -> str:
+    """:func:`table1`'s rows as ``logs table1`` prints them, beside the paper's values."""
+    return text_table(table, TEXT_COLUMNS)
+
+
+def plot_fig5(rows: Sequence[SummaryRow], logs: Sequence[MovementLog],
+              path: str | Path | None = None,
               benchmark_movements: tuple[int, int] | None = None, clip_s: float = 4.0,
-              grid_s: float = 0.01) -> None:
+              grid_s: float = 0.01) -> Figure:
     """The paper's Fig. 5 from the logs: mean +- sd torque profile per subject and stage.
 
     Each movement's torque is sampled on a common time grid (``grid_s`` [s], linear
     interpolation of the logged rows) from its start to ``clip_s`` [s] (the paper clipped at
-    4 s); mean and sd over each subject's movements of the stage.
+    4 s); mean and sd over each subject's movements of the stage
+    (:func:`wristsim.plots.fig5.fig5` with ``by_subject``).
     """
-    from matplotlib.figure import Figure
+    from wristsim.plots.fig5 import Profiles, fig5, resample
 
     grid = np.arange(0.0, clip_s + 0.5 * grid_s, grid_s)
-    fig = Figure(figsize=(4.0 * len(STAGES), 3.4))
-    axes = fig.subplots(1, len(STAGES), sharey=True)
-    for ax, (stage, _, _) in zip(axes, STAGES, strict=True):
-        idx = stage_rows(rows, stage, benchmark_movements)
-        for j, subject in enumerate(_subjects(rows, idx)):
-            mine = [i for i in idx if rows[i].subject == subject]
-            prof = np.array([np.interp(grid, logs[i].t, logs[i].tau, right=np.nan)
-                             for i in mine])
-            m, s = np.nanmean(prof, axis=0), np.nanstd(prof, axis=0)
-            color = f"C{j}"
-            ax.plot(grid, m, color=color, label=f"{subject} (n={len(mine)})")
-            ax.fill_between(grid, m - s, m + s, color=color, alpha=0.25, linewidth=0)
-        ax.set_title(stage, fontsize=10)
-        ax.set_xlabel("time [s]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower left")
-    axes[0].set_ylabel("interaction torque [Nm]")
-    fig.suptitle("Torque profiles from the rig logs (mean ± sd per subject), cf. the paper's "
-                 "Fig. 5", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    panels = {}
+    for stage in LOG_STAGES:
+        idx = sorted(stage_rows(rows, stage.label, benchmark_movements),
+                     key=lambda i: rows[i].subject)
+        prof = [resample(logs[i].t, logs[i].tau, grid) for i in idx]
+        panels[stage.label] = Profiles(grid, np.array(prof).reshape(len(idx), grid.size),
+                                       tuple(rows[i].subject for i in idx))
+    return fig5(panels, path, by_subject=True, ylabel="interaction torque [Nm]",
+                title="Torque profiles from the rig logs (mean ± sd per subject), cf. the "
+                      "paper's Fig. 5")
 
 
-def plot_fig6(rows: Sequence[SummaryRow], path: str | Path) -> None:
+def plot_fig6(rows: Sequence[SummaryRow], path: str | Path | None = None) -> Figure:
     """The paper's Fig. 6 from the logs, one row per mode (unconstrained, constrained).
 
     Left: mean +- sd of the gains (rig units) over each generation's five members, per
     subject; centre: the same for ``tau_rms`` [Nm] and ``T_total`` [s]; right: the tenth
     generation's gains in the Z-width plane (B_y, K_y in SI = rig units x 0.01 s).
     """
-    from matplotlib.figure import Figure
+    from wristsim.plots.fig6 import GainPlane, Group, Panel, fig6, sd_curves
 
-    from wristsim.riglogs.format import RIG_GAIN_PERIOD_S
-
-    fig = Figure(figsize=(14, 7.5))
-    axes = fig.subplots(2, 3)
-    for r, mode in enumerate(("unconstrained", "constrained")):
-        mine = [i for i, x in enumerate(rows)
-                if x.mode == mode and x.kind == "movement" and x.generation is not None]
-        ax_g, ax_m, ax_z = axes[r]
-        ax_t = ax_m.twinx()
-        for j, subject in enumerate(_subjects(rows, mine)):
-            sub = [i for i in mine if rows[i].subject == subject]
-            gens = sorted({rows[i].generation for i in sub})
-            def stat(key: str, g: int, sub=sub) -> tuple[float, float]:
-                v = np.array([getattr(rows[i], key) for i in sub if rows[i].generation == g],
-                             dtype=float)
-                return float(np.nanmean(v)), float(np.nanstd(v, ddof=1)) if v.size > 1 else 0.0
-            for key, ax, ls, lab in (("K_rig", ax_g, "-", "K"), ("B_rig", ax_g, "--", "B"),
-                                     ("tau_rms", ax_m, "-", "tau_rms"),
-                                     ("T_total", ax_t, "--", "T_total")):
-                ms = np.array([stat(key, g) for g in gens])
-                ax.errorbar(gens, ms[:, 0], yerr=ms[:, 1], color=f"C{j}", ls=ls, capsize=2,
-                            marker="o", ms=3, label=f"{subject} {lab}")
-            last = [i for i in sub if rows[i].generation == 9]
-            ax_z.scatter([rows[i].B_rig * RIG_GAIN_PERIOD_S for i in last],
-                         [rows[i].K_rig * RIG_GAIN_PERIOD_S for i in last], color=f"C{j}",
-                         label=f"{subject}, 10th gen.")
-        ax_g.set_ylabel("gain [rig units]")
-        ax_g.set_title(f"{mode}: K (solid), B (dashed)", fontsize=10)
-        ax_m.set_ylabel("tau_rms [Nm] (solid)")
-        ax_t.set_ylabel("T_total [s] (dashed)")
-        ax_m.set_title(f"{mode}: metrics per generation", fontsize=10)
-        ax_z.set_xlabel("B_y [Nms/rad]")
-        ax_z.set_ylabel("K_y [Nm/rad]")
-        ax_z.set_title(f"{mode}: 10th generation gains", fontsize=10)
-        for ax in (ax_g, ax_m, ax_z):
-            ax.grid(alpha=0.3)
-            ax.set_xlabel(ax.get_xlabel() or "generation")
-        ax_g.legend(fontsize=6, ncol=2)
-        ax_z.legend(fontsize=7)
-    fig.suptitle("Optimization over the generations from the rig logs, cf. the paper's Fig. 6",
-                 fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    panels = (Panel(("K_rig", "B_rig"), "gain [rig units]", "{row}: K (solid), B (dashed)",
+                    legend=True),
+              Panel(("tau_rms",), "tau_rms [Nm] (solid)", "{row}: metrics per generation",
+                    twin=("T_total",), twin_ylabel="T_total [s] (dashed)"))
+    by_mode: dict[str, list[Group]] = {}
+    for mode in ("unconstrained", "constrained"):
+        mine = [x for x in rows if x.mode == mode and x.kind == "movement"
+                and x.generation is not None]
+        by_mode[mode] = []
+        for subject in sorted({x.subject for x in mine}):
+            sub = [x for x in mine if x.subject == subject]
+            last = [x for x in sub if x.generation == LOG_LAST_GENERATION
+                    and x.B_rig is not None and x.K_rig is not None]
+            si = {"B": np.array([x.B_rig for x in last]) * RIG_GAIN_PERIOD_S,
+                  "K": np.array([x.K_rig for x in last]) * RIG_GAIN_PERIOD_S}
+            by_mode[mode].append(Group(subject, sd_curves(sub, ("K_rig", "B_rig", "tau_rms",
+                                                                "T_total")), si))
+    plane = GainPlane("B", "K", "B_y [Nms/rad]", "K_y [Nm/rad]", "{row}: 10th generation gains")
+    return fig6(by_mode, panels, path, plane=plane,
+                title="Optimization over the generations from the rig logs, cf. the paper's "
+                      "Fig. 6")

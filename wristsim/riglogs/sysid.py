@@ -1,6 +1,6 @@
 r"""What ran on the rig, identified from movement logs: the controller law and the plant.
 
-Controller (eq. (S1)): which admittance recursion, gain mapping, P, D and lag
+Controller (eq. (I1)): which admittance recursion, gain mapping, P, D and lag
 ------------------------------------------------------------------------------
 For a candidate admittance law and gain mapping the logged torque gives the reference shift
 ``y_k`` through the law's recursion (coefficients ``b0, b1, a0, a1`` as in
@@ -20,9 +20,9 @@ measured current is regressed on the PD law of the rig's code, lagged by ``d`` r
 .. math::
 
     i_k = \alpha\,(y_{k-d} - q_{k-d}) - \beta\,\dot q_{k-d} + c + e\,\rho^{k}
-    \qquad (S1)
+    \qquad (I1)
 
-(``qdot`` the logged velocity, ``c`` a constant that absorbs a torque bias the logged torque
+(``qvel`` the logged velocity, ``c`` a constant that absorbs a torque bias the logged torque
 does not show, ``e rho^k`` the decay of the admittance's unknown initial state, ``rho`` its
 pole). The candidate (law, mapping, ``d``) with the largest median ``r2`` over the files wins;
 ``P = alpha`` [A/rad] and ``D = beta`` [A/(rad/s)] are reported in rig units (mA) and in the
@@ -31,21 +31,21 @@ project's motor-side convention ``control.kp = k_t P`` [Nm/rad], ``control.kd = 
 handler seeing ``k_r`` times it). The spread is over files (median and the sd of the per-file
 values; the 95 % CI of the median by bootstrap over files).
 
-Plant behind the sensor (eq. (S2)): inertia, viscous damping, Coulomb friction
+Plant behind the sensor (eq. (I2)): inertia, viscous damping, Coulomb friction
 -------------------------------------------------------------------------------
 The torque balance of everything behind the flange sensor (config module docstring),
 
 .. math::
 
     k_r k_t\, i + \tau = J \ddot q + b \dot q + F_c\, \mathrm{sign}(\dot q) + c
-    \qquad (S2)
+    \qquad (I2)
 
 is fitted per file by least squares on the rows where the handler moves
-(``|qdot| > MOVING_SPEED``, where Coulomb friction has a known sign). ``qdot`` and ``qddot``
+(``|qvel| > MOVING_SPEED``, where Coulomb friction has a known sign). ``qvel`` and ``qacc``
 come from the logged angle by a Savitzky-Golay filter (cubic, :data:`SG_WINDOW` rows) on the
 nominal period; the logged velocity is too coarse (0.9 rad/s steps). ``J`` is the inertia
 behind the sensor (the config's ``rig.gear_ratio**2 * rig.rotor_inertia``; the handler in
-front of the sensor, ``rig.handler_inertia``, does not enter (S2)).
+front of the sensor, ``rig.handler_inertia``, does not enter (I2)).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ FloatArray = NDArray[np.float64]
 
 LAWS = ("rig-2021", "spring_damper", "paper")
 GAIN_MAPS = ("xT", "SI")
-#: |qdot| [rad/s] above which a row enters the plant fit (Coulomb friction's sign is known).
+#: |qvel| [rad/s] above which a row enters the plant fit (Coulomb friction's sign is known).
 MOVING_SPEED = 0.1
 #: Savitzky-Golay window [rows] of the angle derivatives (cubic): 9 rows = 90 ms on the rig,
 #: flat to ~3 Hz, above the movements' bandwidth.
@@ -141,7 +141,7 @@ CLAMP_EXCESS = 0.02
 
 def _clamped(target: FloatArray, predicted: FloatArray, min_rows: int = 3) -> float | None:
     """The |current| [A] the drive clamped at: at least ``min_rows`` rows sit at the largest
-    |current| while eq. (S1) asks for more than ``1 + CLAMP_EXCESS`` times it; else None."""
+    |current| while eq. (I1) asks for more than ``1 + CLAMP_EXCESS`` times it; else None."""
     peak = float(np.max(np.abs(target)))
     at_peak = np.abs(target) >= peak * (1.0 - 1e-9)
     asks_more = np.abs(predicted) > peak * (1.0 + CLAMP_EXCESS)
@@ -172,7 +172,7 @@ def _fit_file(log: MovementLog, law: str, B: float, K: float, d: int,
 
 @dataclass(frozen=True)
 class ControllerFit:
-    """Result of :func:`identify_controller` (eq. (S1)).
+    """Result of :func:`identify_controller` (eq. (I1)).
 
     Attributes
     ----------
@@ -241,7 +241,7 @@ def identify_controller(logs: Sequence[MovementLog], torque_constant: float, *,
                         gain_maps: Sequence[str] = GAIN_MAPS,
                         current_limit: float | None = None,
                         rng: np.random.Generator | None = None) -> ControllerFit:
-    """Identify the admittance law, gain mapping, P, D and lag, eq. (S1).
+    """Identify the admittance law, gain mapping, P, D and lag, eq. (I1).
 
     Parameters
     ----------
@@ -314,7 +314,7 @@ def smooth_derivatives(log: MovementLog, window: int = SG_WINDOW
 
 @dataclass(frozen=True)
 class PlantFit:
-    """Result of :func:`identify_plant` (eq. (S2)); medians over files, sd over files, CIs
+    """Result of :func:`identify_plant` (eq. (I2)); medians over files, sd over files, CIs
     of the medians by bootstrap, and the median per-file ``r2``.
 
     Attributes
@@ -347,7 +347,7 @@ class PlantFit:
 
 def identify_plant(logs: Sequence[MovementLog], gear_ratio: float, torque_constant: float, *,
                    rng: np.random.Generator | None = None) -> PlantFit:
-    """Fit eq. (S2) per file; report medians, spreads and bootstrap CIs.
+    """Fit eq. (I2) per file; report medians, spreads and bootstrap CIs.
 
     Parameters
     ----------
@@ -380,7 +380,7 @@ def identify_plant(logs: Sequence[MovementLog], gear_ratio: float, torque_consta
         rows.append([*coef, _r2(y[sel], X @ coef)])
         total += int(sel.sum())
     if not rows:
-        raise SysidError("no log with enough moving rows (|qdot| > "
+        raise SysidError("no log with enough moving rows (|qvel| > "
                          f"{MOVING_SPEED} rad/s) and the measured current")
     per = np.array(rows)
     sd = _sd

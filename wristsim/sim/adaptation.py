@@ -1,7 +1,7 @@
 """Motor adaptation across a session: the robot stiffness a subject expects, movement by movement.
 
 A subject who makes movement after movement against the robot learns its spring and
-compensates it by feedforward (``expected_stiffness`` in :mod:`wristsim.sim.human`, eq. 3). The
+compensates it by feedforward (``expected_stiffness`` in :mod:`wristsim.sim.human`, eq. (H3)). The
 learning is the single-state trial-by-trial model of motor adaptation [1]_ [2]_: with ``k_m``
 the stiffness the subject expects during movement ``m`` and ``s_m`` the one the robot rendered,
 

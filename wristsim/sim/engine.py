@@ -24,7 +24,8 @@ from mujoco import batch as mjbatch
 from numpy.typing import NDArray
 
 from wristsim.config import Config, ConfigError
-from wristsim.sim.model import WristModel, build_model, set_subject_parameters
+from wristsim.sim.mjcf import build_model
+from wristsim.sim.model import WristModel, set_subject_parameters
 from wristsim.sim.subjects import Subjects
 from wristsim.tick import Controller, Plant, closed_loop
 
@@ -50,7 +51,7 @@ class SceneBatch:
     ----------
     cfg : Config
     scene : str
-        Which model :func:`wristsim.sim.model.build_model` compiles.
+        Which model :func:`wristsim.sim.mjcf.build_model` compiles.
     n : int
         Number of worlds.
     subjects : Subjects, optional

@@ -11,16 +11,16 @@ Model
 1b. **Movement-to-movement scatter.** A subject does not repeat itself: the ``m``-th primary
    movement of a world aims at ``aim_gain target + aim_scatter z_1``, starts after
    ``max(RT_min, reaction_time + reaction_scatter z_2)`` and lasts ``exp(duration_scatter z_3)``
-   times eq. 2's duration, with ``z`` standard normal draws made for the world at
+   times eq. (H2)'s duration, with ``z`` standard normal draws made for the world at
    :meth:`HumanModel.reset` (from the scatter stream, so the motor noise does not change and a
    world's draws do not depend on the others). The aim may lie anywhere in the band, or
    outside it (then the visual corrections of 4. bring the marker in).
 2. **Planning.** A movement is a minimum-jerk trajectory [1]_ of the *virtual trajectory*
-   ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (1) below,
-   lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. 2; ``T_move`` is
+   ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (H1) below,
+   lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. (H2); ``T_move`` is
    the subject's ``movement_duration`` for ``A_ref`` = :data:`REFERENCE_AMPLITUDE`).
 3. **Tracking.** The muscle torque is feedforward through the subject's internal model of its
-   own hand and passive wrist plus impedance feedback about the plan (eq. 3) [2]_:
+   own hand and passive wrist plus impedance feedback about the plan (eq. (H3)) [2]_:
 
    ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
 
@@ -42,15 +42,15 @@ Model
 
 Equations
 ---------
-(1) With ``s = (t - t0)/T`` in [0, 1], ``D = x_e - x_0``, ``V = v_0 T``, ``A = a_0 T^2``:
+(H1) With ``s = (t - t0)/T`` in [0, 1], ``D = x_e - x_0``, ``V = v_0 T``, ``A = a_0 T^2``:
 ``x = x_0 + V s + A/2 s^2 + (10 D - 6 V - 3/2 A) s^3 + (-15 D + 8 V + 3/2 A) s^4
 + (6 D - 3 V - 1/2 A) s^5``; it meets ``x_0, v_0, a_0`` at ``s = 0`` and ``x_e, 0, 0`` at
 ``s = 1``; rest to rest it is Flash & Hogan's ``10 s^3 - 15 s^4 + 6 s^5`` [1]_.
 
-(2) ``T(A) = max(T_min, T_move (|A| / A_ref)^p)``, ``A`` the planned amplitude (for a correction,
+(H2) ``T(A) = max(T_min, T_move (|A| / A_ref)^p)``, ``A`` the planned amplitude (for a correction,
 the visual error).
 
-(3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd
+(H3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd
 + g(t) (K_c (x - q) + B_c (xd - qd))] (1 + c n))``.
 
 References
@@ -73,6 +73,7 @@ from wristsim.noise import WorldNoise
 from wristsim.sim.subjects import Subjects
 
 __all__ = [
+    "DURATION_EXPONENT",
     "MIN_REACTION_TIME",
     "REFERENCE_AMPLITUDE",
     "SCATTER_DRAWS",
@@ -84,6 +85,8 @@ __all__ = [
 #: Amplitude whose planned duration is the subject's ``movement_duration`` [rad] (the paper's
 #: 0.8 rad flexion target reached from the neutral position).
 REFERENCE_AMPLITUDE: float = 0.8
+#: ``p`` of eq. (H2), the default :attr:`HumanOptions.duration_exponent` [-].
+DURATION_EXPONENT: float = 0.5
 #: Shortest reaction time a scattered draw may give [s] (a visual reaction faster than this
 #: is an anticipation, not a reaction).
 MIN_REACTION_TIME: float = 0.05
@@ -99,10 +102,10 @@ class HumanOptions:
     Attributes
     ----------
     duration_exponent : float
-        ``p`` of eq. 2, ``T(A) = T_move (A / A_ref)^p`` [-]. 0.5 approximates Fitts-type growth
+        ``p`` of eq. (H2), ``T(A) = T_move (A / A_ref)^p`` [-]. 0.5 approximates Fitts-type growth
         of duration with amplitude over the 0.1-2 rad range of this task.
     min_duration : float
-        ``T_min`` of eq. 2, shortest (corrective) submovement [s].
+        ``T_min`` of eq. (H2), shortest (corrective) submovement [s].
     rest_cocontraction : float
         Fraction of the co-contraction impedance before the first movement and while no
         target is shown [-].
@@ -116,7 +119,7 @@ class HumanOptions:
         Fraction of the visual error added to the endpoint by each correction [-].
     """
 
-    duration_exponent: float = 0.5
+    duration_exponent: float = DURATION_EXPONENT
     min_duration: float = 0.15
     rest_cocontraction: float = 0.25
     noise_time_constant: float = 0.04
@@ -127,7 +130,7 @@ class HumanOptions:
 def minimum_jerk(t: np.ndarray, t0: np.ndarray, duration: np.ndarray, x0: np.ndarray,
                  v0: np.ndarray, a0: np.ndarray, x_end: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position, velocity and acceleration of the minimum-jerk plan, eq. (1) of the module.
+    """Position, velocity and acceleration of the minimum-jerk plan, eq. (H1) of the module.
 
     Parameters
     ----------
@@ -276,7 +279,7 @@ class HumanModel:
         ndarray
             Net muscle torque on the hand [Nm], positive = flexion, ``|tau| <= max_torque``.
         """
-        n, s, o = self.n, self.subjects, self.options
+        n = self.n
         t = np.broadcast_to(np.asarray(t, dtype=float), (n,))
         q = np.broadcast_to(np.asarray(q, dtype=float), (n,))
         qd = np.broadcast_to(np.asarray(qd, dtype=float), (n,))
@@ -288,8 +291,17 @@ class HumanModel:
             self._x0[first] = q[first]
             self._xe[first] = q[first]
             self._t0[first] = t[first]
+        shown = self._react(t, target)                              # 1.
+        self._start_primaries(t)                                    # 2.
+        self._correct(t, q, shown, in_band)                         # 3.
+        tau = self._noisy(t, self._tracking_torque(t, q, qd, shown))  # 4., 5.
+        # 6. saturation
+        return np.clip(tau, -self.subjects.max_torque, self.subjects.max_torque)
 
-        # 1. a new target: the primary movement starts one reaction time later
+    def _react(self, t: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """1. A new target: the primary movement starts one reaction time later (1b. with the
+        movement's scattered reaction). Returns where a target is shown."""
+        s = self.subjects
         shown = ~np.isnan(target)
         changed = shown & ~(target == self._target)
         self._target = np.where(shown, target, np.nan)
@@ -300,24 +312,33 @@ class HumanModel:
             reaction = np.where(rs > 0, np.maximum(MIN_REACTION_TIME, scattered), reaction)
         self._onset[changed] = t[changed] + reaction
         self._onset[~shown] = np.inf
+        return shown
 
-        # 2. start primary movements whose onset has come, from the plan's state at the onset
+    def _start_primaries(self, t: np.ndarray) -> None:
+        """2. Start the primary movements whose onset has come, from the plan's state at the
+        onset (eq. (H1)), towards the (1b. scattered) aim."""
+        s = self.subjects
         start = np.flatnonzero(t >= self._onset)
-        if start.size:
-            onset = self._onset[start]
-            x_on = minimum_jerk(onset, self._t0[start], self._T[start], self._x0[start],
-                                self._v0[start], self._a0[start], self._xe[start])[0]
-            aim, factor = self._target[start], 1.0
-            if self._scatter:
-                z = self._draws(start)
-                aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
-                factor = np.exp(s.duration_scatter[start] * z[2])
-            self._replan(start, onset, aim, aim - x_on, factor)
-            self._onset[start] = np.inf
-            self._moved[start] = True
-            self.primaries[start] += 1
+        if not start.size:
+            return
+        onset = self._onset[start]
+        x_on = minimum_jerk(onset, self._t0[start], self._T[start], self._x0[start],
+                            self._v0[start], self._a0[start], self._xe[start])[0]
+        aim, factor = self._target[start], 1.0
+        if self._scatter:
+            z = self._draws(start)
+            aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
+            factor = np.exp(s.duration_scatter[start] * z[2])
+        self._replan(start, onset, aim, aim - x_on, factor)
+        self._onset[start] = np.inf
+        self._moved[start] = True
+        self.primaries[start] += 1
 
-        # 3. visual corrections
+    def _correct(self, t: np.ndarray, q: np.ndarray, shown: np.ndarray,
+                 in_band: np.ndarray) -> None:
+        """3. Visual corrections: a submovement by the visual error ``target - q`` once the
+        marker has been out of the band, and the last movement over, for ``visual_delay``."""
+        s, o = self.subjects, self.options
         out = shown & ~in_band
         self._out_since = np.where(out, np.where(np.isnan(self._out_since), t,
                                                  self._out_since), np.nan)
@@ -331,20 +352,24 @@ class HumanModel:
                          error)
             self.corrections[correct] += 1
 
-        # 4. feedforward + co-contraction impedance about the plan
+    def _tracking_torque(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                         shown: np.ndarray) -> np.ndarray:
+        """4. Feedforward plus co-contraction impedance about the plan [Nm], eq. (H3) before
+        the noise and the saturation."""
+        s, o = self.subjects, self.options
         x, xd, xdd = self.plan(t)
         g = np.where(self._moved & shown, 1.0, o.rest_cocontraction)
-        tau = ((s.hand_inertia + o.load_inertia) * xdd
-               + (s.wrist_stiffness + s.expected_stiffness) * x
-               + s.wrist_damping * xd
-               + g * (s.cocontraction_stiffness * (x - q) + s.cocontraction_damping * (xd - qd)))
+        return ((s.hand_inertia + o.load_inertia) * xdd
+                + (s.wrist_stiffness + s.expected_stiffness) * x
+                + s.wrist_damping * xd
+                + g * (s.cocontraction_stiffness * (x - q) + s.cocontraction_damping * (xd - qd)))
 
-        # 5. signal-dependent noise, AR(1) in time
+    def _noisy(self, t: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """5. Signal-dependent noise ``tau (1 + c n)`` [Nm], ``n`` a unit-variance AR(1)
+        process in time: ``n_k = a n_{k-1} + sqrt(1 - a^2) w_k``, ``a = exp(-dt / tau_n)``."""
         dt = t - self._t_last
-        a = np.where(np.isfinite(dt), np.exp(-np.maximum(dt, 0.0) / o.noise_time_constant), 0.0)
-        self._noise = a * self._noise + np.sqrt(1.0 - a * a) * self.rng.standard_normal(n)
+        a = np.where(np.isfinite(dt),
+                     np.exp(-np.maximum(dt, 0.0) / self.options.noise_time_constant), 0.0)
+        self._noise = a * self._noise + np.sqrt(1.0 - a * a) * self.rng.standard_normal(self.n)
         self._t_last = t.copy()
-        tau = tau * (1.0 + s.noise_coefficient * self._noise)
-
-        # 6. saturation
-        return np.clip(tau, -s.max_torque, s.max_torque)
+        return tau * (1.0 + self.subjects.noise_coefficient * self._noise)

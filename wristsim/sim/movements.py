@@ -1,6 +1,6 @@
 """The batched simulator: N movements in lock-step, one world per (subject, gains) pair.
 
-Each world is the ``scene`` model (rig + subject, :mod:`wristsim.sim.model`) in a
+Each world is the ``scene`` model (rig + subject, :mod:`wristsim.sim.mjcf`) in a
 :class:`mujoco.batch.Batch` (:class:`wristsim.sim.engine.SceneBatch`); :class:`MovementPlant` is
 the plant of the one per-tick loop :func:`wristsim.sim.engine.closed_loop`. Every controller tick
 (period ``T = 1/control.rate_hz``):
@@ -43,7 +43,7 @@ from wristsim.sim.engine import SceneBatch, closed_loop, substeps_per_tick
 from wristsim.sim.human import HumanModel, HumanOptions
 from wristsim.sim.sensor import SensorModel
 from wristsim.sim.subjects import Subjects
-from wristsim.sim.task import MovementMetrics, Task
+from wristsim.sim.task import MovementMetrics, Task, movement_ticks
 
 __all__ = ["TRACE_SERIES", "MovementPlant", "Trace", "TrialResult", "run_movements",
            "substeps_per_tick"]
@@ -51,7 +51,7 @@ __all__ = ["TRACE_SERIES", "MovementPlant", "Trace", "TrialResult", "run_movemen
 FloatArray = NDArray[np.float64]
 
 #: The per-world series a :class:`Trace` holds, in field order (each ``(N, n_ticks)``).
-TRACE_SERIES: tuple[str, ...] = ("q", "qdot", "target", "tau_meas", "tau_motor", "tau_human",
+TRACE_SERIES: tuple[str, ...] = ("q", "qvel", "target", "tau_meas", "tau_motor", "tau_human",
                                  "energy")
 
 
@@ -62,7 +62,7 @@ class Trace:
     Attributes
     ----------
     t : time [s]
-    q, qdot : handler angle [rad] and velocity [rad/s]
+    q, qvel : handler angle [rad] and velocity [rad/s]
     target : current target [rad]
     tau_meas : measured flange torque, the controller's input [Nm]
     tau_motor : motor torque at the handler, ``k_r`` times the held command [Nm]
@@ -73,7 +73,7 @@ class Trace:
 
     t: FloatArray
     q: FloatArray
-    qdot: FloatArray
+    qvel: FloatArray
     target: FloatArray
     tau_meas: FloatArray
     tau_motor: FloatArray
@@ -160,7 +160,7 @@ class MovementPlant:
         self.task = Task(cfg, n)            # the game shows every subject the same targets
         self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
         self.human.reset(idx.wrist_angle(qpos))
-        self.n_ticks = int(np.ceil(cfg.task.timeout / self.period)) + 1
+        self.n_ticks = movement_ticks(cfg)
         self.record = record
         if record:
             self._buf = {k: np.zeros((n, self.n_ticks)) for k in TRACE_SERIES}
@@ -173,9 +173,9 @@ class MovementPlant:
         sc, idx = self.scene, self.scene.idx
         t = k * self.period
         self._q = idx.handler_angle(sc.qpos)
-        self._qd = idx.handler_velocity(sc.qvel)
+        self._qvel = idx.handler_velocity(sc.qvel)
         theta, self._tau = self.sensors.measure(self._q, idx.interaction_torque(sc.sensordata))
-        self.task.update(t, self._q, self._qd, self._tau)
+        self.task.update(t, self._q, self._qvel, self._tau)
         self._h = self.human(t, idx.wrist_angle(sc.qpos), idx.wrist_velocity(sc.qvel),
                              self.task.target, self.task.in_band)
         return theta, self._tau
@@ -184,7 +184,7 @@ class MovementPlant:
         """Record tick ``k``, then hold the motor-side ``torque`` [Nm] one period."""
         active = self.task.active
         if self.record:
-            for key, val in (("q", self._q), ("qdot", self._qd), ("target", self.task.target),
+            for key, val in (("q", self._q), ("qvel", self._qvel), ("target", self.task.target),
                              ("tau_meas", self._tau), ("tau_motor", self.kr * torque),
                              ("tau_human", self._h), ("energy", self.task.energy)):
                 self._buf[key][:, k] = val

@@ -1,6 +1,6 @@
 """The empirical Z-width: energy absorbed by the simulated robot under imposed port motion.
 
-The ``probe`` scene (:mod:`wristsim.sim.model`) welds the handler to a mocap body that turns as
+The ``probe`` scene (:mod:`wristsim.sim.mjcf`) welds the handler to a mocap body that turns as
 ``q_ref(t) = Q sin(w t)``: a very stiff, passive environment, the harshest one for the
 controller. The controller runs exactly as in the simulator (same class, same sensor
 sampling, zero-order hold); after the transient, the work the flange torque does on the
@@ -25,7 +25,7 @@ is exactly periodic and the window holds whole periods of both the motion and th
 
 from __future__ import annotations
 
-import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -35,11 +35,15 @@ from numpy.typing import ArrayLike, NDArray
 from wristsim.config import Config
 from wristsim.control import AdmittanceController
 from wristsim.noise import world_streams
-from wristsim.passivity import imposed_motion_poles, sampled_frequencies, sampled_impedance
+from wristsim.passivity import gain_grid
+from wristsim.sampled import imposed_motion_poles, sampled_frequencies, sampled_impedance
 from wristsim.sim.engine import SceneBatch, closed_loop, substeps_per_tick
 from wristsim.sim.sensor import SensorModel
 
-__all__ = ["DEFAULT_TICKS_PER_PERIOD", "ProbeResult", "probe", "probe_grid"]
+__all__ = ["DEFAULT_TICKS_PER_PERIOD", "ProbeResult", "Progress", "probe", "probe_grid"]
+
+#: A progress callback, ``progress(tick, n_ticks)``, called every ``n_ticks // 20`` ticks.
+Progress = Callable[[int, int], None]
 
 #: Probe periods in controller periods: from near Nyquist (3 ticks) to slow movements.
 DEFAULT_TICKS_PER_PERIOD: tuple[int, ...] = (3, 4, 6, 10, 25, 100, 400)
@@ -99,7 +103,7 @@ class _ProbePlant:
 
     def __init__(self, cfg: Config, w: np.ndarray, amplitude: float, settle_ticks: np.ndarray,
                  end_ticks: np.ndarray, rng: np.random.Generator | None, nthread: int,
-                 progress: bool) -> None:
+                 progress: Progress | None) -> None:
         n = w.size
         self.scene = sc = SceneBatch(cfg, "probe", n, nthread=nthread)
         self.w, self.amplitude, self.T, self.dt = w, amplitude, cfg.control.period, cfg.sim.timestep
@@ -149,9 +153,8 @@ class _ProbePlant:
         self.work[sel] += (tau_sub[window] * v_mid[window]).sum(axis=1) * dt            # (P1)
         phase = np.exp(-1j * self.w[sel, None] * (t_sub[None, :] + 0.5 * dt))
         self.fourier[sel] += (v_mid[window] * phase).sum(axis=1) * dt                   # (P2)
-        if self.progress and k % max(1, self.n_ticks // 20) == 0:
-            print(f"probe: {100 * k / self.n_ticks:5.1f} % of {self.n_ticks} ticks",
-                  file=sys.stderr)
+        if self.progress is not None and k % max(1, self.n_ticks // 20) == 0:
+            self.progress(k, self.n_ticks)
         return True
 
 
@@ -159,7 +162,7 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
           ticks_per_period: tuple[int, ...] = DEFAULT_TICKS_PER_PERIOD,
           amplitude: float = 0.05, periods: int = 2, settle_cap_s: float = 20.0,
           targeted: bool = True, rng: np.random.Generator | None = None, nthread: int = 1,
-          progress: bool = False) -> ProbeResult:
+          progress: Progress | None = None) -> ProbeResult:
     """Measure the absorbed power of gain pairs ``(B[i], K[i])`` under imposed motion.
 
     Parameters
@@ -187,8 +190,9 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
         ``sensor.noise_std > 0``.
     nthread : int
         Threads of the MuJoCo batch.
-    progress : bool
-        Print progress to stderr.
+    progress : callable, optional
+        Called as ``progress(tick, n_ticks)`` every ``n_ticks // 20`` controller ticks (the
+        library prints nothing; the ``probe`` command passes one that writes to stderr).
     """
     B = np.atleast_1d(np.asarray(B, dtype=float))
     K = np.atleast_1d(np.asarray(K, dtype=float))
@@ -233,11 +237,10 @@ def probe(cfg: Config, B: ArrayLike, K: ArrayLike,
 
 
 def probe_grid(cfg: Config, rng: np.random.Generator | None = None, n_B: int = 7,
-               n_K: int = 4, progress: bool = False
+               n_K: int = 4, progress: Progress | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Probe a log grid over the optimizer's box; ``(K, B, passive)`` for the Z-width overlay."""
-    o = cfg.optim
-    Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), n_B),
-                         np.logspace(np.log10(o.K_min), np.log10(o.K_max), n_K))
+    """Probe a log grid over the optimizer's box (:func:`wristsim.passivity.gain_grid`, ``n_B``
+    by ``n_K``); ``(K, B, passive)`` for the Z-width overlay; ``progress`` as for :func:`probe`."""
+    Bg, Kg = np.meshgrid(*gain_grid(cfg, n_B, n_K))
     res = probe(cfg, Bg.ravel(), Kg.ravel(), rng=rng, progress=progress)
     return Kg.ravel(), Bg.ravel(), res.passive

@@ -26,18 +26,16 @@ class SensorModel:
 
     Used by the simulator only (on the rig the hardware provides them). The encoder
     quantizes the motor angle to ``rig.encoder_counts_per_rev`` counts per motor revolution
-    (``2 pi / (cpr k_r)`` rad at the handler); the torque sample gets white noise of
-    ``sensor.noise_std`` [Nm] from the injected generator (or per-world
-    :class:`~wristsim.noise.WorldNoise`) and is quantized to
-    ``sensor.resolution`` [Nm].
+    (``rig.encoder_step`` = ``2 pi / (cpr k_r)`` rad at the handler); the torque sample gets
+    white noise of ``sensor.noise_std`` [Nm] from the injected generator (or per-world
+    :class:`~wristsim.noise.WorldNoise`) and is quantized to ``sensor.resolution`` [Nm].
     """
 
     cfg: Config
     rng: np.random.Generator | WorldNoise | None
 
     def __post_init__(self) -> None:
-        cpr = self.cfg.rig.encoder_counts_per_rev
-        self.angle_step = (2.0 * np.pi / (cpr * self.cfg.rig.gear_ratio)) if cpr else 0.0
+        self.angle_step = self.cfg.rig.encoder_step          # [rad], 0: ideal encoder
 
     def measure(self, q: ArrayLike, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Encoder angle [rad] and torque sample [Nm] from the true angle and flange torque."""

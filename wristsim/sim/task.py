@@ -36,10 +36,52 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import Config
 
-__all__ = ["REASONS", "MovementMetrics", "Task"]
+__all__ = ["REASONS", "MovementMetrics", "Task", "energy_bound_exceeded", "movement_ticks"]
 
 REASONS = ("", "range_of_motion", "velocity", "oscillation", "energy", "timeout")
 _UNSTABLE = np.array([False, True, True, True, True, False])
+
+
+def movement_ticks(cfg: Config) -> int:
+    """Control ticks a movement may take, its end tick included.
+
+    Parameters
+    ----------
+    cfg : Config
+        ``task.timeout`` [s] and ``control.period`` [s].
+
+    Returns
+    -------
+    int
+        ``ceil(task.timeout / T) + 1``: ticks ``0 .. ceil(timeout / T)``, the last one the tick
+        at which a movement still running times out. The simulator's plants and the rig loop
+        size their per-tick records with it.
+    """
+    return int(np.ceil(cfg.task.timeout / cfg.control.period)) + 1
+
+
+def energy_bound_exceeded(cfg: Config, energy: ArrayLike) -> NDArray[np.bool_] | bool:
+    """Whether the passivity observer's energy is below ``-task.energy_bound``, eq. (T2).
+
+    The one test of the bound: the task's ``"energy"`` stop and the rig supervisor's
+    ``energy-bound`` stop both call it.
+
+    Parameters
+    ----------
+    cfg : Config
+        ``task.energy_bound`` [J].
+    energy : array_like
+        Observer energy ``E_k`` [J] (energy that entered the robot through the flange), one
+        value per world.
+
+    Returns
+    -------
+    ndarray of bool or bool
+        True where the robot returned more than ``task.energy_bound`` of energy (a bool for
+        a scalar ``energy``).
+    """
+    exceeded = np.asarray(energy, dtype=float) < -cfg.task.energy_bound
+    return bool(exceeded) if exceeded.ndim == 0 else exceeded
 
 
 @dataclass(frozen=True)
@@ -160,7 +202,8 @@ class Task:
         oscillating = (t - self._reversals.min(axis=1)) <= c.oscillation_window
 
         conds = [np.abs(q) >= self._rom_limit, np.abs(qdot) > c.velocity_limit, oscillating,
-                 self.energy < -c.energy_bound, np.full(self.n, t >= c.timeout - 0.5 * self.T)]
+                 energy_bound_exceeded(self.cfg, self.energy),
+                 np.full(self.n, t >= c.timeout - 0.5 * self.T)]
         code = np.select(conds, np.arange(1, len(conds) + 1), 0)        # first listed wins
         stop = act & ~finished & (code > 0)
         self.reason_code = np.where(stop, code, self.reason_code)

@@ -1,0 +1,121 @@
+"""The machinery behind :mod:`wristsim.config`: fields with a unit and a range, and their checks.
+
+A config section is a frozen dataclass whose fields are made by :func:`param`: each carries its
+unit, allowed range ``[lo, hi]`` (or ``(lo, hi]``), description and, for a string, its
+allowed values. :func:`check_value` checks one value against its field; :func:`read_toml`,
+:func:`merge_sections` and :func:`apply_overrides` gather the raw values of the sections from
+TOML files and dotted ``section.key`` overrides. Every complaint is a :class:`ConfigError` that
+names the key, the value, where it came from and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import field
+from pathlib import Path
+from typing import Any
+
+from wristsim.errors import InputError
+
+__all__ = ["ConfigError", "apply_overrides", "check_value", "merge_sections", "param",
+           "read_toml"]
+
+
+class ConfigError(InputError):
+    """A configuration key, type or value is not allowed."""
+
+
+def param(unit: str, lo: float | None = None, hi: float | None = None, *, doc: str,
+          choices: tuple[str, ...] | None = None, lo_open: bool = False) -> Any:
+    """A dataclass field carrying its unit, allowed range and description."""
+    return field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
+                           "choices": choices, "lo_open": lo_open})
+
+
+def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
+    """``value`` of field ``f`` of ``section`` as the field's type, or :class:`ConfigError`.
+
+    Numbers must be finite and within the field's range (``lo <= value <= hi``, or
+    ``lo < value`` when ``lo_open``); integers may be given as integral floats; strings must
+    be one of the field's choices, if it has any. ``source`` names where the value came from.
+    """
+    key = f"{section}.{f.name}"
+    meta = f.metadata
+    allowed = ""
+    if meta["lo"] is not None:
+        allowed = (f"; allowed range is {'(' if meta['lo_open'] else '['}{meta['lo']:g}, "
+                   f"{meta['hi']:g}] {meta['unit']}")
+    want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
+                                                      "bool": bool}[f.type]
+    if want is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected a number{allowed}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} = {value!r} ({source}): must be finite{allowed}")
+    elif want is int:
+        if isinstance(value, bool) or not (isinstance(value, int)
+                                           or (isinstance(value, float) and value.is_integer())):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected an integer{allowed}")
+        value = int(value)
+    elif want is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected true or false")
+    elif want is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} ({source}): expected a string")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ConfigError(f"{key} = {value!r} ({source}): allowed values are "
+                              + ", ".join(repr(c) for c in meta["choices"]))
+    lo, hi = meta["lo"], meta["hi"]
+    if lo is not None:
+        lo_bad = value <= lo if meta["lo_open"] else value < lo
+        if lo_bad or value > hi:
+            bracket = "(" if meta["lo_open"] else "["
+            raise ConfigError(f"{key} = {value!r} ({source}): allowed range is "
+                              f"{bracket}{lo:g}, {hi:g}] {meta['unit']}")
+    return value
+
+
+def merge_sections(base: dict[str, dict[str, Any]], extra: Mapping[str, Any], source: str,
+                   sections: Mapping[str, type]) -> None:
+    """Copy the keys of ``extra`` (``{section: {key: value}}``) into ``base``; every section
+    and key must be one of ``sections`` (section name -> dataclass)."""
+    for name, values in extra.items():
+        if name not in sections:
+            raise ConfigError(f"unknown section [{name}] ({source}); known: "
+                              + ", ".join(sections))
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"[{name}] ({source}) must be a table of keys")
+        known = {f.name for f in dataclasses.fields(sections[name])}
+        for key, value in values.items():
+            if key not in known:
+                raise ConfigError(f"unknown key {name}.{key} ({source}); known in [{name}]: "
+                                  + ", ".join(sorted(known)))
+            base.setdefault(name, {})[key] = value
+
+
+def apply_overrides(raw: dict[str, dict[str, Any]], overrides: Mapping[str, Any],
+                    sections: Mapping[str, type]) -> None:
+    """Merge dotted-key ``overrides`` (``{"section.key": value}``) into ``raw``."""
+    nested: dict[str, dict[str, Any]] = {}
+    for dotted, value in overrides.items():
+        section, _, key = dotted.partition(".")
+        if not section or not key or "." in key:
+            raise ConfigError(f"override key {dotted!r} must look like 'section.key'")
+        nested.setdefault(section, {})[key] = value
+    merge_sections(raw, nested, "overrides", sections)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """The tables of a TOML file; a missing or invalid file is a :class:`ConfigError`."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
