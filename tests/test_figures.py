@@ -21,6 +21,7 @@ from optim.paper.report import fig5_from_ledger, fig6_from_rows
 from wristsim.config import load_config
 from wristsim.plots.fig5 import Profiles, fig5
 from wristsim.plots.fig6 import Curve, Group, Panel, fig6
+from wristsim.plots.zwidth import B_LABEL, K_LABEL
 
 GENERATIONS, POP, FIXED = 3, 3, 4
 
@@ -103,7 +104,7 @@ def test_compare_fig6_one_row_per_mode_one_line_per_run(ledger):
     assert len(metrics) == len(twins) == 2
     assert all(len(ax.containers) == 2 for ax in metrics + twins)    # one per run
     for ax in (a for a in fig.axes if a.get_title().endswith("Z-width plane")):
-        assert (ax.get_xlabel(), ax.get_ylabel()) == ("$K_y$ [Nm/rad]", "$B_y$ [Nms/rad]")
+        assert (ax.get_xlabel(), ax.get_ylabel()) == (K_LABEL, B_LABEL)
         assert [ln.get_label() for ln in ax.lines] == [
             "paper boundary", "exact boundary", "sampled boundary"]
         points = [c for c in ax.collections if isinstance(c, PathCollection)]

@@ -20,6 +20,7 @@ import pytest
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
+from wristsim.plots.zwidth import B_LABEL, K_LABEL
 from wristsim.riglogs.format import RIG_GAIN_PERIOD_S, LogFormatError, MovementLog
 from wristsim.riglogs.paths import describe_path, subject_label
 from wristsim.riglogs.reader import read_movement_log, read_movement_logs
@@ -297,7 +298,7 @@ def test_logs_figures_and_text_table(sim_logs, tmp_path, capsys):
         elif ax.get_ylabel() in ("tau_rms [Nm] (solid)", "T_total [s] (dashed)"):
             assert len(ax.containers) == 1
         else:
-            assert (ax.get_xlabel(), ax.get_ylabel()) == ("B_y [Nms/rad]", "K_y [Nm/rad]")
+            assert (ax.get_xlabel(), ax.get_ylabel()) == (K_LABEL, B_LABEL)   # one plane
             assert sum(len(c.get_offsets()) for c in ax.collections) == 5     # 10th gen.
     assert sum(ax.get_ylabel() == "gain [rig units]" for ax in fig.axes) == 2
     assert main(["logs", "table1", str(root)]) == 0

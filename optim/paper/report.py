@@ -76,7 +76,7 @@ def zwidth_plane(cfg: Config, title: str = "{row}: last generation on the Z-widt
                  ) -> GainPlane:
     """The Z-width plane of ``cfg``'s search box with every criterion's boundary."""
     o = cfg.optim
-    return GainPlane("K", "B", "$K_y$ [Nm/rad]", "$B_y$ [Nms/rad]", title, log=True,
+    return GainPlane(title, log=True,
                      xlim=(o.K_min, o.K_max), ylim=(o.B_min / 2, o.B_max * 2),
                      boundaries={f"{crit} boundary": (K, B_min, mpl(CRITERION_COLORS[crit]))
                                  for crit, (K, B_min) in boundary_curves(cfg).items()},

@@ -11,7 +11,12 @@ import sys
 from pathlib import Path
 
 from optim.ledger import LEDGER_NAME
-from wristsim.cli.common import UsageError, add_common_options, config_from_args, prepare_out_dir
+from wristsim.cli.common import (
+    UsageError,
+    add_command,
+    config_from_args,
+    prepare_out_dir,
+)
 
 __all__ = ["register"]
 
@@ -142,9 +147,9 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``sweep``, ``report`` and ``methods`` to the ``wristsim`` command line."""
     from wristsim.config import CRITERIA
 
-    p = sub.add_parser("sweep", help="many subjects x seeds x modes x criteria x optimizers, "
-                       "batched on a process pool or Dask")
-    add_common_options(p)
+    p = add_command(sub, handlers, "sweep", cmd_sweep,
+                     help="many subjects x seeds x modes x criteria x optimizers, "
+                         "batched on a process pool or Dask")
     p.add_argument("--spec", metavar="FILE", help="TOML file with the sweep's keys (a [sweep] "
                    "table or top-level keys); options given here override it")
     p.add_argument("--subjects", type=int, help="subjects per population (default 4)")
@@ -167,18 +172,17 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--report", action="store_true", help="write the report when done")
     p.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples")
     _executor_options(p)
-    handlers["sweep"] = cmd_sweep
 
-    p = sub.add_parser("report", help="Table I with 95 %% bootstrap CIs, rates, Figs. 5 and 6 "
-                       "of a sweep")
+    p = add_command(sub, handlers, "report", cmd_report,
+                     help="Table I with 95 %% bootstrap CIs, rates, Figs. 5 and 6 "
+                         "of a sweep", common=False)
     p.add_argument("dir", metavar="DIR", help="the sweep's folder")
     p.add_argument("--out", metavar="DIR", help="where to write (default: DIR)")
     p.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples")
-    handlers["report"] = cmd_report
 
-    p = sub.add_parser("methods", help="NSGA-II, random search and Optuna side by side, "
-                       "hypervolume against a dense passive grid")
-    add_common_options(p)
+    p = add_command(sub, handlers, "methods", cmd_methods,
+                     help="NSGA-II, random search and Optuna side by side, "
+                         "hypervolume against a dense passive grid")
     p.add_argument("--subjects", type=int, default=4)
     p.add_argument("--budget", type=int, default=50, help="movements per method and subject")
     p.add_argument("--methods", help="comma-separated of nsga2, nsga2-penalty, "
@@ -192,4 +196,3 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--out", default="out/methods", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the JSON summary")
     _executor_options(p)
-    handlers["methods"] = cmd_methods

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from wristsim.cli.common import (
     UsageError,
-    add_common_options,
+    add_command,
     check_population,
     config_from_args,
     prepare_out_dir,
@@ -220,8 +220,9 @@ def cmd_sysid(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay one log on the rig model, re-initialized every window."""
+    from wristsim.plots.replay import plot_replay
     from wristsim.riglogs.reader import read_movement_log
-    from wristsim.riglogs.replay import plot_replay, replay
+    from wristsim.riglogs.replay import replay
 
     cfg = config_from_args(args)
     out = prepare_out_file(args.out, (".png",))
@@ -232,7 +233,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.log}: has no measured current to replay")
     result = replay(cfg, log, args.window, torque_bias=args.torque_bias)
     if out is not None:
-        plot_replay(result, out)
+        plot_replay(result, out, args.window)
     if args.json:
         print(json.dumps(result.as_dict(), indent=1))
         return 0
@@ -313,7 +314,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_predict(args: argparse.Namespace) -> int:
     """Simulated metrics at every logged movement's gains, with scores and a scatter figure."""
-    from wristsim.riglogs.predict import plot_prediction, predict_gains, score
+    from wristsim.plots.predict import plot_prediction
+    from wristsim.riglogs.predict import predict_gains, score
     from wristsim.riglogs.stats import summarize
 
     cfg = config_from_args(args)
@@ -370,28 +372,26 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     q.set_defaults(logs_handler=cmd_logs_table1)
     handlers["logs"] = lambda args: args.logs_handler(args)
 
-    p = sub.add_parser("sysid", help="identify the controller and the plant from movement logs")
-    add_common_options(p)
+    p = add_command(sub, handlers, "sysid", cmd_sysid,
+                     help="identify the controller and the plant from movement logs")
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
     p.add_argument("--boundary-figure", metavar="FILE.png",
                    help="the sampled passivity boundary of the identified rig within the "
                         "evidence's uncertainty (box from --config)")
-    handlers["sysid"] = cmd_sysid
 
-    p = sub.add_parser("replay", help="replay a log on the rig model (logged current and torque)")
-    add_common_options(p)
+    p = add_command(sub, handlers, "replay", cmd_replay,
+                     help="replay a log on the rig model (logged current and torque)")
     p.add_argument("log", metavar="LOG")
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--out", metavar="FILE.png", help="figure of logged vs replayed motion")
     p.add_argument("--window", type=float, default=1.0, help="re-initialization window [s]")
     p.add_argument("--torque-bias", type=float, default=0.0,
                    help="sensor bias [Nm] to remove from the logged torque (sysid's torque_bias)")
-    handlers["replay"] = cmd_replay
 
-    p = sub.add_parser("calibrate", help="calibrate a subject population on benchmark logs")
-    add_common_options(p)
+    p = add_command(sub, handlers, "calibrate", cmd_calibrate,
+                     help="calibrate a subject population on benchmark logs")
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="population file to write")
     p.add_argument("--base", default="healthy", help="population whose body parameters are kept")
@@ -402,10 +402,9 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
                    help="only these movement numbers of the benchmark sessions")
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
-    handlers["calibrate"] = cmd_calibrate
 
-    p = sub.add_parser("predict", help="simulated metrics at each logged movement's gains")
-    add_common_options(p)
+    p = add_command(sub, handlers, "predict", cmd_predict,
+                     help="simulated metrics at each logged movement's gains")
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--population", default="paper-2021", help="population name or FILE.toml")
     p.add_argument("--subjects", type=int, default=10, help="simulated subjects per gain pair")
@@ -414,4 +413,3 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--json", action="store_true",
                    help="print a JSON array (the per-subject scores go to stderr)")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
-    handlers["predict"] = cmd_predict

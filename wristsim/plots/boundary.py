@@ -26,6 +26,7 @@ import numpy as np
 
 from wristsim.config import Config
 from wristsim.passivity import gain_grid, zwidth
+from wristsim.plots.zwidth import zwidth_axes
 
 __all__ = ["coulomb_equivalent_damping", "plot_boundary_uncertainty"]
 
@@ -87,20 +88,17 @@ def plot_boundary_uncertainty(cfg: Config, path: str | Path, *, damping_ci: tupl
         c = cfg.with_overrides({**over, "passivity.criterion": "sampled"}) if over else \
             cfg.with_overrides({"passivity.criterion": "sampled"})
         z = zwidth(c, "sampled", K_values=K, B_range=(o.B_min / 10, o.B_max * 10))
-        ax.plot(z.B_min, K, color=color, ls=ls, label=label)
+        ax.plot(K, z.B_min, color=color, ls=ls, label=label)
         box = zwidth(c, "sampled", K_values=K, B_range=(o.B_min, o.B_max), n_B=Bg.size)
         shares[label] = float(box.passive.mean())
     for j, (label, pts) in enumerate((points or {}).items()):
         pts = np.asarray(pts, dtype=float)
-        ax.scatter(pts[:, 0], pts[:, 1], s=14, marker="xo"[j % 2], color=f"C{j + 5}",
+        ax.scatter(pts[:, 1], pts[:, 0], s=14, marker="xo"[j % 2], color=f"C{j + 5}",
                    label=label, zorder=3)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlim(o.B_min / 10, o.B_max * 10)
-    ax.set_ylim(o.K_min, o.K_max)
-    ax.set_xlabel("B_y [Nms/rad]")
-    ax.set_ylabel("K_y [Nm/rad]")
-    ax.set_title("Sampled passivity boundary of the identified rig (passive: right of a curve)",
+    zwidth_axes(ax)
+    ax.set_xlim(o.K_min, o.K_max)
+    ax.set_ylim(o.B_min / 10, o.B_max * 10)
+    ax.set_title("Sampled passivity boundary of the identified rig (passive: above a curve)",
                  fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="lower left")

@@ -20,6 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from wristsim.plots.zwidth import zwidth_axes
 from wristsim.table1 import bootstrap_mean_ci, unit_means
 from wristsim.table1 import field as record_field
 
@@ -62,14 +63,12 @@ class Panel:
 
 @dataclass(frozen=True)
 class GainPlane:
-    """The last panel of a row: the groups' last generation, ``x`` and ``y`` keys of
-    :attr:`Group.last`, crosses for unstable movements; ``boundaries`` maps a label to
-    ``(x, y, colour)`` curves; ``label_points``: the groups' points in the legend."""
+    """The last panel of a row: the groups' last generation in the Z-width plane (``K`` and
+    ``B`` keys of :attr:`Group.last` [Nm/rad, Nms/rad], in the project's one orientation,
+    :func:`wristsim.plots.zwidth.zwidth_axes`), crosses for unstable movements;
+    ``boundaries`` maps a label to ``(K, B, colour)`` curves; ``label_points``: the groups'
+    points in the legend."""
 
-    x: str
-    y: str
-    xlabel: str
-    ylabel: str
     title: str = ""
     log: bool = False
     xlim: tuple[float, float] | None = None
@@ -150,22 +149,18 @@ def _plane(ax: Axes, plane: GainPlane, groups: Sequence[Group], row: str) -> Non
     for label, (x, y, color) in plane.boundaries.items():
         ax.plot(x, y, color=color, lw=1.5, label=label)
     for i, g in enumerate(groups):
-        if plane.x not in g.last:
+        if "K" not in g.last:
             continue
-        x, y = np.asarray(g.last[plane.x]), np.asarray(g.last[plane.y])
+        x, y = np.asarray(g.last["K"]), np.asarray(g.last["B"])
         bad = np.asarray(g.last.get("unstable", np.zeros(x.size, bool)), dtype=bool)
         ax.scatter(x[~bad], y[~bad], color=f"C{i}", s=25,
                    label=g.label if plane.label_points else None)
         ax.scatter(x[bad], y[bad], color=f"C{i}", marker="x", s=40)
-    if plane.log:
-        ax.set_xscale("log")
-        ax.set_yscale("log")
+    zwidth_axes(ax, log=plane.log)
     if plane.xlim is not None:
         ax.set_xlim(*plane.xlim)
     if plane.ylim is not None:
         ax.set_ylim(*plane.ylim)
-    ax.set_xlabel(plane.xlabel)
-    ax.set_ylabel(plane.ylabel)
     if plane.title:
         ax.set_title(plane.title.format(row=row), fontsize=10)
     ax.legend(fontsize=7, loc=plane.legend_loc)

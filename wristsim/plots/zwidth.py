@@ -22,7 +22,23 @@ from wristsim.colors import CRITERION_COLORS, mpl
 from wristsim.config import Config
 from wristsim.passivity import CRITERIA, ZWidth, zwidth
 
-__all__ = ["GAIN_SETS", "ZWidthCurve", "write_curves_csv", "zwidth_curves", "zwidth_figure"]
+__all__ = ["B_LABEL", "GAIN_SETS", "K_LABEL", "ZWidthCurve", "write_curves_csv",
+           "zwidth_axes", "zwidth_curves", "zwidth_figure"]
+
+#: The Z-width plane has one orientation in every figure of the project (and in the Rerun
+#: view): the admittance stiffness K_y across, the admittance damping B_y up, both log scaled,
+#: as in the paper's Fig. 3.
+K_LABEL = "admittance stiffness $K_y$ [Nm/rad]"
+B_LABEL = "admittance damping $B_y$ [Nms/rad]"
+
+
+def zwidth_axes(ax: Axes, *, log: bool = True) -> None:
+    """Label ``ax`` as the Z-width plane: ``K_y`` [Nm/rad] across, ``B_y`` [Nms/rad] up."""
+    if log:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel(K_LABEL)
+    ax.set_ylabel(B_LABEL)
 
 # Inner-loop gain sets of the first panel, as multiples of the configured (kp, kd):
 # the paper's Fig. 3 varies P and D around the rig's values.
@@ -64,10 +80,7 @@ def _draw(ax: Axes, curves: Sequence[ZWidthCurve], colors: Sequence, title: str,
     o = cfg.optim
     ax.add_patch(Rectangle((o.K_min, o.B_min), o.K_max - o.K_min, o.B_max - o.B_min,
                                fill=False, ls="--", color="0.3", label="optimizer box"))
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("admittance stiffness $K_y$ [Nm/rad]")
-    ax.set_ylabel("admittance damping $B_y$ [Nms/rad]")
+    zwidth_axes(ax)
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(True, which="both", alpha=0.3)

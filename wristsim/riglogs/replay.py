@@ -20,7 +20,6 @@ over all rows of all windows, the reference being that smoothed velocity of the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -32,7 +31,7 @@ from wristsim.riglogs.sysid import smooth_derivatives
 from wristsim.sim.mjcf import build_model
 from wristsim.sim.model import WristModel
 
-__all__ = ["WINDOW_S", "ReplayResult", "plot_replay", "replay"]
+__all__ = ["WINDOW_S", "ReplayResult", "replay"]
 
 FloatArray = NDArray[np.float64]
 
@@ -129,30 +128,3 @@ def replay(cfg: Config, log: MovementLog, window_s: float = WINDOW_S,
                         v_sim=v_sim, velocity_nrmse=nrmse, velocity_nrmse_drive=drive,
                         position_rmse=float(np.sqrt(np.mean((q_sim - log.q) ** 2))),
                         n_windows=n_windows)
-
-
-def plot_replay(result: ReplayResult, path: str | Path, title: str = "") -> None:
-    """Logged vs replayed angle and velocity (PNG), window starts marked."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 5.5))
-    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
-    ax_q.plot(result.t, result.q_log, label="logged", color="k", lw=1.2)
-    ax_q.plot(result.t, result.q_sim, label="replayed", color="C1", lw=1.0)
-    ax_v.plot(result.t, result.v_log, label="logged (smoothed angle derivative)", color="k",
-              lw=1.2)
-    ax_v.plot(result.t, result.v_sim, label="replayed", color="C1", lw=1.0)
-    for t in np.arange(result.t[0], result.t[-1], WINDOW_S):
-        for ax in (ax_q, ax_v):
-            ax.axvline(t, color="0.7", lw=0.6, ls=":")
-    ax_q.set_ylabel("angle [rad]")
-    ax_v.set_ylabel("velocity [rad/s]")
-    ax_v.set_xlabel("time [s]")
-    ax_q.legend(fontsize=8)
-    ax_v.legend(fontsize=8)
-    ax_q.set_title(title or f"replay: velocity NRMSE {result.velocity_nrmse:.3f}, "
-                   f"position RMSE {result.position_rmse * 1e3:.2f} mrad", fontsize=10)
-    for ax in (ax_q, ax_v):
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)

@@ -246,7 +246,7 @@ def plot_fig6(rows: Sequence[SummaryRow], path: str | Path | None = None) -> Fig
                   "K": np.array([x.K_rig for x in last]) * RIG_GAIN_PERIOD_S}
             by_mode[mode].append(Group(subject, sd_curves(sub, ("K_rig", "B_rig", "tau_rms",
                                                                 "T_total")), si))
-    plane = GainPlane("B", "K", "B_y [Nms/rad]", "K_y [Nm/rad]", "{row}: 10th generation gains")
+    plane = GainPlane("{row}: 10th generation gains")
     return fig6(by_mode, panels, path, plane=plane,
                 title="Optimization over the generations from the rig logs, cf. the paper's "
                       "Fig. 6")
