@@ -14,7 +14,7 @@ from wristsim.errors import InputError
 
 __all__ = ["UsageError", "add_command", "add_common_options", "add_subject_options",
            "check_population", "config_from_args", "gain_pairs", "json_number", "prepare_out_dir",
-           "prepare_out_file"]
+           "prepare_out_file", "seed_int"]
 
 
 class UsageError(InputError):
@@ -116,13 +116,24 @@ def add_common_options(p: argparse.ArgumentParser) -> None:
 
 
 
+def seed_int(text: str) -> int:
+    """An argparse ``type`` for seeds: an integer >= 0 (numpy's generators refuse negatives)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative; a seed is an integer >= 0")
+    return value
+
+
 def add_subject_options(p: argparse.ArgumentParser, *, seed_default: int | None = None,
                         seed_help: str = "optimizer and noise seed (optim.seed)") -> None:
     """``--population``, ``--subject-seed`` and ``--seed``: which subject, which noise."""
     p.add_argument("--population", default="healthy",
                    help="population name (models/populations) or a population file")
-    p.add_argument("--subject-seed", type=int, default=1, help="seed of the subject draw")
-    p.add_argument("--seed", type=int, default=seed_default, help=seed_help)
+    p.add_argument("--subject-seed", type=seed_int, default=1, help="seed of the subject draw")
+    p.add_argument("--seed", type=seed_int, default=seed_default, help=seed_help)
 
 
 def add_command(sub: argparse._SubParsersAction, handlers: dict, name: str,

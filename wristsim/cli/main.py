@@ -8,10 +8,14 @@ exits with status 2 before anything is written.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from typing import NoReturn
 
+from wristsim import __version__
 from wristsim.errors import InputError
 
 __all__ = ["PLUGIN_GROUP", "main"]
@@ -25,8 +29,28 @@ PLUGIN_GROUP = "wristsim.commands"
 GROUP_ORDER = ("sim", "logs", "hardware", "optim", "scale")
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, with bad options reported as the project reports every bad input: one
+    ``error:`` line on stderr (no usage block; ``--help`` shows it) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+DESCRIPTION = """\
+wristsim: a MuJoCo testbed for tuning the admittance controller of a 1-DOF wrist
+rehabilitation robot with NSGA-II bounded by passivity, and for running the same
+optimizer on the real rig over CAN.
+
+Every command accepts --config FILE and repeated --set KEY=VALUE. Bad input prints one
+"error:" line and exits with status 2 before anything is written. The README (README.md in
+the source tree) and its docs/ pages say how to use each command."""
+
+
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Namespace], int]]]:
-    parser = argparse.ArgumentParser(prog="wristsim", description=__doc__.splitlines()[0])
+    parser = Parser(prog="wristsim", description=DESCRIPTION,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"wristsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     handlers: dict[str, Callable[[argparse.Namespace], int]] = {}
 
@@ -48,6 +72,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # what was durable stays durable (the ledger commits every evaluation)
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (``wristsim logs summary DIR | head``): stop quietly, as Unix
+        # tools do; point stdout at /dev/null so that the interpreter's final flush is silent
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
 
 
 if __name__ == "__main__":  # pragma: no cover
