@@ -6,9 +6,22 @@ same CAN stack against the emulated rig (an EPOS and an ATI Net CAN emulator bac
 simulator) on python-can's virtual bus, where ``--fault KIND[@SECONDS]`` injects faults.
 On the virtual bus the loop is free-running by default (each tick as soon as all of its
 replies are in: the emulated devices share this process, and their physics cannot promise an
-answer within a real-time deadline); ``--realtime`` paces it. Bad input: one ``error:``
-line, exit status 2, nothing written. A rig that does not answer,
-or a session stopped before its run finished: an ``error:`` line and exit status 1.
+answer within a real-time deadline); ``--realtime`` paces it.
+
+Refused as bad input before the bus opens: a ``--log`` that cannot be written (a folder, a
+path under a file, a folder not writable), a ``--fault`` whose onset lies beyond the
+session's last possible tick (:func:`hardware.emulator.faults.check_reachable`), a control
+rate whose cycle needs more than the bus (:func:`hardware.busload.overload`; ``rig check``
+only warns, with a ``warning:`` line), a negative seed. Without ``--log``, ``rig trial``
+never overwrites a log: it writes ``rig-trial.csv``, or ``rig-trial-N.csv`` with the first
+free ``N``, and prints the name.
+
+Exit status: 0 done; 1 the rig did not answer, the operator cancelled, a session stopped
+before its run finished, or (``rig check``) a test cycle was incomplete; 2 bad input (one
+``error:`` line, nothing run or written); 3 (:data:`EXIT_STOPPED`, ``rig trial``) the
+supervisor stopped the movement: its log and metrics are still written, and the metrics'
+``tau_rms`` and ``T_total`` are the optimizer's penalty values (``"penalized": true``), the
+measured ones are ``tau_rms_measured`` and ``T_total_measured``.
 """
 
 from __future__ import annotations
@@ -29,7 +42,12 @@ from wristsim.cli.common import (
 )
 from wristsim.config import CRITERIA, MODES, Config, ConfigError
 
-__all__ = ["register"]
+__all__ = ["EXIT_STOPPED", "register"]
+
+#: exit status of ``rig trial`` when the supervisor stopped the movement
+EXIT_STOPPED = 3
+#: the log ``rig trial`` writes without ``--log`` (never overwritten: a free number is added)
+DEFAULT_TRIAL_LOG = "rig-trial.csv"
 
 
 def _config(args: argparse.Namespace, extra: dict | None = None) -> Config:
@@ -54,6 +72,35 @@ def _faults(args: argparse.Namespace, cfg: Config) -> list:
     if faults and cfg.hardware.interface != "virtual":
         raise UsageError("--fault is injected by the emulated rig: use --interface virtual")
     return faults
+
+
+def _trial_log(text: str | None) -> Path:
+    """The trial's log, checked writable before the movement (nothing is left behind).
+
+    Without ``--log``: :data:`DEFAULT_TRIAL_LOG`, or ``rig-trial-N.csv`` with the first free
+    ``N`` (never overwritten).
+    """
+    import tempfile
+
+    from wristsim.cli.common import prepare_out_file
+
+    if text is None:
+        log, n = Path(DEFAULT_TRIAL_LOG), 1
+        while log.exists() or log.is_symlink():
+            n += 1
+            log = Path(f"{Path(DEFAULT_TRIAL_LOG).stem}-{n}.csv")
+        return log
+    if Path(text).is_dir():
+        raise UsageError(f"--log {text}: is a folder, expected a file (FILE.csv)")
+    log = prepare_out_file(text, (".csv",), "--log")
+    try:                             # what the writer does: a new file beside it, renamed
+        with tempfile.NamedTemporaryFile(dir=log.parent, prefix=f".{log.name}.",
+                                         suffix=".tmp"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--log {text}: cannot create a file in the folder {log.parent} "
+                         f"({exc.strerror})") from None
+    return log
 
 
 def _realtime(args: argparse.Namespace, cfg: Config) -> bool:
@@ -90,6 +137,7 @@ def _fail(message: str) -> int:
 def cmd_trial(args: argparse.Namespace) -> int:
     """One movement on the rig with fixed gains; print its metrics (``--json``)."""
     from hardware.loop import check_gains
+    from hardware.preflight import check_session
     from hardware.session import RigSession
     from wristsim.cli.common import gain_pairs
     from wristsim.sim.populations import sample_subjects
@@ -97,12 +145,11 @@ def cmd_trial(args: argparse.Namespace) -> int:
     cfg = _config(args)
     ((B, K),) = gain_pairs([args.gains])
     faults = _faults(args, cfg)
-    log = Path(args.log)
-    if not log.parent.exists():
-        raise UsageError(f"--log {args.log}: folder {log.parent} does not exist")
+    check_session(cfg, faults, 1)
     m = check_gains(cfg, B, K, None, args.allow_non_passive)       # before the bus opens
     subject = sample_subjects(np.random.default_rng(args.subject_seed), 1,
                               check_population(args.population))
+    log = _trial_log(args.log)
     prompt = _prompt(args)
     try:
         with RigSession(cfg, faults, realtime=_realtime(args, cfg)) as session:
@@ -120,25 +167,35 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                    passivity_margin=m)
     except _rig_errors() as exc:
         return _fail(str(exc))
+    return _report_trial(args, cfg, run, B, K, m)
+
+
+def _report_trial(args: argparse.Namespace, cfg: Config, run, B: float, K: float,
+                  m: float) -> int:
+    """Print a trial's metrics (``--json``: one object); its exit status."""
     res = run.result
-    row = {**res.outcome_fields(), "stopped_by": res.stopped_by or None,
+    row = {**res.outcome_fields(), **res.measured_fields(),
+           "stopped_by": res.stopped_by or None,
            "stop_latency_periods": run.stop_latency_periods, "log": str(run.log),
            "B": B, "K": K, "passive": bool(m >= 0), "margin": m,
            "ticks": res.n_ticks,
            "jitter_ms": {"p50": 1e3 * res.timing.jitter_p50, "p99": 1e3 * res.timing.jitter_p99,
                          "max": 1e3 * res.timing.jitter_max},
            "overruns": res.timing.overruns}
+    status = EXIT_STOPPED if res.stopped_by else 0
     if args.json:
         print(json.dumps(row, indent=2))
-        return 0
+        return status
+    penalty = (f" (penalties; measured: tau_rms = {row['tau_rms_measured']:.4f} Nm over "
+               f"{row['T_total_measured']:.2f} s)" if row["penalized"] else "")
     print(f"B = {B:g} Nms/rad, K = {K:g} Nm/rad ({'passive' if m >= 0 else 'NOT passive'} "
           f"under '{cfg.passivity.criterion}'): tau_rms = {row['tau_rms']:.4f} Nm, T_total = "
-          f"{row['T_total']:.2f} s, {row['reason'] or 'completed'}")
+          f"{row['T_total']:.2f} s{penalty}, {row['reason'] or 'completed'}")
     if res.stopped_by:
         print(f"stopped by {res.stopped_by}: current set value 0 within "
               f"{run.stop_latency_periods} period(s)")
     print(f"log: {run.log}")
-    return 0
+    return status
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
@@ -146,6 +203,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     from hardware.evaluator import MovementAborted, SessionStopped
     from hardware.loop import NonPassiveRefused
     from hardware.optimize import rig_optimize
+    from hardware.preflight import check_session
     from optim.ledger import LEDGER_NAME, LedgerError
     from optim.repair import NoPassivePoint
     from optim.runner import ConfigMismatch, ResumeError, UnsafeController
@@ -174,11 +232,15 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             session_cfg = base.with_overrides(
                 {"hardware.interface": hardware.get("interface", base.hardware.interface)})
             faults = _faults(args, session_cfg)
+            check_session(session_cfg, faults, _movements_left(out, args.resume))
         else:
             cfg = _config(args, extra)
             hardware = None
             faults = _faults(args, cfg)
             session_cfg = cfg
+            o = cfg.optim
+            check_session(cfg, faults, o.fixed_movements if o.mode == "fixed"
+                           else o.generations * o.pop_size)
             check_population(args.population)
         run_id = rig_optimize(out, cfg, resume=args.resume, hardware=hardware,
                               population=args.population, subject_seed=args.subject_seed,
@@ -209,6 +271,16 @@ def _resumed_config(out: Path, args: argparse.Namespace) -> Config:
         return Config.from_dict(ledger.run(args.resume)["config"])
 
 
+def _movements_left(out: Path, run_id: int) -> int:
+    """The most movements a resumed session of run ``run_id`` can take."""
+    from optim.ledger import LEDGER_NAME, Ledger
+
+    with Ledger(out / LEDGER_NAME) as ledger:
+        row = ledger.run(run_id)
+        done = len(ledger.evaluations(run_id))
+    return max(int(row["generations"]) * int(row["pop_size"]) - done, 0)
+
+
 def _last_run(out: Path) -> int:
     """The id of the newest run in the ledger of ``out`` (the one a stopped session made)."""
     from optim.ledger import LEDGER_NAME, Ledger
@@ -221,11 +293,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     """First power-up check: talk to both devices, print what they report; no motion."""
     import time
 
-    from hardware.busload import bus_load, cycle_bits, max_rate_hz
+    from hardware.busload import bus_load, cycle_bits, max_rate_hz, overload
     from hardware.session import RigSession
 
     cfg = _config(args)
     hw = cfg.hardware
+    problem = overload(cfg.control.rate_hz, hw.bitrate)
+    if problem is not None:            # the check still talks to the devices
+        print(f"warning: {problem}; rig trial and rig optimize refuse this", file=sys.stderr)
     try:
         with RigSession(cfg, (), realtime=True) as session:
             rig = session.rig
@@ -249,6 +324,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     status["bus"] = {"interface": hw.interface, "channel": hw.channel, "bitrate": hw.bitrate,
                      "rate_hz": cfg.control.rate_hz, "bits_per_cycle": cycle_bits(),
                      "load": bus_load(cfg.control.rate_hz, hw.bitrate),
+                     "overloaded": problem is not None,
                      "max_rate_hz": max_rate_hz(hw.bitrate),
                      "cycles_tried": 20, "cycles_incomplete": missing,
                      "reply_ms_p50": 1e3 * float(np.median(t_reply)),
@@ -308,6 +384,19 @@ _RUN_SUBJECT_NOTE = ("--population and --subject-seed choose the emulated rig's 
                      "subject and are the run's subject record in the ledger (on a real rig "
                      "--patient names the person)")
 
+_TRIAL_EXIT = ("exit status: 0 the movement ran to its end; 1 the rig did not answer or the "
+               "operator cancelled; 2 bad input (one error: line, nothing run or written); "
+               f"{EXIT_STOPPED} the supervisor stopped the movement (log and metrics written; "
+               "tau_rms and T_total are then the optimizer's penalties, \"penalized\": true, "
+               "the measured values tau_rms_measured and T_total_measured)")
+_RUN_EXIT = ("exit status: 0 the run finished; 1 the rig did not answer, or the session "
+             "stopped before the run finished (a rig fault, the operator; the error line says "
+             "how to continue with --resume); 2 bad input (one error: line, nothing run)")
+_CHECK_EXIT = ("exit status: 0 both devices answered every test cycle; 1 the rig did not "
+               "answer, or a test cycle was incomplete; 2 bad input. A control cycle that "
+               "needs more than the bus is a warning: line here (rig trial and rig optimize "
+               "refuse it)")
+
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``rig trial``, ``rig optimize`` and ``rig check`` to the command line."""
@@ -315,34 +404,38 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     rsub = rig.add_subparsers(dest="rig_command", required=True, metavar="RIG_COMMAND")
 
     p = rsub.add_parser("trial", help="one movement on the rig with fixed gains",
-                        description=_SUBJECT_NOTE)
+                        description=_SUBJECT_NOTE, epilog=_TRIAL_EXIT)
     _bus_options(p)
     _movement_options(p)
     p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
                    help="B_y [Nms/rad] and K_y [Nm/rad]")
     add_subject_options(p, seed_default=0,
                         seed_help="emulated rig: seed of the sensor and motor noise")
-    p.add_argument("--log", default="rig-trial.csv", help="the movement's CSV")
+    p.add_argument("--log", metavar="FILE.csv",
+                   help=f"the movement's CSV, replaced if it exists (default "
+                   f"{DEFAULT_TRIAL_LOG} in the current folder, or rig-trial-N.csv with the "
+                   "first free N: never overwritten)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(rig_handler=cmd_trial)
 
     p = rsub.add_parser("optimize", help="NSGA-II on the rig, one movement per individual",
-                        description=_RUN_SUBJECT_NOTE)
+                        description=_RUN_SUBJECT_NOTE, epilog=_RUN_EXIT)
     _bus_options(p)
     _movement_options(p)
     p.add_argument("--mode", choices=MODES,
                    help="default optim.mode (constrained)")
-    p.add_argument("--generations", type=int)
-    p.add_argument("--pop", type=int)
+    p.add_argument("--generations", type=int, help="generations; default optim.generations")
+    p.add_argument("--pop", type=int, help="population size; default optim.pop_size")
     add_subject_options(p, seed_help="optimizer seed; default optim.seed")
     p.add_argument("--patient", help="label of the person on the rig (stored in the ledger)")
     p.add_argument("--out", default="rig-run", help="output folder (ledger, logs/)")
     p.add_argument("--resume", type=int, metavar="RUN_ID", help="continue a run")
     p.set_defaults(rig_handler=cmd_optimize)
 
-    p = rsub.add_parser("check", help="first power-up check of both devices (no motion)")
+    p = rsub.add_parser("check", help="first power-up check of both devices (no motion)",
+                        epilog=_CHECK_EXIT)
     _bus_options(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(rig_handler=cmd_check)
 
     handlers["rig"] = lambda args: args.rig_handler(args)

@@ -130,6 +130,21 @@ class MovementResult:
             out.update(unstable=True, reason=self.stopped_by, completed=False)
         return out
 
+    def measured_fields(self) -> dict:
+        """What the movement measured, unpenalized, beside :meth:`outcome_fields`.
+
+        ``penalized``: :meth:`outcome_fields`' ``tau_rms`` and ``T_total`` are the optimizer's
+        penalty values (the movement did not complete: at least the motor's torque cap, and
+        ``task.timeout``), not measurements; ``tau_rms_measured`` [Nm] is the RMS of the
+        measured torque over the movement's ticks, ``T_total_measured`` [s] its duration to
+        its end or stop.
+        """
+        m = self.metrics
+        stopped = bool(self.stopped_by) and not self.stopped_by.startswith("unstable:")
+        t_end = float(self.rows["t"][-1]) if stopped and self.n_ticks else float(m.t_end[0])
+        return {"penalized": not self.outcome_fields()["completed"],
+                "tau_rms_measured": float(m.tau_rms_measured[0]), "T_total_measured": t_end}
+
 
 class RigPlant:
     """A rig as a :class:`wristsim.tick.Plant` (see the module notes)."""

@@ -23,13 +23,16 @@ Tables
 Every write is its own transaction with ``synchronous=FULL`` (or one of
 :meth:`Ledger.transaction`): when a call returns, the row is on disk and survives a SIGKILL
 of the process. A ledger of schema version 1 (no ``allow_non_passive`` column; the state was
-an event text) is migrated when opened.
+an event text) is migrated when opened. A file that is not a wristsim ledger (no ``meta``
+table with a ``schema_version``: e.g. another program's SQLite database) is refused before a
+byte of it is written; a missing or empty (0-byte) file becomes a new ledger.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import re
 import sqlite3
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -94,6 +97,8 @@ SWEEP_KEY = ("population", "subject", "seed", "mode", "criterion", "optimizer")
 REFERENCE_COLUMNS = ("population", "subject", "point", "B", "K", "tau_rms", "T_total",
                      "completed", "unstable", "reason")
 
+_TABLES = frozenset(re.findall(r"CREATE TABLE IF NOT EXISTS (\w+)", _SCHEMA))
+
 EVAL_COLUMNS = ("run_id", "generation", "individual", "B", "K", "passive", "margin",
                 "tau_rms", "T_total", "unstable", "reason", "completed", "seed", "created")
 
@@ -102,41 +107,83 @@ class LedgerError(InputError, RuntimeError):
     """The ledger file is unusable, or a run is not in it."""
 
 
+def _inspect(path: Path, create: bool) -> tuple[int | None, set[str]]:
+    """What ``path`` holds, read without writing to it: its schema version (None: a new
+    ledger) and its tables; a file that is not a wristsim ledger is refused.
+
+    A wristsim ledger is an SQLite database whose ``meta`` table holds ``schema_version``.
+    """
+    if not path.exists() or (path.is_file() and path.stat().st_size == 0):
+        if create:
+            return None, set()
+        raise LedgerError(f"{path}: no ledger (missing or empty)")
+    try:
+        db = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True)
+        try:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE "
+                                               "type='table'")}
+            row = (db.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+                   if "meta" in tables else None)
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as exc:
+        raise LedgerError(f"{path} is not a wristsim ledger ({exc}); left untouched: choose "
+                          "another --out") from None
+    if row is None:
+        raise LedgerError(f"{path} is not a wristsim ledger (an SQLite database without "
+                          "wristsim's meta table); left untouched: choose another --out")
+    try:
+        version = int(row[0])
+    except ValueError:
+        version = -1
+    if version not in (1, SCHEMA_VERSION):
+        raise LedgerError(f"{path}: schema version {row[0]}, this wristsim reads 1 and "
+                          f"{SCHEMA_VERSION}")
+    return version, tables
+
+
 class Ledger:
     """The SQLite ledger of one output folder.
 
     Parameters
     ----------
     path : str or Path
-        The ``.sqlite`` file (created with its schema if missing).
+        The ``.sqlite`` file.
+    create : bool
+        Create the ledger if ``path`` is missing or an empty (0-byte) file; without it,
+        ``path`` must hold a ledger already (``--resume``, reports).
+
+    Raises
+    ------
+    LedgerError
+        ``path`` is not a wristsim ledger (another program's SQLite database, or not a
+        database), or its schema version is not one this wristsim reads. The file is
+        inspected read-only first and refused untouched.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
         self.path = Path(path)
+        version, tables = _inspect(self.path, create)       # reads only: refuses, or goes on
         try:
             self.db = sqlite3.connect(self.path, isolation_level=None, timeout=30.0)
-            self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=FULL")
-            self.db.executescript(_SCHEMA)
+            if version != SCHEMA_VERSION or not _TABLES <= tables:
+                # the tables and the version stamp in one transaction: a file killed half-way
+                # holds all of them or none (0 bytes)
+                self.db.executescript(f"BEGIN IMMEDIATE; {_SCHEMA} INSERT OR IGNORE INTO meta "
+                                      f"VALUES ('schema_version', '{SCHEMA_VERSION}'); COMMIT;")
+                self.db.execute("PRAGMA journal_mode=WAL")
             self._check_version()
         except sqlite3.DatabaseError as exc:
             raise LedgerError(f"{self.path}: not a usable ledger ({exc})") from None
         self.db.row_factory = sqlite3.Row
 
     def _check_version(self) -> None:
-        """Stamp a new ledger, migrate a version-1 one, refuse any other version."""
-        if self._version() == SCHEMA_VERSION:
-            return
-        with self.transaction():
-            version = self._version()       # another process may have stamped it meanwhile
-            if version is None:
-                self.db.execute("INSERT INTO meta VALUES ('schema_version', ?)",
-                                (str(SCHEMA_VERSION),))
-            elif version == 1:
-                self._migrate_v1()
-            elif version != SCHEMA_VERSION:
-                raise LedgerError(f"{self.path}: schema version {version}, this wristsim "
-                                  f"writes {SCHEMA_VERSION}")
+        """Migrate a version-1 ledger (:func:`_inspect` refused any other version)."""
+        if self._version() == 1:
+            with self.transaction():
+                if self._version() == 1:    # another process may have migrated it meanwhile
+                    self._migrate_v1()
 
     def _version(self) -> int | None:
         row = self.db.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()

@@ -220,15 +220,16 @@ class Run:
         if diff and not force:
             raise ConfigMismatch(f"run {run_id} was made with another config: "
                                  + "; ".join(diff) + " (use --force to resume anyway)")
-        if diff:
-            ledger.event(run_id, "forced resume with config changes: " + "; ".join(diff))
-            ledger.update_run(run_id, config=cfg.to_dict(), config_digest=cfg.digest())
-        if generations is not None:
+        if generations is not None:         # every refusal before the first write
             if row["mode"] == "fixed":
                 raise ResumeError("a fixed-gain benchmark has no generations to add")
             if generations < row["generations"]:
                 raise ResumeError(f"run {run_id} already has {row['generations']} generations;"
                                  " --generations can only raise it")
+        if diff:
+            ledger.event(run_id, "forced resume with config changes: " + "; ".join(diff))
+            ledger.update_run(run_id, config=cfg.to_dict(), config_digest=cfg.digest())
+        if generations is not None:
             if generations != row["generations"]:
                 ledger.event(run_id, f"generations {row['generations']} -> {generations}")
                 ledger.update_run(run_id, generations=generations, status="running")

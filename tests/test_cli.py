@@ -4,7 +4,7 @@ Each command goes through :func:`wristsim.cli.main.main` (argument parsing, conf
 whole path of the console script), and the installed console script itself is run as a real
 process from another folder. Outputs are checked against computations made here from the
 library's physics functions (``margin``, ``sampled_impedance``, ``run_movements``) with the
-same seeds, and against conditions derived by hand from the rendered impedance (README:
+same seeds, and against conditions derived by hand from the rendered impedance (docs/passivity.md:
 spring-damper form, derivative on the measured angle: passive iff ``B >= J P k_r / beta``,
 ``beta = b + k_r D``).
 """
@@ -116,7 +116,7 @@ def test_passivity_verdicts_against_hand_derived_conditions(capsys):
     """eq. 4 by hand, and the exact boundary ``B = J P k_r / beta`` crossed by 1 %."""
     r, c = CFG.rig, CFG.control
     J, kr, P, D = r.gear_ratio**2 * r.rotor_inertia, r.gear_ratio, c.kp, c.kd
-    # eq. 4 (paper): B^2 D + K (J P - D^2 k_r) > 0; the README's example B = 1, K = 0.05
+    # eq. 4 (paper): B^2 D + K (J P - D^2 k_r) > 0; docs/passivity.md's example B = 1, K = 0.05
     eq4 = 1.0**2 * D + 0.05 * (J * P - D**2 * kr)
     _, out, _ = run(capsys, "passivity", "--criterion", "paper", "--json", "--gains", "1", "0.05")
     (row,) = json.loads(out)

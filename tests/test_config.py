@@ -279,3 +279,63 @@ def test_adaptation_faster_than_retention_is_refused():
     with pytest.raises(ConfigError, match=r"adaptation_rate = 0\.9.*adaptation_retention = 0\.3"):
         load_config(overrides={"human.adaptation_rate": 0.9, "human.adaptation_retention": 0.3})
     load_config(overrides={"human.adaptation_rate": 0.3, "human.adaptation_retention": 0.3})
+
+
+# --------------------------------------------------------------------------------------------
+# range messages and files that are not TOML text
+# --------------------------------------------------------------------------------------------
+
+
+def _ranged_fields():
+    from wristsim.config import _SECTIONS
+
+    for section, cls in _SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            if f.metadata["lo"] is not None:
+                yield section, f
+
+
+@pytest.mark.parametrize(("section", "field"), list(_ranged_fields()),
+                         ids=lambda x: x if isinstance(x, str) else x.name)
+def test_a_range_error_ends_with_the_range_and_a_real_unit(section, field):
+    """Above its range, every ranged key's message ends ``allowed range is [lo, hi] UNIT``,
+    a dimensionless key's (unit ``-``) at the bracket, with no stray `` -``."""
+    meta = field.metadata
+    value = meta["hi"] + (1 if field.type in (int, "int") else abs(meta["hi"]) + 1.0)
+    msg = _raises({f"{section}.{field.name}": value})
+    bracket = "(" if meta["lo_open"] else "["
+    want = f"allowed range is {bracket}{meta['lo']:g}, {meta['hi']:g}]"
+    if meta["unit"] != "-":
+        want += f" {meta['unit']}"
+    assert msg.endswith(want), msg
+    assert not msg.endswith(" -")
+
+
+def test_the_range_in_a_type_error_has_no_stray_unit():
+    msg = _raises({"passivity.n_frequencies": "many"})
+    assert msg.endswith("expected an integer; allowed range is [16, 100000]"), msg
+
+
+@pytest.mark.parametrize(("data", "part"), [
+    (b"\x89PNG\r\n\x1a\n\xff\xd8", "not UTF-8 text (byte 0 is 0x89)"),
+    (bytes(range(256)), "NUL bytes"),
+    ("[control]\nkp = 0.03\n".encode("utf-16"), "it is UTF-16 text; save it as UTF-8"),
+    ("[control]\nkp = 0.03\n".encode("utf-16-be"), "NUL bytes"),
+    ("[control]\nkp = 0.03\n".encode("utf-8-sig"), "byte-order mark"),
+    (None, "is a folder, expected a TOML file"),
+], ids=["binary", "nul-bytes", "utf-16", "utf-16-no-bom", "utf-8-bom", "folder"])
+def test_a_config_file_that_is_not_toml_text(tmp_path, data, part):
+    path = tmp_path / "user.toml"
+    if data is None:
+        path.mkdir()
+    else:
+        path.write_bytes(data)
+    msg = _raises(path=path)
+    assert msg.startswith(f"config file {path} ") and part in msg, msg
+    assert "\n" not in msg
+
+
+def test_a_utf8_config_file_with_non_ascii_text_still_loads(tmp_path):
+    path = tmp_path / "user.toml"
+    path.write_text("# Kraft über den Sensor, µ\n[control]\nkp = 0.03\n", encoding="utf-8")
+    assert load_config(path).control.kp == 0.03

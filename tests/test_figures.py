@@ -143,3 +143,56 @@ def test_fig6_bands_and_panels():
     assert [ln.get_label() for ln in a.lines] == ["x", "y"]
     assert len([c for c in b.collections if isinstance(c, PolyCollection)]) == 2
     assert fig.get_suptitle() == "t"
+
+
+def _wide_rows(run_id: int, rng: np.random.Generator) -> list[dict]:
+    """A run whose gains spread over decades: mean - sd < 0 in every generation."""
+    rows = []
+    for g in range(1, GENERATIONS + 1):
+        for i, b in enumerate((1e-3, 2e-3, 1.0)):
+            rows.append({"run_id": run_id, "generation": g, "individual": i, "B": b,
+                         "K": 10 * b, "tau_rms": float(rng.uniform(0.04, 0.08)),
+                         "T_total": float(rng.uniform(5, 6)), "unstable": i == 1 and g == 3,
+                         "passive": True})
+    return rows
+
+
+def test_fig6_legends_by_subject_bars_above_zero_distinct_colours_and_a_title():
+    from matplotlib.colors import to_rgb
+
+    rng = np.random.default_rng(1)
+    modes = {m: {f"subject {s}": _wide_rows(3 * s + k, rng) for s in range(3)}
+             for k, m in enumerate(("unconstrained", "constrained"))}
+    fig = fig6_from_rows(load_config(), modes, title="Fig. 6, 3 subjects")
+    assert fig.get_suptitle().startswith("Fig. 6, 3 subjects: gains and metrics per generation")
+    gains = [ax for ax in fig.axes if ax.get_title().endswith("gains per generation")]
+    planes = [ax for ax in fig.axes if ax.get_title().endswith("Z-width plane")]
+    assert len(gains) == len(planes) == 2
+    run_colours = set()
+    for ax in gains:
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert labels == [f"subject {s}: {k}" for s in range(3) for k in ("B", "K")]
+        assert ax.get_yscale() == "log"
+        bars = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+        assert len(bars) == 3 * 2
+        for b in bars:
+            _, _, (segments,) = b.lines
+            ends = np.array([y for seg in segments.get_segments() for _, y in seg])
+            assert np.all(ends > 0), ends               # clipped: no bar below zero
+            run_colours.add(to_rgb(b.lines[0].get_color()))
+        lows = [min(y for seg in b.lines[2][0].get_segments() for _, y in seg) for b in bars
+                if b.get_label().endswith(": B")]
+        # mean - sd < 0: the bar runs into the panel's bottom edge (it reaches below it)
+        assert lows == pytest.approx([ax.get_ylim()[0]] * 3)
+    for ax in planes:
+        boundary = {ln.get_label(): to_rgb(ln.get_color()) for ln in ax.lines}
+        assert list(boundary) == ["paper boundary", "exact boundary", "sampled boundary"]
+        dots = [c for c in ax.collections if isinstance(c, PathCollection)]
+        run_colours |= {tuple(c.get_facecolor()[0][:3]) for c in dots if len(c.get_offsets())}
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert labels == [*boundary, "subject 0", "subject 1", "subject 2",
+                          "last generation", "unstable"]
+        markers = {h.get_marker() for h in ax.get_legend().legend_handles[-2:]}
+        assert markers == {"o", "x"}
+        assert not run_colours & set(boundary.values())
+    assert len(run_colours) == 3                        # one colour per subject, all rows

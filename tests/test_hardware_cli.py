@@ -52,7 +52,7 @@ def test_rig_trial_json_and_fault(tmp_path, capsys):
     code, out, err = _main(capsys, "rig", "trial", "--gains", "0.5", "1.0", "--interface",
                            "virtual", "--auto", "--json", "--log", str(log), "--fault",
                            "drive-fault@0.1", *FAST)
-    assert code == 0, err
+    assert code == 3, err                         # the supervisor's stop has its own status
     row = json.loads(out)
     assert row["stopped_by"] == "drive-fault"
     assert 1 <= row["stop_latency_periods"] <= 2

@@ -119,7 +119,8 @@ def test_no_import_circle():
 
 def test_wristsim_main_imports_no_command_package():
     """Every command group registers through the ``wristsim.commands`` entry points."""
-    assert GRAPH["wristsim.cli.main"] <= {"wristsim.errors"}
+    assert GRAPH["wristsim.cli.main"], "the layout test lost track of the CLI's imports"
+    assert all(_layer(d) == 0 for d in GRAPH["wristsim.cli.main"]), GRAPH["wristsim.cli.main"]
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

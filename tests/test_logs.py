@@ -14,6 +14,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
+import stat
 
 import numpy as np
 import pytest
@@ -347,3 +349,56 @@ def test_round_trips_what_the_rig_loop_emits(sim_logs, tmp_path):
     assert math.isnan(back.period[0]) and math.isnan(back.current_cmd[-1])
     assert back.metadata["source"] == "emulated-rig"
     assert (back.B_y, back.K_y) == (log.B_y, log.K_y)
+
+
+def test_logs_follow_the_umask_like_every_other_output(sim_logs, tmp_path):
+    """A log gets 0666 less the umask (0644 under 022), as open() makes files, not
+    tempfile's 0600; replacing a log gives it the same mode."""
+    path = tmp_path / "mode.csv"
+    old = os.umask(0o022)
+    try:
+        write_movement_log(path, sim_logs[0])
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")
+        assert stat.S_IMODE(plain.stat().st_mode) == stat.S_IMODE(path.stat().st_mode)
+        os.umask(0o027)
+        write_movement_log(path, sim_logs[0])                    # replaced
+        assert stat.S_IMODE(path.stat().st_mode) == 0o640
+    finally:
+        os.umask(old)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mode.csv", "plain.txt"]
+
+
+def _stopped_log(log: MovementLog, stopped_by: str) -> MovementLog:
+    """``log`` as the rig loop writes a stopped movement: its last reading not measured."""
+    tau, q = log.tau.copy(), log.q.copy()
+    tau[-1] = q[-1] = np.nan
+    meta = {**log.metadata, "source": "emulated-rig", "passive": "true",
+            "stopped_by": stopped_by}
+    return dataclasses.replace(log, tau=tau, q=q, metadata=meta)
+
+
+def test_a_stopped_movement_reads_with_nan_where_it_was_not_measured(sim_logs, tmp_path):
+    path = tmp_path / "stopped.csv"
+    write_movement_log(path, _stopped_log(sim_logs[1], "sensor-timeout"))
+    back = read_movement_log(path)
+    assert back.stopped_by == "sensor-timeout"
+    assert math.isnan(back.tau[-1]) and math.isnan(back.q[-1])
+    np.testing.assert_array_equal(back.tau[:-1], sim_logs[1].tau[:-1])
+    assert back.tau_rms == pytest.approx(float(np.sqrt(np.mean(sim_logs[1].tau[:-1] ** 2))))
+    assert read_movement_log(tmp_path / "stopped.csv").T_total == sim_logs[1].T_total
+
+
+def test_a_log_that_was_not_stopped_must_have_its_measurements(sim_logs, tmp_path):
+    """NaN is 'not measured' only where the supervisor stopped the movement; inf never."""
+    path = tmp_path / "bad.csv"
+    write_movement_log(path, _stopped_log(sim_logs[1], ""))
+    with pytest.raises(LogFormatError, match="field 1 is not finite"):
+        read_movement_log(path)
+    stopped = _stopped_log(sim_logs[1], "sensor-timeout")
+    tau = stopped.tau.copy()
+    tau[-1] = np.inf
+    write_movement_log(path, dataclasses.replace(stopped, tau=tau))
+    with pytest.raises(LogFormatError, match="field 3 is not finite"):
+        read_movement_log(path)

@@ -101,8 +101,8 @@ class TwoCentres:
 # a uniform search of the box rarely lands near it.
 LOW, HIGH = (-3.0, -2.0), (-2.5, -1.5)
 # The corner of the box that every objective of the penalty tests pulls towards: B = 1e-4
-# Nms/rad, K = 1e-3 Nm/rad, non-passive under every criterion (README's table: the digital
-# force loop is unstable there)
+# Nms/rad, K = 1e-3 Nm/rad, non-passive under every criterion (the table of
+# docs/simulator.md: the digital force loop is unstable there)
 CORNER = (-4.0, -3.0)
 
 

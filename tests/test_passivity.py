@@ -612,7 +612,7 @@ def test_single_sinusoid_criterion_is_weaker_than_colgate(rate):
     passivity bound has 1/(2(1 - cos wT)), up to pi^2/4 weaker at Nyquist. The simulated
     two-tone motion below (w and its alias 2 pi/T - w) extracts energy from that rig while
     every single tone is absorbed. If this test fails, the criterion changed: update the
-    docstring and README, which state this gap.
+    docstring and docs/passivity.md, which state this gap.
     """
     T = 1.0 / rate
     cfg = make({**IDEAL, "control.rate_hz": rate, "control.delay_samples": 0},

@@ -2,7 +2,7 @@
 determinism, per-world reproducibility, the passivity boundary and MuJoCo warnings.
 
 ``python tests/test_sim.py`` prints the instability table (gains, passive?, unstable worlds
-of 20 default-population subjects, reasons) as Markdown, for the README.
+of 20 default-population subjects, reasons) as Markdown, for docs/simulator.md.
 """
 
 from __future__ import annotations

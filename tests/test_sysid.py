@@ -22,7 +22,7 @@ Tolerances
   grip mode's ~35 Hz, so the damping's error is the grip mode's share of the motion times
   160 %: the 20 % bound allows it an eighth. So: ``J`` and ``F_c`` within 5 %, ``b`` within
   20 %. At the rig's 100 Hz the lag is ten times larger and the estimates are
-  biased (the README, "Against the paper's data").
+  biased (docs/against-the-paper.md).
 - Replay at 1 kHz: the required bound, ``velocity_nrmse < 0.05``; the replay model has no
   inertia in front of the sensor (the logged torque is the transmitted one), so the synthetic
   truth has none either.

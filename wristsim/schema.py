@@ -35,6 +35,14 @@ def param(unit: str, lo: float | None = None, hi: float | None = None, *, doc: s
                            "choices": choices, "lo_open": lo_open})
 
 
+def _range_text(meta: Mapping[str, Any]) -> str:
+    """A field's allowed range with its unit, ``(0, 100] Nm/rad``; a dimensionless field's
+    (unit ``-``) without one, ``[16, 100000]``."""
+    bracket = "(" if meta["lo_open"] else "["
+    unit = "" if meta["unit"] in ("-", "") else f" {meta['unit']}"
+    return f"{bracket}{meta['lo']:g}, {meta['hi']:g}]{unit}"
+
+
 def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> Any:
     """``value`` of field ``f`` of ``section`` as the field's type, or :class:`ConfigError`.
 
@@ -44,10 +52,7 @@ def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> 
     """
     key = f"{section}.{f.name}"
     meta = f.metadata
-    allowed = ""
-    if meta["lo"] is not None:
-        allowed = (f"; allowed range is {'(' if meta['lo_open'] else '['}{meta['lo']:g}, "
-                   f"{meta['hi']:g}] {meta['unit']}")
+    allowed = "" if meta["lo"] is None else f"; allowed range is {_range_text(meta)}"
     want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
                                                       "bool": bool}[f.type]
     if want is float:
@@ -74,9 +79,8 @@ def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> 
     if lo is not None:
         lo_bad = value <= lo if meta["lo_open"] else value < lo
         if lo_bad or value > hi:
-            bracket = "(" if meta["lo_open"] else "["
             raise ConfigError(f"{key} = {value!r} ({source}): allowed range is "
-                              f"{bracket}{lo:g}, {hi:g}] {meta['unit']}")
+                              f"{_range_text(meta)}")
     return value
 
 
@@ -110,12 +114,50 @@ def apply_overrides(raw: dict[str, dict[str, Any]], overrides: Mapping[str, Any]
     merge_sections(raw, nested, "overrides", sections)
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """The tables of a TOML file; a missing or invalid file is a :class:`ConfigError`."""
+def _not_text(data: bytes) -> str | None:
+    """Why ``data`` is not a TOML file's text (TOML is UTF-8), or None if it decodes."""
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return "it is UTF-16 text; save it as UTF-8"
+    if data.startswith(b"\xef\xbb\xbf"):
+        return "it starts with a byte-order mark; save it as UTF-8 without one"
+    if b"\x00" in data:
+        return "it holds NUL bytes (binary data, or UTF-16 text without a byte-order mark)"
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file {path} does not exist") from None
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return f"it is not UTF-8 text (byte {exc.start} is 0x{data[exc.start]:02x})"
+    return None
+
+
+def read_toml(path: Path, what: str = "config file",
+              error: type[InputError] = ConfigError) -> dict[str, Any]:
+    """The tables of a TOML file.
+
+    Parameters
+    ----------
+    path : Path
+    what : str
+        What the file is, for the messages (``"config file"``, ``"population file"``).
+    error : type of InputError
+        The error raised (default :class:`ConfigError`).
+
+    Raises
+    ------
+    InputError
+        ``error``: the file does not exist, is a folder, cannot be read, is not UTF-8 text
+        (binary, UTF-16) or is not valid TOML; the message names the file.
+    """
+    try:
+        data = path.read_bytes()
+    except (FileNotFoundError, NotADirectoryError):
+        raise error(f"{what} {path} does not exist") from None
+    except IsADirectoryError:
+        raise error(f"{what} {path} is a folder, expected a TOML file") from None
+    except OSError as exc:
+        raise error(f"{what} {path} cannot be read ({exc.strerror or exc})") from None
+    if (problem := _not_text(data)) is not None:
+        raise error(f"{what} {path} is not a TOML file: {problem}")
+    try:
+        return tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+        raise error(f"{what} {path} is not valid TOML: {exc}") from None

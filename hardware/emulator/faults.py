@@ -13,13 +13,18 @@ the first movement (``@0.3``) or a later one. Kinds:
 - ``encoder-jump``: the position actual value jumps by 1000 qc (0.9 rad at the handler);
 - ``rx-exception``: the drive sends a TPDO 1 of 3 bytes, which the master's receive path
   cannot decode: its receive thread dies with the exception.
+
+The emulated drive counts a SYNC only while a movement runs, at most
+:func:`wristsim.sim.task.movement_ticks` of them per movement: a fault whose onset lies
+beyond the last SYNC the session's movements can take would never be injected, and
+:func:`check_reachable` refuses it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FAULT_KINDS", "Fault", "FaultSchedule", "parse_fault"]
+__all__ = ["FAULT_KINDS", "Fault", "FaultSchedule", "check_reachable", "parse_fault"]
 
 FAULT_KINDS = ("sensor-silence", "heartbeat-loss", "drive-fault", "corrupt-frame",
                "absurd-torque", "encoder-jump", "rx-exception")
@@ -46,6 +51,34 @@ def parse_fault(text: str) -> Fault:
     if not at_s >= 0.0:
         raise ValueError(f"--fault {text!r}: SECONDS must be >= 0")
     return Fault(kind, at_s)
+
+
+def check_reachable(faults: list[Fault] | tuple[Fault, ...], period_s: float,
+                    session_ticks: int, what: str) -> None:
+    """Refuse faults whose onset lies beyond the session's last possible SYNC.
+
+    Parameters
+    ----------
+    faults : sequence of Fault
+    period_s : float
+        Control period [s] (one SYNC per period).
+    session_ticks : int
+        The most SYNCs the session can take (movements x movement ticks); session ticks
+        ``0 .. session_ticks - 1``.
+    what : str
+        The session, for the message (e.g. ``"one movement of at most 0.4 s"``).
+
+    Raises
+    ------
+    ValueError
+        A fault's onset tick ``round(at_s / period_s)`` is ``>= session_ticks``.
+    """
+    last = (session_ticks - 1) * period_s
+    for f in faults:
+        if round(f.at_s / period_s) >= session_ticks:
+            raise ValueError(f"--fault {f.kind}@{f.at_s:g}: the session ({what}) ends by "
+                             f"{last:.6g} s of movement time, so the fault would never "
+                             f"happen; give SECONDS <= {last:.6g}")
 
 
 class FaultSchedule:

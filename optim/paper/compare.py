@@ -21,20 +21,26 @@ import numpy as np
 
 from optim.evaluator import SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger
+from optim.limits import COMPARE_MAX_SUBJECTS
+from optim.lock import FolderLock
 from optim.paper.report import fig5_from_ledger, fig6_from_rows, progress_line
 from optim.paper.views import RunViews
 from optim.protocol import EvalOutcome
 from optim.runner import Run, check_start, drive, subject_record
 from wristsim.config import Config
+from wristsim.errors import InputError
 from wristsim.sim.populations import sample_subjects
 from wristsim.table1 import PAPER_STAGES, Column, Stage, markdown_table, num, pooled_row, write_csv
 
-__all__ = ["COLUMNS", "STAGES", "CompareResult", "compare", "records", "stage_pairs",
-           "table_markdown", "table_rows"]
+__all__ = ["COLUMNS", "MAX_SUBJECTS", "STAGES", "CompareResult", "compare", "records",
+           "stage_pairs", "table_markdown", "table_rows"]
 
 #: The paper's Table I rows, in order (also the panels of Fig. 5):
 #: :data:`wristsim.table1.PAPER_STAGES`.
 STAGES: tuple[Stage, ...] = PAPER_STAGES
+#: The most subjects one ``compare`` runs (three runs each, all held in memory at once and
+#: advanced in lock-step); a larger study is a sweep (``wristsim sweep``).
+MAX_SUBJECTS = COMPARE_MAX_SUBJECTS
 #: ``table1.csv``'s columns, in order.
 COLUMNS = ("stage", "movements", "tau_rms_mean", "tau_rms_sd", "T_total_mean", "T_total_sd",
            "non_passive", "unstable")
@@ -88,48 +94,56 @@ def compare(cfg: Config, out: Path, n_subjects: int = 3, population: str = "heal
     ``fig6.png`` (unconstrained and constrained, one line per subject), ``fig5.png`` (torque
     profiles of the five stages) and ``recording.rrd``.
     """
-    if n_subjects < 1:
-        raise ValueError(f"compare needs at least one subject, got {n_subjects}")
+    if not 1 <= n_subjects <= MAX_SUBJECTS:
+        raise InputError(f"compare needs 1 to {MAX_SUBJECTS} subjects, got {n_subjects}")
     check_start(cfg, "constrained", cfg.passivity.criterion)    # before any run is created
     subjects = sample_subjects(np.random.default_rng(subject_seed), n_subjects, population)
     out.mkdir(parents=True, exist_ok=True)
     files = {"table1.md": out / "table1.md", "table1.csv": out / "table1.csv",
              "fig6": out / "fig6.png", "fig5": out / "fig5.png", "ledger": out / LEDGER_NAME,
              "rrd": Path(rrd) if rrd else out / "recording.rrd"}
-    with Ledger(files["ledger"]) as ledger:
+    with FolderLock(out), Ledger(files["ledger"]) as ledger:
         runs: list[Run] = []
         for i in range(n_subjects):
             subject = subject_record(subjects, population, subject_seed, i)
             for mode in ("fixed", "unconstrained", "constrained"):
                 runs.append(Run.create(ledger, cfg, mode, cfg.passivity.criterion,
                                        cfg.optim.seed, subject))
-        views = RunViews(cfg, files["rrd"], tuple(f"run{r.run_id}" for r in runs))
-
-        def on_outcome(run: Run, outcome: EvalOutcome) -> None:
-            views.movement(f"run{run.run_id}", outcome.request.generation,
-                           outcome.request.individual, outcome.trace)
-
-        def on_generation(run: Run, rows: list[dict[str, Any]]) -> None:
-            views.generation(f"run{run.run_id}", run.done_generations, rows)
-            if progress is not None and run.mode != "fixed":
-                print(progress_line(rows, run.done_generations, run.generations,
-                                    f"subject {run.subject_info['index']} {run.mode:>13} "),
-                      file=progress, flush=True)
-
-        try:
-            drive(runs, SimEvaluator(cfg), on_generation=on_generation, on_outcome=on_outcome)
-        finally:
-            views.close()
+        _drive(cfg, runs, files["rrd"], progress)
         movements = records(ledger)
         rows = table_rows(movements)
         md = table_markdown(rows, cfg, n_subjects)
         files["table1.md"].write_text(md + "\n")
         write_csv(files["table1.csv"], rows)
-        fig6_from_rows(cfg, {m: [ledger.evaluations(r.run_id) for r in runs if r.mode == m]
-                             for m in ("unconstrained", "constrained")}, files["fig6"])
+        fig6_from_rows(cfg, {m: {f"subject {r.subject_info['index']}":
+                                 ledger.evaluations(r.run_id) for r in runs if r.mode == m}
+                             for m in ("unconstrained", "constrained")}, files["fig6"],
+                       title=f"Fig. 6, {n_subjects} {population} subjects (subject seed "
+                             f"{subject_seed}), '{cfg.passivity.criterion}' boundary")
         fig5_from_ledger(ledger, {st.label: stage_pairs(st, movements) for st in STAGES},
                          files["fig5"])
     return CompareResult(rows, md, files)
+
+
+def _drive(cfg: Config, runs: list[Run], rrd: Path, progress: TextIO | None) -> None:
+    """Drive every run in lock-step, streamed to the recording ``rrd``."""
+    views = RunViews(cfg, rrd, tuple(f"run{r.run_id}" for r in runs))
+
+    def on_outcome(run: Run, outcome: EvalOutcome) -> None:
+        views.movement(f"run{run.run_id}", outcome.request.generation,
+                       outcome.request.individual, outcome.trace)
+
+    def on_generation(run: Run, rows: list[dict[str, Any]]) -> None:
+        views.generation(f"run{run.run_id}", run.done_generations, rows)
+        if progress is not None and run.mode != "fixed":
+            print(progress_line(rows, run.done_generations, run.generations,
+                                f"subject {run.subject_info['index']} {run.mode:>13} "),
+                  file=progress, flush=True)
+
+    try:
+        drive(runs, SimEvaluator(cfg), on_generation=on_generation, on_outcome=on_outcome)
+    finally:
+        views.close()
 
 
 def stage_pairs(stage: Stage, movements: list[dict[str, Any]]) -> list[tuple[int, int]]:

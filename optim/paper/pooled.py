@@ -33,7 +33,7 @@ def pooled_records(folders: Sequence[str | Path]) -> list[dict[str, Any]]:
     (folder, run seed, subject) unit."""
     out = []
     for folder in folders:
-        with Ledger(Path(folder) / LEDGER_NAME) as ledger:
+        with Ledger(Path(folder) / LEDGER_NAME, create=False) as ledger:
             for e in ledger.table1_records():
                 unit = f"{folder}:{e['run_seed']}:{sorted(e['subject_info'].items())}"
                 # run ids repeat across folders: a run is (folder, id)

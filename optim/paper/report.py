@@ -80,29 +80,37 @@ def zwidth_plane(cfg: Config, title: str = "{row}: last generation on the Z-widt
                      xlim=(o.K_min, o.K_max), ylim=(o.B_min / 2, o.B_max * 2),
                      boundaries={f"{crit} boundary": (K, B_min, mpl(CRITERION_COLORS[crit]))
                                  for crit, (K, B_min) in boundary_curves(cfg).items()},
-                     legend_loc="lower right", label_points=False)
+                     legend_loc="lower right", label_points=True)
 
 
-def fig6_from_rows(cfg: Config, modes: Mapping[str, Sequence[Sequence[Mapping[str, Any]]]],
-                   path: str | Path | None = None) -> Figure:
-    """The paper's Fig. 6: one row per mode; each mode a list of runs' evaluation rows.
+def fig6_from_rows(cfg: Config,
+                   modes: Mapping[str, Mapping[str, Sequence[Mapping[str, Any]]]
+                                  | Sequence[Sequence[Mapping[str, Any]]]],
+                   path: str | Path | None = None, title: str = "Fig. 6") -> Figure:
+    """The paper's Fig. 6: one row per mode; each mode its runs' evaluation rows, by label
+    (e.g. ``"subject 0"``; a plain list of runs is labelled ``run <ID>``).
 
     Left: B and K per generation (mean +- sd over the population, one line per run); centre:
     tau_rms and T_total per generation; right: the last generation of every run on the
-    Z-width plane with the paper, exact and sampled boundaries (crosses: unstable).
+    Z-width plane with the paper, exact and sampled boundaries (dots: the last generation,
+    crosses: unstable). ``title`` heads the figure, with what the bars show.
     """
     rows: dict[str, list[Group]] = {}
     for mode, runs in modes.items():
+        labelled = (runs.items() if isinstance(runs, Mapping)
+                    else ((f"run {r[0]['run_id']}" if r else "", r) for r in runs))
         rows[mode] = []
-        for r in runs:
+        for label, r in labelled:
             if not r:
                 continue
             last_gen = max(e["generation"] for e in r)
             last = [e for e in r if e["generation"] == last_gen]
             rows[mode].append(Group(
-                f"run {r[0]['run_id']}", sd_curves(r, ("B", "K", "tau_rms", "T_total")),
+                label, sd_curves(r, ("B", "K", "tau_rms", "T_total")),
                 {k: np.array([e[k] for e in last]) for k in ("B", "K", "unstable")}))
-    return fig6(rows, FIG6_PANELS, path, plane=zwidth_plane(cfg))
+    return fig6(rows, FIG6_PANELS, path, plane=zwidth_plane(cfg),
+                title=f"{title}: gains and metrics per generation (mean +- sd over each "
+                      "generation's individuals), last generation on the Z-width plane")
 
 
 def ledger_profiles(ledger: Ledger, pairs: Sequence[tuple[int, int]], horizon_s: float = 8.0

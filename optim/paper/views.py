@@ -18,6 +18,7 @@ from optim.pareto import pareto_front
 from wristsim.config import Config
 from wristsim.passivity import boundary_curves
 from wristsim.viz.logger import RerunLogger
+from wristsim.viz.server import RerunServer
 
 __all__ = ["RunViews"]
 
@@ -75,6 +76,11 @@ class RunViews:
                               ledger.trace(r["run_id"], g, r["individual"]))
             self.generation(label, g, gen_rows)
 
-    def close(self) -> None:
-        """Flush and close the recording (and stop a served viewer)."""
+    def close(self, keep_serving: bool = False) -> RerunServer | None:
+        """Flush and close the recording; stop a served viewer, or with ``keep_serving``
+        leave it running and return it (the caller stops it: :meth:`RerunServer.stop`)."""
+        server = self.viz.server if keep_serving else None
+        if server is not None:
+            self.viz.server = None          # the logger's close must not stop it
         self.viz.close()
+        return server

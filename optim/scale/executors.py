@@ -6,23 +6,78 @@ Every executor offers the same surface (:class:`Executor`): ``submit`` a task an
 handle, ``wait_any`` for finished tasks, ``lost`` (a worker died under the task),
 ``restart`` and ``close``. Executors know nothing of the ledger: the driver
 (:mod:`optim.scale.sweep`) commits what comes back.
+
+A local pool's workers die with the driver (:func:`wristsim.children.die_with_parent`: a
+SIGKILLed sweep leaves no worker computing for nobody) and ignore SIGINT (Ctrl-C reaches the
+driver, which stops them: ``close(abort=True)``). An existing Dask scheduler is checked
+before anything is written (:func:`check_scheduler`): an address that is not
+``tcp://HOST:PORT`` (or ``tls://``), or one where nothing answers within
+:data:`CONNECT_TIMEOUT_S`, is an input error (:class:`SchedulerError`).
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import signal
+import socket
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
+from urllib.parse import urlsplit
 
 from optim.evaluator import SimEvaluator
 from optim.protocol import EvalOutcome, EvalRequest
+from wristsim.children import die_with_parent
 from wristsim.config import Config
+from wristsim.errors import InputError
 
-__all__ = ["Executor", "evaluate_batch", "make_executor"]
+__all__ = ["CONNECT_TIMEOUT_S", "Executor", "SchedulerError", "check_scheduler",
+           "evaluate_batch", "make_executor", "parse_scheduler"]
+
+#: Seconds to wait for an existing Dask scheduler to answer [s].
+CONNECT_TIMEOUT_S = 5.0
+
+
+class SchedulerError(InputError):
+    """A ``--scheduler`` address that is malformed or where no scheduler answers."""
+
+
+def parse_scheduler(address: str) -> tuple[str, int]:
+    """``(host, port)`` of a Dask scheduler address ``tcp://HOST:PORT`` (or ``tls://``).
+
+    Raises
+    ------
+    SchedulerError
+        Any other form (no scheme, another scheme, no host, no port or one out of range).
+    """
+    bad = SchedulerError(f"--scheduler {address}: expected tcp://HOST:PORT (or tls://), "
+                         "e.g. tcp://127.0.0.1:8786")
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError:
+        raise bad from None
+    if (parts.scheme not in ("tcp", "tls") or not parts.hostname or port is None or port < 1
+            or parts.path not in ("", "/") or parts.query or parts.fragment):
+        raise bad
+    return parts.hostname, port
+
+
+def check_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse a scheduler address before any work: malformed (:func:`parse_scheduler`), or
+    nothing accepting TCP connections there within ``timeout_s`` [s]."""
+    host, port = parse_scheduler(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = (f"no answer within {timeout_s:g} s" if isinstance(exc, TimeoutError)
+                  else exc.strerror or str(exc))
+        raise SchedulerError(f"--scheduler {address}: no Dask scheduler reachable there "
+                             f"({reason})") from None
 
 #: What :meth:`Executor.wait_any` yields per finished task: its handle, its outcomes (None if
 #: it failed) and its exception (None if it did not).
@@ -59,11 +114,18 @@ class Executor(Protocol):
     def restart(self) -> None:
         """Recover from a lost worker."""
 
-    def close(self) -> None:
-        """Cancel what is in flight and release the workers."""
+    def close(self, abort: bool = False) -> None:
+        """Cancel what is in flight and release the workers (``abort``: at once, without
+        waiting for running tasks, e.g. on Ctrl-C)."""
 
 
 # -- the worker side ------------------------------------------------------------------------
+
+def _worker_init(parent_pid: int) -> None:
+    """A local pool worker: dies with the driver, leaves Ctrl-C to it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid)
+
 
 @functools.lru_cache(maxsize=8)
 def _evaluator(cfg: Config, keep_traces: bool) -> SimEvaluator:
@@ -106,7 +168,7 @@ class _Inline:
     def restart(self) -> None:
         pass
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         pass
 
 
@@ -122,7 +184,7 @@ class _LocalPool:
         self.n = self.slots = n
         self.name = f"local pool of {n} processes"
         self._ctx = multiprocessing.get_context("spawn")
-        self._pool = ProcessPoolExecutor(n, mp_context=self._ctx)
+        self._pool = self._new_pool()
         self._futures: dict[Any, int] = {}
         self._n = 0
 
@@ -143,13 +205,22 @@ class _LocalPool:
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, BrokenProcessPool)
 
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.n, mp_context=self._ctx, initializer=_worker_init,
+                                   initargs=(os.getpid(),))
+
     def restart(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
         self._futures.clear()
-        self._pool = ProcessPoolExecutor(self.n, mp_context=self._ctx)
+        self._pool = self._new_pool()
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, abort: bool = False) -> None:
+        if abort:
+            # the pool's own shutdown waits for the running tasks: stop the workers instead
+            procs = getattr(self._pool, "_processes", None) or {}
+            for p in list(procs.values()):
+                p.terminate()
+        self._pool.shutdown(wait=not abort, cancel_futures=True)
 
 
 class _Dask:
@@ -176,7 +247,13 @@ class _Dask:
             self.name = (f"Dask LocalCluster of {workers} workers at "
                          f"{self.cluster.scheduler_address}")
         else:
-            self.client = Client(scheduler)
+            check_scheduler(scheduler)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except Exception as exc:    # refused, timed out, or not Dask's protocol
+                raise SchedulerError(f"--scheduler {scheduler}: no Dask scheduler answered "
+                                     f"there within {CONNECT_TIMEOUT_S:g} s "
+                                     f"({type(exc).__name__}: {exc})"[:300]) from None
             n = len(self.client.scheduler_info()["workers"])
             self.name = f"Dask scheduler {scheduler} ({n} workers)"
         info = self.client.scheduler_info()["workers"].values()
@@ -211,7 +288,7 @@ class _Dask:
     def restart(self) -> None:
         pass
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         for f in self._futures:
             f.cancel()
         self.client.close()

@@ -39,6 +39,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from optim.ledger import LEDGER_NAME, Ledger
+from optim.lock import FolderLock
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalRequest, scatter_seed
 from optim.scale.executors import Executor, make_executor
@@ -237,14 +238,18 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
                        budget: int = 50, population: str = "healthy", subject_seed: int = 1,
                        grid: int = 16, criterion: str | None = None, *,
                        processes: int | None = None, workers: int | None = None,
-                       scheduler: str | None = None, n_boot: int = 2000, boot_seed: int = 0,
+                       scheduler: str | None = None, executor: Executor | None = None,
+                       n_boot: int = 2000, boot_seed: int = 0,
                        progress: TextIO | None = None) -> MethodsResult:
     """Run every method on ``n_subjects`` subjects for ``budget`` movements and score them.
 
     Writes ``ledger.sqlite`` and ``evaluations.parquet`` (the sweep), ``methods.json``,
     ``methods.md`` and ``methods_hv.png`` (hypervolume fraction versus movements, mean over
     subjects with a 95 % bootstrap band) to ``out``. ``methods`` are checked first
-    (:func:`check_methods`: an unknown one, or ``bo``, raises :class:`UnknownMethod`).
+    (:func:`check_methods`: an unknown one, or ``bo``, raises :class:`UnknownMethod`). The
+    sweep and the reference grid run on ``executor`` if given (the caller closes it), else on
+    one made of ``processes``, ``workers`` or ``scheduler``
+    (:func:`optim.scale.executors.make_executor`); the folder's lock is held throughout.
     """
     methods = check_methods(methods)
     criterion = criterion or cfg.passivity.criterion
@@ -255,16 +260,23 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
                      criteria=(criterion,),
                      optimizers=tuple(dict.fromkeys(METHODS[m][0] for m in methods)),
                      generations=math.ceil(budget / pop), pop=pop, traces="none")
-    run_sweep(out, spec, cfg, processes=processes, workers=workers, scheduler=scheduler,
-              progress=progress)
-    rng = np.random.default_rng(boot_seed)
-    with Ledger(out / LEDGER_NAME) as ledger:
-        executor = make_executor(processes, workers, scheduler)
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):
+        # one executor for the sweep and the reference grid
+        own = executor is None
+        ex = make_executor(processes, workers, scheduler) if executor is None else executor
         try:
-            _run_grid(ledger, spec.config(cfg), spec, criterion, grid, executor, progress)
-        finally:
-            executor.close()
-        summary, curves = _analyse(ledger, methods, budget, criterion)
+            run_sweep(out, spec, cfg, executor=ex, progress=progress)
+            with Ledger(out / LEDGER_NAME, create=False) as ledger:
+                _run_grid(ledger, spec.config(cfg), spec, criterion, grid, ex, progress)
+                summary, curves = _analyse(ledger, methods, budget, criterion)
+        except BaseException:
+            if own:
+                ex.close(abort=True)
+            raise
+        if own:
+            ex.close()
+    rng = np.random.default_rng(boot_seed)
     files = {"json": out / "methods.json", "md": out / "methods.md",
              "figure": out / "methods_hv.png"}
     md = _markdown(summary, budget, n_subjects, criterion)

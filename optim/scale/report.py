@@ -55,6 +55,9 @@ __all__ = ["FIG6_PANELS", "TABLE_COLUMNS", "fig5_panels", "rates_rows", "sweep_s
 
 def _load(ledger: Ledger) -> tuple[SweepSpec, Config, dict[int, dict], list[dict]]:
     meta = ledger.sweep_meta()
+    if "spec" not in meta:
+        raise SweepError(f"{ledger.path.parent} is not a sweep folder: its ledger holds no "
+                         "sweep")
     spec = SweepSpec(**meta["spec"])
     cfg = Config.from_dict(meta["config"])
     runs = ledger.sweep_runs()
@@ -272,7 +275,7 @@ def write_report(src: Path, out: Path, n_boot: int = 2000, seed: int = 0,
     """
     figures = {} if figures is None else figures
     rng = np.random.default_rng(seed)
-    with Ledger(src / LEDGER_NAME) as ledger:
+    with Ledger(src / LEDGER_NAME, create=False) as ledger:
         spec, cfg, _, rows = _load(ledger)
         if not rows:
             raise SweepError(f"{src}: no subject has finished all its runs yet")

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from optim.limits import SWEEP_MAX_SUBJECTS
 from optim.optimizers import OPTIMIZER_MODES, expand_optimizers
 from optim.runner import check_start
 from wristsim.config import CRITERIA, MODES, Config, criterion_matters
@@ -39,10 +40,10 @@ class SweepSpec:
     Attributes
     ----------
     subjects : int
-        Subjects per population: ``sample_subjects(default_rng(subject_seed), subjects,
-        population)``, the subjects ``compare --subjects`` with the same count and seed draws
-        (the draw is field by field, so a sweep's first 3 subjects are not those of a
-        3-subject draw).
+        Subjects per population (at most :data:`optim.limits.SWEEP_MAX_SUBJECTS`):
+        ``sample_subjects(default_rng(subject_seed), subjects, population)``, the subjects
+        ``compare --subjects`` with the same count and seed draws (the draw is field by
+        field, so a sweep's first 3 subjects are not those of a 3-subject draw).
     populations : tuple of str
     subject_seed : int
     seeds : int
@@ -77,6 +78,9 @@ class SweepSpec:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise SweepError(f"sweep {name} must be an integer >= 1, got {v!r}")
+        if self.subjects > SWEEP_MAX_SUBJECTS:
+            raise SweepError(f"sweep subjects must be at most {SWEEP_MAX_SUBJECTS} per "
+                             f"population, got {self.subjects}")
         if not isinstance(self.subject_seed, int) or self.subject_seed < 0:
             raise SweepError(f"sweep subject_seed must be an integer >= 0, got "
                              f"{self.subject_seed!r}")

@@ -38,6 +38,7 @@ from typing import TextIO
 import numpy as np
 
 from optim.ledger import LEDGER_NAME, SWEEP_KEY, Ledger
+from optim.lock import FolderLock
 from optim.optimizers import factory
 from optim.protocol import EvalRequest
 from optim.runner import Lockstep, Run, resume_config, subject_record
@@ -128,7 +129,7 @@ def open_sweep(out: Path, spec: SweepSpec | None, cfg: Config | None, resume: bo
             raise ValueError("a new sweep needs a spec and a config")
         cfg = spec.config(cfg)
         spec.check(cfg)
-    ledger = Ledger(path)
+    ledger = Ledger(path, create=not resume)
     try:
         if resume:
             spec, cfg = _stored(ledger, out, spec, cfg)
@@ -246,13 +247,19 @@ class _Driver:
 
 def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = None, *,
               resume: bool = False, processes: int | None = None, workers: int | None = None,
-              scheduler: str | None = None, progress: TextIO | None = None) -> SweepResult:
+              scheduler: str | None = None, executor: Executor | None = None,
+              progress: TextIO | None = None) -> SweepResult:
     """Run (or resume) a sweep in ``out``; write the ledger and ``evaluations.parquet``.
+
+    The folder's lock (:class:`optim.lock.FolderLock`) is held throughout; the executor is
+    made before the ledger is opened, so that a scheduler that cannot be reached leaves no
+    ledger behind. On any exception (Ctrl-C included) the workers are stopped at once; what
+    was committed stays committed (resume with ``resume=True``).
 
     Parameters
     ----------
     out : Path
-        Output folder (created by the caller).
+        Output folder (created if missing).
     spec, cfg : SweepSpec, Config
         Required for a new sweep; a resume reads both from the ledger.
     resume : bool
@@ -262,20 +269,35 @@ def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = Non
         Start a Dask ``LocalCluster`` of this many single-threaded workers on 127.0.0.1.
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:port``).
+    executor : Executor, optional
+        Run on this executor instead (the caller closes it); the three above are ignored.
     progress : text stream, optional
         Progress bar and the final summary line.
     """
     t0 = time.monotonic()
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):
+        own = executor is None
+        ex = make_executor(processes, workers, scheduler) if executor is None else executor
+        try:
+            res = _run(out, spec, cfg, resume, ex, progress, t0)
+        except BaseException:
+            if own:
+                ex.close(abort=True)
+            raise
+        if own:
+            ex.close()
+        return res
+
+
+def _run(out: Path, spec: SweepSpec | None, cfg: Config | None, resume: bool,
+         executor: Executor, progress: TextIO | None, t0: float) -> SweepResult:
     sw = open_sweep(out, spec, cfg, resume)
     with sw.ledger as ledger:
         total = sum(r.generations * r.pop_size for r in sw.runs)
         done0 = ledger.sweep_evaluation_count()
         bar = Progress(progress, len(sw.runs), total, done0)
-        executor = make_executor(processes, workers, scheduler)
-        try:
-            _Driver(sw, executor, bar).run()
-        finally:
-            executor.close()
+        _Driver(sw, executor, bar).run()
         bar.update(0, sw.runs_finished(), force=True)
         bar.close()
         files = {"ledger": out / LEDGER_NAME,

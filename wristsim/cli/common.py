@@ -1,5 +1,9 @@
-"""What every command shares: the usage error, the config options, the subject options, output
-paths made before any work, gain pairs and population names checked before any work."""
+"""What every command shares: the usage error, the config options, the subject options, the
+argparse types of seeds and finite numbers, output paths checked before any work and made
+before any write, gain pairs and population names checked before any work.
+
+The order of a command: check every argument (options, input files and folders, output paths
+without creating them), then create the output folders, then work and write."""
 
 from __future__ import annotations
 
@@ -12,9 +16,17 @@ from pathlib import Path
 from wristsim.config import Config, load_config, parse_set_options
 from wristsim.errors import InputError
 
-__all__ = ["UsageError", "add_command", "add_common_options", "add_subject_options",
-           "check_population", "config_from_args", "gain_pairs", "json_number", "prepare_out_dir",
-           "prepare_out_file", "seed_int"]
+__all__ = ["GAIN_RANGE", "UsageError", "add_command", "add_common_options",
+           "add_subject_options", "check_out_dir", "check_out_file", "check_population",
+           "config_from_args", "finite_float", "gain_pairs", "json_number", "population_help",
+           "prepare_out_dir", "prepare_out_file", "seed_int"]
+
+#: The admittance gains a command accepts, for ``B_y`` [Nms/rad] and ``K_y`` [Nm/rad] alike:
+#: the config's gain box (``optim.B_max`` etc., at most 1e6) and six decades below 1. Far
+#: beyond any wrist (about 1e-3 to 10), and wide enough that every criterion is computed
+#: without overflow in float64 (``tests/test_cli_errors.py`` checks the verdicts there against
+#: exact rational and 50-digit evaluations); gains outside it are refused, not computed.
+GAIN_RANGE: tuple[float, float] = (1e-6, 1e6)
 
 
 class UsageError(InputError):
@@ -26,11 +38,23 @@ def config_from_args(args: argparse.Namespace) -> Config:
     return load_config(args.config, parse_set_options(args.set))
 
 
+def _dir_problem(p: Path) -> str | None:
+    """Why folder ``p`` cannot be (or be made) a writable folder, or None; creates nothing."""
+    for part in (p, *p.parents):
+        if part.exists():
+            if not part.is_dir():
+                return f"{part} exists and is not a folder"
+            if not os.access(part, os.W_OK | os.X_OK):
+                return (f"the folder {p} is not writable" if part == p
+                        else f"cannot create the folder {p} ({part} is not writable)")
+            return None
+    return None
+
+
 def _make_dir(p: Path) -> str | None:
     """Create folder ``p`` with its parents; the reason it cannot be, or None."""
-    for part in (p, *p.parents):
-        if part.exists() and not part.is_dir():
-            return f"{part} exists and is not a folder"
+    if (problem := _dir_problem(p)) is not None:
+        return problem
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -40,11 +64,20 @@ def _make_dir(p: Path) -> str | None:
     return None
 
 
+def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """An output folder that :func:`prepare_out_dir` can make, checked without creating it."""
+    p = Path(path)
+    if (problem := _dir_problem(p)) is not None:
+        raise UsageError(f"{flag} {path}: {problem}")
+    return p
+
+
 def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     """Create an output folder (parents included) before any work, or refuse it.
 
     Refuses only a path that is (or lies under) an existing file, or that cannot be created
-    or written to.
+    or written to. A command checks its inputs first (:func:`check_out_dir` checks this
+    folder without creating it).
     """
     p = Path(path)
     if (problem := _make_dir(p)) is not None:
@@ -52,26 +85,60 @@ def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     return p
 
 
-def prepare_out_file(path: str | Path | None, suffixes: Sequence[str],
-                     flag: str = "--out") -> Path | None:
-    """Check an output file's suffix and create its folder before any work (None: no file)."""
+def _file_problem(p: Path, suffixes: Sequence[str]) -> str | None:
+    """Why ``p`` cannot be an output file ending in one of ``suffixes``, or None."""
+    if p.suffix.lower() not in suffixes:
+        return f"expected a file ending in {' or '.join(suffixes)}"
+    if p.is_dir():
+        return "is a folder, expected a file"
+    if p.exists() and not os.access(p, os.W_OK):
+        return "the file is not writable"
+    return _dir_problem(p.parent)
+
+
+def check_out_file(path: str | Path | None, suffixes: Sequence[str],
+                   flag: str = "--out") -> Path | None:
+    """An output file that :func:`prepare_out_file` accepts, checked without creating its
+    folder (None: no file)."""
     if path is None:
         return None
     p = Path(path)
-    if p.suffix.lower() not in suffixes:
-        raise UsageError(f"{flag} {path}: expected a file ending in {' or '.join(suffixes)}")
-    if p.is_dir():
-        raise UsageError(f"{flag} {path}: is a folder, expected a file")
-    if (problem := _make_dir(p.parent)) is not None:
+    if (problem := _file_problem(p, suffixes)) is not None:
         raise UsageError(f"{flag} {path}: {problem}")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise UsageError(f"{flag} {path}: the file is not writable")
+    return p
+
+
+def prepare_out_file(path: str | Path | None, suffixes: Sequence[str],
+                     flag: str = "--out") -> Path | None:
+    """Check an output file's suffix and create its folder before any work (None: no file)."""
+    p = check_out_file(path, suffixes, flag)
+    if p is not None and (problem := _make_dir(p.parent)) is not None:
+        raise UsageError(f"{flag} {path}: {problem}")
     return p
 
 
 def gain_pairs(gains: list[list[str]] | None) -> list[tuple[float, float]]:
+    """The ``--gains B K`` pairs as numbers, each within :data:`GAIN_RANGE`.
+
+    Parameters
+    ----------
+    gains : list of [str, str] or None
+        The texts of the ``--gains`` options (``action="append"``, ``nargs=2``).
+
+    Returns
+    -------
+    list of (float, float)
+        ``(B_y [Nms/rad], K_y [Nm/rad])`` pairs.
+
+    Raises
+    ------
+    UsageError
+        No pair, a text that is not a number, or a gain that is not finite or outside
+        :data:`GAIN_RANGE`.
+    """
     if not gains:
         raise UsageError("give at least one --gains B K pair (B in Nms/rad, K in Nm/rad)")
+    lo, hi = GAIN_RANGE
     out = []
     for b_text, k_text in gains:
         try:
@@ -81,11 +148,26 @@ def gain_pairs(gains: list[list[str]] | None) -> list[tuple[float, float]]:
         if not (math.isfinite(B) and math.isfinite(K) and B > 0 and K > 0):
             raise UsageError(f"--gains {b_text} {k_text}: B [Nms/rad] and K [Nm/rad] must be "
                              "finite and > 0")
+        if not (lo <= B <= hi and lo <= K <= hi):
+            raise UsageError(f"--gains {b_text} {k_text}: B [Nms/rad] and K [Nm/rad] must lie "
+                             f"in [{lo:g}, {hi:g}]")
         out.append((B, K))
     return out
 
 
+def finite_float(text: str) -> float:
+    """An argparse ``type`` for a real number: finite (not nan, inf or -inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
 def json_number(x: float) -> float | None:
+    """``x`` as a JSON number, or None (``null``) if it is not finite."""
     return float(x) if math.isfinite(x) else None
 
 
@@ -114,6 +196,12 @@ def add_common_options(p: argparse.ArgumentParser) -> None:
                    help="override one config key, e.g. control.kp=0.02 (repeatable)")
 
 
+def population_help(what: str = "subject population") -> str:
+    """The help line of a ``--population`` option: the shipped names, or a file."""
+    from wristsim.sim.populations import known_populations
+
+    return (f"{what}: one of {', '.join(known_populations())} (shipped in models/populations) "
+            "or a population file FILE.toml, e.g. written by calibrate")
 
 
 def seed_int(text: str) -> int:
@@ -131,9 +219,11 @@ def add_subject_options(p: argparse.ArgumentParser, *, seed_default: int | None 
                         seed_help: str = "optimizer and noise seed (optim.seed)") -> None:
     """``--population``, ``--subject-seed`` and ``--seed``: which subject, which noise."""
     p.add_argument("--population", default="healthy",
-                   help="population name (models/populations) or a population file")
-    p.add_argument("--subject-seed", type=seed_int, default=1, help="seed of the subject draw")
-    p.add_argument("--seed", type=seed_int, default=seed_default, help=seed_help)
+                   help=population_help("population of the subjects (default healthy)"))
+    p.add_argument("--subject-seed", type=seed_int, default=1,
+                   help="seed of the subject draw (integer >= 0)")
+    p.add_argument("--seed", type=seed_int, default=seed_default,
+                   help=f"{seed_help} (integer >= 0)")
 
 
 def add_command(sub: argparse._SubParsersAction, handlers: dict, name: str,

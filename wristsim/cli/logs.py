@@ -1,7 +1,8 @@
 """``wristsim logs summary|table1``, ``sysid``, ``replay``, ``calibrate`` and ``predict``.
 
 Registered by :func:`register` from :func:`wristsim.cli.main._parser`. The logs are read from the
-folder or file given on the command line; nothing is copied from them.
+folder or file given on the command line; nothing is copied from them. Each command checks its
+options, reads its logs and only then creates its output folders: a bad input writes nothing.
 """
 
 from __future__ import annotations
@@ -15,10 +16,15 @@ from pathlib import Path
 from wristsim.cli.common import (
     UsageError,
     add_command,
+    check_out_dir,
+    check_out_file,
     check_population,
     config_from_args,
+    finite_float,
+    population_help,
     prepare_out_dir,
     prepare_out_file,
+    seed_int,
 )
 
 __all__ = ["register"]
@@ -79,7 +85,7 @@ def cmd_logs_summary(args: argparse.Namespace) -> int:
         print(f"{r.path:58} {r.subject or '-':7} {r.mode:13} {_num(r.generation, 'd'):>3} "
               f"{_num(r.individual, 'd'):>3} {_num(r.K_rig, '.2f'):>7} {_num(r.B_rig, '.2f'):>7} "
               f"{_num(r.tau_rms, '.4f'):>8} {_num(r.T_total, '.3f'):>7} {r.n_samples:>5}  "
-              f"{r.copy_of or ''}")
+              f"{r.copy_of or ''}{'  stopped by ' + r.stopped_by if r.stopped_by else ''}")
     return 0
 
 
@@ -88,8 +94,10 @@ def cmd_logs_table1(args: argparse.Namespace) -> int:
     from wristsim.riglogs.stats import plot_fig5, plot_fig6, summarize, table1, table1_text
 
     window = _benchmark_window(args.benchmark_movements)
-    out = prepare_out_dir(args.out) if args.out is not None else None
+    out = check_out_dir(args.out) if args.out is not None else None
     root, logs = _read_folder(args.dir, args.skip_bad)
+    if out is not None:
+        prepare_out_dir(out)
     rows = summarize(logs, root)
     table = table1(rows, window)
     if out is not None:
@@ -164,8 +172,9 @@ def sysid_report(cfg, logs) -> dict:
 def cmd_sysid(args: argparse.Namespace) -> int:
     """Identify the controller and the plant from the movement logs under DIR."""
     cfg = config_from_args(args)
-    fig = prepare_out_file(args.boundary_figure, (".png",), "--boundary-figure")
+    fig = check_out_file(args.boundary_figure, (".png",), "--boundary-figure")
     _, logs = _read_folder(args.dir, args.skip_bad)
+    prepare_out_file(fig, (".png",), "--boundary-figure")
     unique = _unique_movements(logs)
     report = sysid_report(cfg, unique)
     if fig is not None:
@@ -225,12 +234,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from wristsim.riglogs.replay import replay
 
     cfg = config_from_args(args)
-    out = prepare_out_file(args.out, (".png",))
+    out = check_out_file(args.out, (".png",))
     if args.window <= 0:
         raise UsageError("--window must be > 0 s")
     log = read_movement_log(args.log)
     if log.current is None:
         raise UsageError(f"{args.log}: has no measured current to replay")
+    prepare_out_file(out, (".png",))
     result = replay(cfg, log, args.window, torque_bias=args.torque_bias)
     if out is not None:
         plot_replay(result, out, args.window)
@@ -264,11 +274,14 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from wristsim.riglogs.calibrate import calibrate, write_population
 
     cfg = config_from_args(args)
-    out = prepare_out_file(args.out, (".toml",))
+    out = check_out_file(args.out, (".toml",))
     if args.subjects < 2 or args.movements < 2:
         raise UsageError("--subjects and --movements must be >= 2")
+    check_population(args.base)
+    window = _benchmark_window(args.benchmark_movements)
     root, logs = _read_folder(args.dir, args.skip_bad)
-    bench, who = _benchmark(root, logs, _benchmark_window(args.benchmark_movements))
+    bench, who = _benchmark(root, logs, window)
+    prepare_out_file(out, (".toml",))
     try:
         result = calibrate(cfg, bench, who, base=args.base, n_subjects=args.subjects,
                            n_movements=args.movements, seed=args.seed,
@@ -319,13 +332,16 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from wristsim.riglogs.stats import summarize
 
     cfg = config_from_args(args)
-    fig = prepare_out_file(args.out, (".png",))
+    fig = check_out_file(args.out, (".png",))
     if args.subjects < 10:
         raise UsageError("--subjects must be >= 10")
     check_population(args.population)
     root, logs = _read_folder(args.dir, args.skip_bad)
     rows = [r for r, lg in zip(summarize(logs, root), logs, strict=True)
             if r.kind == "movement" and lg.B_y is not None and lg.K_y is not None]
+    if not rows:
+        raise UsageError(f"{args.dir}: no movement log with logged gains (B_y, K_y) to predict")
+    prepare_out_file(fig, (".png",))
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
     pairs = sorted({gains[str(root / r.path)] for r in rows})
     pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], args.population,
@@ -353,63 +369,78 @@ def cmd_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+LOG_DIR_HELP = "folder of movement logs (*.csv, read recursively)"
+SKIP_BAD_HELP = "skip malformed files, list them on stderr"
+
+
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``logs``, ``sysid``, ``replay``, ``calibrate`` and ``predict`` to the CLI."""
     p = sub.add_parser("logs", help="read rig / hardware-in-the-loop movement logs")
-    logs_sub = p.add_subparsers(dest="logs_command", required=True, metavar="SUBCOMMAND")
+    logs_sub = p.add_subparsers(dest="logs_command", required=True, metavar="SUBCOMMAND",
+                                help="summary or table1; wristsim logs SUBCOMMAND --help "
+                                     "shows its options")
     q = logs_sub.add_parser("summary", help="one row per movement log under DIR")
-    q.add_argument("dir", metavar="DIR")
+    q.add_argument("dir", metavar="DIR", help=LOG_DIR_HELP)
     q.add_argument("--json", action="store_true", help="print a JSON array")
-    q.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)
     q.set_defaults(logs_handler=cmd_logs_summary)
     q = logs_sub.add_parser("table1", help="the paper's Table I (and Figs. 5, 6) from the logs")
-    q.add_argument("dir", metavar="DIR")
+    q.add_argument("dir", metavar="DIR", help=LOG_DIR_HELP)
     q.add_argument("--json", action="store_true", help="print a JSON array")
     q.add_argument("--out", metavar="DIR2", help="also write Fig. 5 and Fig. 6 (PNG) there")
     q.add_argument("--benchmark-movements", metavar="FIRST:LAST",
                    help="only these movement numbers of the benchmark sessions (e.g. 3:7)")
-    q.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)
     q.set_defaults(logs_handler=cmd_logs_table1)
     handlers["logs"] = lambda args: args.logs_handler(args)
 
     p = add_command(sub, handlers, "sysid", cmd_sysid,
-                     help="identify the controller and the plant from movement logs")
-    p.add_argument("dir", metavar="DIR")
+                    help="identify the controller and the plant from movement logs")
+    p.add_argument("dir", metavar="DIR", help=LOG_DIR_HELP)
     p.add_argument("--json", action="store_true", help="print a JSON object")
-    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    p.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)
     p.add_argument("--boundary-figure", metavar="FILE.png",
                    help="the sampled passivity boundary of the identified rig within the "
                         "evidence's uncertainty (box from --config)")
 
     p = add_command(sub, handlers, "replay", cmd_replay,
-                     help="replay a log on the rig model (logged current and torque)")
-    p.add_argument("log", metavar="LOG")
+                    help="replay a log on the rig model (logged current and torque)")
+    p.add_argument("log", metavar="LOG", help="one movement log (CSV) with a current column")
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.add_argument("--out", metavar="FILE.png", help="figure of logged vs replayed motion")
-    p.add_argument("--window", type=float, default=1.0, help="re-initialization window [s]")
-    p.add_argument("--torque-bias", type=float, default=0.0,
+    p.add_argument("--window", type=finite_float, default=1.0,
+                   help="re-initialization window [s], > 0")
+    p.add_argument("--torque-bias", type=finite_float, default=0.0,
                    help="sensor bias [Nm] to remove from the logged torque (sysid's torque_bias)")
 
     p = add_command(sub, handlers, "calibrate", cmd_calibrate,
-                     help="calibrate a subject population on benchmark logs")
-    p.add_argument("dir", metavar="DIR")
+                    help="calibrate a subject population on benchmark logs")
+    p.add_argument("dir", metavar="DIR", help=LOG_DIR_HELP + " with the benchmark sessions")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="population file to write")
-    p.add_argument("--base", default="healthy", help="population whose body parameters are kept")
-    p.add_argument("--subjects", type=int, default=50, help="simulated subjects")
-    p.add_argument("--movements", type=int, default=5, help="simulated movements per subject")
-    p.add_argument("--seed", type=int, default=0, help="seed of subjects and noise")
+    p.add_argument("--base", default="healthy",
+                   help=population_help("population whose body parameters are kept "
+                                        "(default healthy)"))
+    p.add_argument("--subjects", type=int, default=50, help="simulated subjects (>= 2)")
+    p.add_argument("--movements", type=int, default=5,
+                   help="simulated movements per subject (>= 2)")
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="seed of subjects and noise (integer >= 0)")
     p.add_argument("--benchmark-movements", metavar="FIRST:LAST",
                    help="only these movement numbers of the benchmark sessions")
     p.add_argument("--json", action="store_true", help="print a JSON object")
-    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    p.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)
 
     p = add_command(sub, handlers, "predict", cmd_predict,
-                     help="simulated metrics at each logged movement's gains")
-    p.add_argument("dir", metavar="DIR")
-    p.add_argument("--population", default="paper-2021", help="population name or FILE.toml")
-    p.add_argument("--subjects", type=int, default=10, help="simulated subjects per gain pair")
-    p.add_argument("--seed", type=int, default=0)
+                    help="simulated metrics at each logged movement's gains")
+    p.add_argument("dir", metavar="DIR", help=LOG_DIR_HELP)
+    p.add_argument("--population", default="paper-2021",
+                   help=population_help("population of the simulated subjects "
+                                        "(default paper-2021)"))
+    p.add_argument("--subjects", type=int, default=10,
+                   help="simulated subjects per gain pair (>= 10)")
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="seed of the simulated subjects and their noise (integer >= 0)")
     p.add_argument("--out", metavar="FILE.png", help="scatter figure of predicted vs logged")
     p.add_argument("--json", action="store_true",
                    help="print a JSON array (the per-subject scores go to stderr)")
-    p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    p.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)

@@ -12,10 +12,9 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from importlib.metadata import entry_points
+from importlib.metadata import entry_points, version
 from typing import NoReturn
 
-from wristsim import __version__
 from wristsim.errors import InputError
 
 __all__ = ["PLUGIN_GROUP", "main"]
@@ -50,8 +49,13 @@ the source tree) and its docs/ pages say how to use each command."""
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Namespace], int]]]:
     parser = Parser(prog="wristsim", description=DESCRIPTION,
                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"wristsim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    # the installed distribution's version: wristsim.__version__, read by the build (this
+    # module imports no package of a command, wristsim's own included: tests/test_layout.py)
+    parser.add_argument("--version", action="version", version=f"wristsim {version('wristsim')}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                help="one of the commands below; wristsim COMMAND --help "
+                                     "shows its options")
     handlers: dict[str, Callable[[argparse.Namespace], int]] = {}
 
     def rank(ep) -> tuple[int, str]:
@@ -68,7 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser, handlers = _parser()
     args = parser.parse_args(argv)
     try:
-        return handlers[args.command](args)
+        status = handlers[args.command](args)
+        sys.stdout.flush()       # a closed pipe shows here, not in the interpreter's exit
+        return status
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 
 from wristsim.cli.common import (
+    GAIN_RANGE,
     UsageError,
     add_command,
     add_subject_options,
@@ -16,7 +17,9 @@ from wristsim.cli.common import (
     config_from_args,
     gain_pairs,
     json_number,
+    population_help,
     prepare_out_file,
+    seed_int,
 )
 from wristsim.config import CRITERIA
 
@@ -156,13 +159,17 @@ def cmd_probe(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The help line of ``--gains B K``.
+GAINS_HELP = (f"B_y [Nms/rad] and K_y [Nm/rad], each in [{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}]"
+              " (a wider range is refused, not computed)")
+
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add the simulator's commands to the ``wristsim`` command line."""
     p = add_command(sub, handlers, "passivity", cmd_passivity,
                     help="passivity verdict and margin of admittance gains")
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
-                   help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
+                   help=GAINS_HELP + " (repeatable)")
     p.add_argument("--criterion", choices=CRITERIA,
                    help="default: passivity.criterion of the config")
     p.add_argument("--json", action="store_true", help="print a JSON list")
@@ -175,18 +182,20 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--empirical", action="store_true",
                    help="overlay the simulator's energy probe on a gain grid")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--seed", type=int, default=0, help="seed of the probe's sensor noise")
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="seed of the probe's sensor noise (integer >= 0)")
 
     p = add_command(sub, handlers, "subjects", cmd_subjects,
                     help="sample subjects of a population and print them")
     p.add_argument("--n", type=int, default=10, help="number of subjects")
-    p.add_argument("--seed", type=int, default=1, help="seed of the subject generator")
-    p.add_argument("--population", default="healthy", help="population name (models/populations)")
+    p.add_argument("--seed", type=seed_int, default=1,
+                   help="seed of the subject generator (integer >= 0)")
+    p.add_argument("--population", default="healthy",
+                   help=population_help("population to sample (default healthy)"))
 
     p = add_command(sub, handlers, "trial", cmd_trial,
                     help="simulate movements with fixed admittance gains")
-    p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"),
-                   help="B_y [Nms/rad] and K_y [Nm/rad]")
+    p.add_argument("--gains", nargs=2, required=True, metavar=("B", "K"), help=GAINS_HELP)
     add_subject_options(p, seed_default=0, seed_help="seed of sensor and motor noise")
     p.add_argument("--n", type=int, default=1, help="worlds (subjects), run as one batch")
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per world")
@@ -194,8 +203,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p = add_command(sub, handlers, "probe", cmd_probe,
                     help="empirical passivity: energy under imposed port motion")
     p.add_argument("--gains", nargs=2, action="append", metavar=("B", "K"),
-                   help="B_y [Nms/rad] and K_y [Nm/rad] (repeatable)")
+                   help=GAINS_HELP + " (repeatable)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list with keys B, K, min_mean_power, passive, ...")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
-
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="seed of the sensor noise (integer >= 0)")

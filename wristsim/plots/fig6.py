@@ -6,6 +6,12 @@ axes, with which labels), and optionally the groups' last generation on a gain p
 (:class:`GainPlane`, e.g. the Z-width plane with the passivity boundaries). A group's line is
 a :class:`Curve` per metric, its spread drawn as error bars (``band=False``: mean +- sd,
 :func:`sd_curves`) or as a band (``band=True``: a CI over subjects, :func:`ci_curves`).
+
+On a log axis a spread whose lower edge is at or below zero (an sd larger than the mean) is
+drawn down to the panel's bottom edge, its floor (a tenth of its smallest positive value):
+a bar that runs into the bottom of the panel reaches below it. The
+groups' colours skip those of the gain plane's boundaries, so that a run is never the colour
+of a boundary; the plane's legend names the boundaries, the groups' dots and the markers.
 """
 
 from __future__ import annotations
@@ -17,7 +23,9 @@ from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from wristsim.plots.zwidth import zwidth_axes
@@ -111,30 +119,56 @@ def ci_curves(records: Sequence[Any], metrics: Sequence[str], units: Sequence[An
     return out
 
 
-def _line(ax: Axes, c: Curve, color: str, dashed: bool, band: bool, label: str) -> None:
+#: The groups' colours, in turn (matplotlib's tab10), less those of the plane's boundaries.
+_PALETTE = tuple(f"C{i}" for i in range(10))
+
+
+def _palette(plane: GainPlane | None) -> list[str]:
+    """The groups' colours: :data:`_PALETTE` without any colour a boundary is drawn in."""
+    taken = [to_rgb(c) for _, _, c in (plane.boundaries.values() if plane else ())]
+    free = [c for c in _PALETTE
+            if all(np.abs(np.subtract(to_rgb(c), t)).max() > 0.08 for t in taken)]
+    return free or list(_PALETTE)
+
+
+def _floor(curves: Sequence[Curve]) -> float:
+    """A tenth of the smallest positive value of the curves: a log axis' bottom edge, where
+    the spreads that reach zero or below end."""
+    v = np.concatenate([np.r_[c.center, c.lo, c.hi] for c in curves] or [np.ones(1)])
+    v = v[np.isfinite(v) & (v > 0)]
+    return float(v.min()) / 10 if v.size else 1e-12
+
+
+def _line(ax: Axes, c: Curve, color: str, dashed: bool, band: bool, label: str,
+          floor: float | None = None) -> None:
     style = {"color": color, "marker": "s" if dashed else "o", "ms": 3,
              "ls": "--" if dashed else "-", "label": label}
+    lo = c.lo if floor is None else np.where(c.lo > floor, c.lo, floor)
     if band:
         ax.plot(c.generation, c.center, **style)
-        ax.fill_between(c.generation, c.lo, c.hi, color=color, alpha=0.25)
+        ax.fill_between(c.generation, lo, c.hi, color=color, alpha=0.25)
     else:
-        yerr = np.vstack([c.center - c.lo, c.hi - c.center])
+        yerr = np.vstack([np.maximum(c.center - lo, 0.0), c.hi - c.center])
         ax.errorbar(c.generation, c.center, yerr=yerr, capsize=2, **style)
 
 
 def _metric_panel(ax: Axes, panel: Panel, groups: Sequence[Group], row: str,
-                  band: bool) -> list[Axes]:
+                  band: bool, colors: Sequence[str]) -> list[Axes]:
     tw = ax.twinx() if panel.twin else None
+    floor = (_floor([g.curves[k] for g in groups for k in panel.metrics if k in g.curves])
+             if panel.log else None)
     for i, g in enumerate(groups):
         n = len(panel.metrics) + len(panel.twin)
         for j, key in enumerate((*panel.metrics, *panel.twin)):
             if key not in g.curves:
                 continue
-            target = ax if j < len(panel.metrics) else tw
+            left = j < len(panel.metrics)
             label = g.label if n == 1 else f"{g.label}: {key}"
-            _line(target, g.curves[key], f"C{i}", j > 0, band, label)
+            _line(ax if left else tw, g.curves[key], colors[i % len(colors)], j > 0, band,
+                  label, floor if left else None)
     if panel.log:
         ax.set_yscale("log")
+        ax.set_ylim(bottom=floor)
     ax.set_ylabel(panel.ylabel)
     if tw is not None:
         tw.set_ylabel(panel.twin_ylabel)
@@ -145,17 +179,25 @@ def _metric_panel(ax: Axes, panel: Panel, groups: Sequence[Group], row: str,
     return [ax] if tw is None else [ax, tw]
 
 
-def _plane(ax: Axes, plane: GainPlane, groups: Sequence[Group], row: str) -> None:
-    for label, (x, y, color) in plane.boundaries.items():
-        ax.plot(x, y, color=color, lw=1.5, label=label)
+def _plane(ax: Axes, plane: GainPlane, groups: Sequence[Group], row: str,
+           colors: Sequence[str]) -> None:
+    handles = [ax.plot(x, y, color=color, lw=1.5, label=label)[0]
+               for label, (x, y, color) in plane.boundaries.items()]
+    any_points = False
     for i, g in enumerate(groups):
         if "K" not in g.last:
             continue
+        color = colors[i % len(colors)]
         x, y = np.asarray(g.last["K"]), np.asarray(g.last["B"])
         bad = np.asarray(g.last.get("unstable", np.zeros(x.size, bool)), dtype=bool)
-        ax.scatter(x[~bad], y[~bad], color=f"C{i}", s=25,
-                   label=g.label if plane.label_points else None)
-        ax.scatter(x[bad], y[bad], color=f"C{i}", marker="x", s=40)
+        dots = ax.scatter(x[~bad], y[~bad], color=color, s=25, label=g.label)
+        ax.scatter(x[bad], y[bad], color=color, marker="x", s=40)
+        any_points = any_points or x.size > 0
+        if plane.label_points:
+            handles.append(dots)
+    if any_points:      # what the markers mean, in grey: the colours name the groups
+        handles += [Line2D([], [], color="0.4", marker="o", ls="", label="last generation"),
+                    Line2D([], [], color="0.4", marker="x", ls="", label="unstable")]
     zwidth_axes(ax, log=plane.log)
     if plane.xlim is not None:
         ax.set_xlim(*plane.xlim)
@@ -163,7 +205,7 @@ def _plane(ax: Axes, plane: GainPlane, groups: Sequence[Group], row: str) -> Non
         ax.set_ylim(*plane.ylim)
     if plane.title:
         ax.set_title(plane.title.format(row=row), fontsize=10)
-    ax.legend(fontsize=7, loc=plane.legend_loc)
+    ax.legend(handles=handles, fontsize=7, loc=plane.legend_loc)
     ax.grid(True, alpha=0.3)
 
 
@@ -195,14 +237,15 @@ def fig6(rows: Mapping[str, Sequence[Group]], panels: Sequence[Panel],
     fig = Figure(figsize=(wide * ncol, (3.8 if plane is None else 4.2) * max(len(rows), 1)),
                  layout="constrained")
     axes = fig.subplots(max(len(rows), 1), ncol, squeeze=False)
+    colors = _palette(plane)
     for row_axes, (row, groups) in zip(axes, rows.items(), strict=False):
         for ax, panel in zip(row_axes, panels, strict=False):
-            _metric_panel(ax, panel, groups, row, band)
+            _metric_panel(ax, panel, groups, row, band, colors)
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_xlabel("generation")
             ax.grid(True, alpha=0.3)
         if plane is not None:
-            _plane(row_axes[-1], plane, groups, row)
+            _plane(row_axes[-1], plane, groups, row, colors)
     if title:
         fig.suptitle(title, fontsize=10)
     if path is not None:

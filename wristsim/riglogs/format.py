@@ -13,7 +13,11 @@ by the hardware-in-the-loop loop and by the simulator's synthetic logs)
     least the keys of :data:`REQUIRED_KEYS` (unknown keys are kept); then the header
     ``q [rad],qvel [rad/s],tau [Nm],i [mA],dt [ms],t [s],i_cmd [mA],flags`` and one row per
     controller tick. ``i`` is the measured motor current, ``i_cmd`` the commanded one, ``flags``
-    an integer bit set; ``dt`` and ``i_cmd`` may be empty or ``nan`` where unknown.
+    an integer bit set; ``dt`` and ``i_cmd`` may be empty or ``nan`` where unknown. A movement
+    the rig's supervisor stopped (``stopped_by`` not empty: the stop reason, e.g.
+    ``sensor-timeout``) may have ``nan`` in ``q``, ``qvel``, ``tau`` and ``i`` too: not
+    measured (the reading that made the stop, e.g. a sensor that did not answer); a log that
+    was not stopped must have them finite. :attr:`MovementLog.stopped_by` is the reason.
 The rig's game logs (one file per movement, sent back by the controller)
     Header ``q [rad],qvel [rad/s],tau [Nm],i [mA],dt [ms]``, optionally with an unnamed
     leading index column (the optimization runs' files). ``qvel`` is the drive's velocity
@@ -147,6 +151,12 @@ class MovementLog:
         return int(self.t.size)
 
     @property
+    def stopped_by(self) -> str:
+        """Why the rig's supervisor stopped the movement (``stopped_by`` of the project's
+        format), or ``""``: not stopped, or a format that does not say."""
+        return self.metadata.get("stopped_by", "") if self.fmt == "wristsim" else ""
+
+    @property
     def T_total(self) -> float:
         """Duration of the movement [s]: last row's time minus the first's (the paper's
         ``T_total``: the file spans target onset to the end of the second hold)."""
@@ -154,5 +164,7 @@ class MovementLog:
 
     @property
     def tau_rms(self) -> float:
-        """RMS of the logged interaction torque over the rows [Nm] (the paper's ``tau_rms``)."""
-        return float(np.sqrt(np.mean(self.tau**2))) if self.tau.size else math.nan
+        """RMS of the logged interaction torque over the rows [Nm] (the paper's ``tau_rms``);
+        a stopped movement's rows without a measured torque (``NaN``) are left out."""
+        tau = self.tau[np.isfinite(self.tau)]
+        return float(np.sqrt(np.mean(tau**2))) if tau.size else math.nan

@@ -129,7 +129,9 @@ def _read_wristsim(path: Path, lines: list[str]) -> MovementLog:
     rows = lines[k + 1:]
     if not rows:
         raise _err(path, k + 2, "no data rows")
-    a = _parse_rows(path, rows, k + 2, len(HEADER), empty_ok=frozenset({4, 6}))
+    # dt and i_cmd may be unknown; in a stopped movement the measured values too (format)
+    unknown = {4, 6} | ({0, 1, 2, 3} if meta["stopped_by"] else set())
+    a = _parse_rows(path, rows, k + 2, len(HEADER), empty_ok=frozenset(unknown))
     if np.any(a[:, 7] != np.round(a[:, 7])):
         bad = int(np.flatnonzero(a[:, 7] != np.round(a[:, 7]))[0])
         raise _err(path, k + 2 + bad, "flags must be an integer")
@@ -220,7 +222,9 @@ def read_movement_log(path: str | Path) -> MovementLog:
     LogFormatError
         The file is missing, not UTF-8, has an unknown header or column, a row with a wrong
         number of fields (truncated), a field that is not a finite number, or (project
-        format) lacks a required metadata key; the message starts with ``path:line:``.
+        format) lacks a required metadata key; the message starts with ``path:line:``. A
+        stopped movement's ``nan`` where a value was not measured is read as ``NaN``
+        (:mod:`wristsim.riglogs.format`).
     """
     path = Path(path)
     lines = _split_lines(path)

@@ -1,6 +1,6 @@
 """Statistics of a folder of movement logs: the per-movement summary, Table I and Figs. 5-6.
 
-How the paper aggregated (worked out from its raw logs; the README, "Against the paper's data")
+How the paper aggregated (worked out from its raw logs; docs/against-the-paper.md)
 -------------------------------------------------------------------------------------
 - ``tau_rms`` is the RMS of the logged interaction torque over the rows of a movement's file
   and ``T_total`` the file's duration (:attr:`wristsim.riglogs.format.MovementLog.tau_rms`,
@@ -21,6 +21,11 @@ How the paper aggregated (worked out from its raw logs; the README, "Against the
   four times larger on the later day, :mod:`wristsim.riglogs.sysid`), and the later day is the one
   that ran the optimizer's controller. ``benchmark_movements`` restricts the row to a range
   of movement numbers (the paper says five movements).
+
+A movement the rig's supervisor stopped (a log of ``wristsim rig``'s with a ``stopped_by``,
+e.g. an optimization's ``..._stoppedN.csv``) is summarized with its stop reason
+(:attr:`SummaryRow.stopped_by`; ``tau_rms`` over the rows with a measured torque, ``T_total``
+to the stop) but is not a measured movement of Table I or Fig. 6.
 """
 
 from __future__ import annotations
@@ -77,11 +82,14 @@ class SummaryRow:
     session: str
     kind: str
     copy_of: str | None
+    #: the rig supervisor's stop reason (:attr:`MovementLog.stopped_by`), ``""``: not stopped
+    stopped_by: str = ""
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
         for key in ("tau_rms", "T_total"):
             d[key] = d[key] if math.isfinite(d[key]) else None
+        d["stopped_by"] = d["stopped_by"] or None
         return d
 
 
@@ -114,15 +122,18 @@ def summarize(logs: Sequence[MovementLog], root: str | Path) -> list[SummaryRow]
                                individual=ind, K_rig=log.K_rig, B_rig=log.B_rig,
                                tau_rms=log.tau_rms, T_total=log.T_total, n_samples=len(log),
                                session=session, kind=kind,
-                               copy_of=None if copy_of == rel else copy_of))
+                               copy_of=None if copy_of == rel else copy_of,
+                               stopped_by=log.stopped_by))
     return rows
 
 
 def _eligible(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None
               ) -> list[int]:
     """Indices of the movements Table I may use: every movement of a subject, the fixed-gain
-    ones only from the subject's latest session (and ``benchmark_movements``' numbers)."""
-    movement = [i for i, r in enumerate(rows) if r.kind == "movement" and r.subject]
+    ones only from the subject's latest session (and ``benchmark_movements``' numbers); not a
+    movement the rig's supervisor stopped (a part of a movement, not its measurement)."""
+    movement = [i for i, r in enumerate(rows)
+                if r.kind == "movement" and r.subject and not r.stopped_by]
     latest: dict[str, str] = {}
     for i in movement:
         if rows[i].mode == "fixed":
@@ -236,7 +247,7 @@ def plot_fig6(rows: Sequence[SummaryRow], path: str | Path | None = None) -> Fig
     by_mode: dict[str, list[Group]] = {}
     for mode in ("unconstrained", "constrained"):
         mine = [x for x in rows if x.mode == mode and x.kind == "movement"
-                and x.generation is not None]
+                and x.generation is not None and not x.stopped_by]
         by_mode[mode] = []
         for subject in sorted({x.subject for x in mine}):
             sub = [x for x in mine if x.subject == subject]

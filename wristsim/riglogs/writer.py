@@ -1,13 +1,15 @@
 """Writing movement logs in the project's format, ``wristsim-movement-log 1``, atomically.
 
 The format is :mod:`wristsim.riglogs.format`'s; every number is written as ``repr(float)``
-(round-trips exactly).
+(round-trips exactly). A log gets the mode every other output of the project gets: ``0666``
+less the umask (``0644`` under the usual ``022``), as :func:`open` makes files; the temporary
+file it is written to before the rename is made with that mode (not ``tempfile``'s ``0600``).
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +23,31 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def _new_file_beside(path: Path) -> tuple[int, Path]:
+    """A new, empty temporary file beside ``path`` (mode ``0666`` less the umask), open.
+
+    Returns
+    -------
+    fd : int
+        Its descriptor, open for writing.
+    tmp : Path
+    """
+    for _ in range(100):
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {path}")
+
+
 def write_movement_log(path: str | Path, log: MovementLog) -> None:
     """Write ``log`` in the project's format (:mod:`wristsim.riglogs.format`), atomically.
 
     ``log.metadata`` must hold every key of :data:`~wristsim.riglogs.format.REQUIRED_KEYS`
     (``format`` is written first by this function); other keys are written too. The file
-    appears complete or not at all (written beside it, then renamed).
+    appears complete or not at all (written beside it, then renamed), with mode ``0666`` less
+    the umask.
 
     Raises
     ------
@@ -64,11 +85,11 @@ def write_movement_log(path: str | Path, log: MovementLog) -> None:
             _fmt(log.period[k] * 1e3), _fmt(log.t[k]),
             "" if cmd is None else _fmt(cmd[k] * 1e3), str(int(flags[k])))))
     text = "\n".join(lines) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = _new_file_beside(path)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise

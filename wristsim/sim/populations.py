@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import special
 
 from wristsim.config import MODELS_DIR
+from wristsim.schema import read_toml
 from wristsim.sim.subjects import PopulationError, Subjects
 
 __all__ = [
@@ -79,6 +78,8 @@ class Distribution:
             return np.full(n, self.loc)
         if self.kind == "uniform":
             return rng.uniform(self.lo, self.hi, size=n)
+        from scipy import special  # here: the command line lists the populations without it
+
         p_lo, p_hi = special.ndtr(self._standardize(np.array([self.lo, self.hi])))
         u = rng.uniform(p_lo, p_hi, size=n)
         return np.clip(self._unstandardize(special.ndtri(u)), self.lo, self.hi)
@@ -89,6 +90,8 @@ class Distribution:
             return self.loc
         if self.kind == "uniform":
             return 0.5 * (self.lo + self.hi)
+        from scipy import special
+
         p_lo, p_hi = special.ndtr(self._standardize(np.array([self.lo, self.hi])))
         value = float(self._unstandardize(special.ndtri(0.5 * (p_lo + p_hi))))
         return min(max(value, self.lo), self.hi)
@@ -146,6 +149,11 @@ def _parse_distribution(name: str, table: Any, source: str) -> Distribution:
         raise PopulationError(f"{where}: bounds [{lo:g}, {hi:g}] leave the admissible range "
                               f"[{meta['lo']:g}, {meta['hi']:g}] {meta['unit']}")
     loc, scale = 0.0, 1.0
+    if kind != "uniform":
+        for key in ("median", "gsd") if kind == "lognormal" else ("mean", "sd"):
+            v = table[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise PopulationError(f"{where}: {key} = {v!r} must be a finite number")
     if kind == "lognormal":
         loc, scale = float(table["median"]), float(table["gsd"])
         if not (lo > 0.0 and loc > 0.0 and scale > 1.0):
@@ -173,8 +181,9 @@ def load_population(name: str | Path) -> Population:
     Raises
     ------
     PopulationError
-        Unknown name (the message lists the known ones), invalid TOML, a missing or unknown
-        parameter, a bad distribution or bounds outside the admissible range.
+        Unknown name (the message lists the known ones), a file that is missing, a folder,
+        unreadable, not UTF-8 text or invalid TOML, a missing or unknown parameter, a bad
+        distribution or bounds outside the admissible range.
     """
     text = str(name)
     if text.endswith(".toml") or "/" in text:
@@ -184,17 +193,11 @@ def load_population(name: str | Path) -> Population:
         if not path.is_file():
             raise PopulationError(f"unknown population {text!r}; known populations: "
                                   + ", ".join(known_populations()))
-    try:
-        with path.open("rb") as fh:
-            raw = tomllib.load(fh)
-    except (FileNotFoundError, NotADirectoryError):
+    if not path.exists():
         raise PopulationError(f"population file {path} does not exist; known populations: "
-                              + ", ".join(known_populations())) from None
-    except OSError as exc:
-        raise PopulationError(f"population file {path} cannot be read: "
-                              f"{exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PopulationError(f"population file {path} is not valid TOML: {exc}") from None
+                              + ", ".join(known_populations()))
+    # a folder, an unreadable, binary or UTF-16 file, invalid TOML: one PopulationError each
+    raw = read_toml(path, "population file", PopulationError)
     params = raw.get("parameters")
     if not isinstance(params, Mapping):
         raise PopulationError(f"{path}: missing [parameters.<name>] tables")

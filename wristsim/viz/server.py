@@ -4,7 +4,10 @@
 ``rerun --serve-web --bind 127.0.0.1 --port <grpc> --web-viewer-port <web>`` (a gRPC proxy
 plus the web viewer: no window, no browser), waits until both ports listen, and stops it
 (SIGTERM, then SIGKILL after 5 s) in :meth:`RerunServer.stop`, on garbage collection or at
-interpreter exit, whichever comes first.
+interpreter exit, whichever comes first. On Linux the child also dies with this process when
+that is killed outright (SIGKILL: no exit handler runs): it is started with the parent-death
+signal armed (:func:`wristsim.children.set_parent_death_signal`), so that no orphaned viewer
+keeps listening on its ports.
 
 The in-process pair ``rerun.serve_grpc()`` + ``rerun.serve_web_viewer()`` is not used: in
 rerun-sdk 0.41 ``serve_web_viewer`` binds 0.0.0.0 and cannot be stopped before the process
@@ -13,6 +16,7 @@ exits, and ``GrpcServerSink(port=0).uri`` reports port 0 instead of the bound po
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import logging
 import os
@@ -25,9 +29,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Self
-from urllib.parse import quote
+from urllib.parse import quote, urlsplit
 
-__all__ = ["RerunServer", "listening", "rerun_cli"]
+from wristsim.children import set_parent_death_signal
+
+__all__ = ["GRPC_SCHEMES", "RerunServer", "check_grpc_url", "listening", "rerun_cli"]
 
 _log = logging.getLogger(__name__)
 
@@ -43,6 +49,27 @@ def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((_HOST, 0))
         return int(s.getsockname()[1])
+
+
+#: The schemes of a Rerun viewer's gRPC URL (``rerun.GrpcSink``), e.g.
+#: ``rerun+http://127.0.0.1:9876/proxy``.
+GRPC_SCHEMES = ("rerun", "rerun+http", "rerun+https")
+
+
+def check_grpc_url(url: str) -> str:
+    """A running viewer's gRPC URL as ``rerun.GrpcSink`` takes it, or a ValueError saying
+    what is wrong: the scheme one of :data:`GRPC_SCHEMES`, a host, a valid port if one is
+    given, and the path ``/proxy``."""
+    expected = ("expected rerun+http://HOST:PORT/proxy (or rerun:// or rerun+https://), e.g. "
+                "rerun+http://127.0.0.1:9876/proxy")
+    try:
+        parts = urlsplit(url)
+        parts.port                          # noqa: B018 (raises on a bad port)
+    except ValueError as exc:
+        raise ValueError(f"{url}: {exc}; {expected}") from None
+    if parts.scheme not in GRPC_SCHEMES or not parts.hostname or parts.path != "/proxy":
+        raise ValueError(f"{url}: {expected}")
+    return url
 
 
 def listening(port: int) -> bool:
@@ -159,8 +186,13 @@ class RerunServer:
                "--port", str(self.grpc_port), "--web-viewer-port", str(self.web_port),
                *(str(p) for p in self.recordings)]
         log = tempfile.TemporaryFile()
+        # the child dies with this process (Linux), even if this one is SIGKILLed
+        die = (functools.partial(set_parent_death_signal, os.getpid()) if os.name == "posix"
+               else None)
+        # its own session: a Ctrl-C in the terminal reaches this process, which stops it
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
-                                stderr=subprocess.STDOUT)
+                                stderr=subprocess.STDOUT, preexec_fn=die,
+                                start_new_session=os.name == "posix")
         self.process = proc
         deadline = time.monotonic() + timeout_s
         while not self._ready(log):
@@ -190,6 +222,16 @@ class RerunServer:
         return (all(line in text for line in _READY_LINES)
                 and listening(self.grpc_port) and listening(self.web_port)
                 and self.process is not None and self.process.poll() is None)
+
+    def wait(self, timeout_s: float | None = None) -> int | None:
+        """Block until the child exits (or ``timeout_s`` [s] pass); its exit code, or None
+        while it runs (and when it was never started)."""
+        if self.process is None:
+            return None
+        try:
+            return self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
 
     def stop(self) -> None:
         """Stop the child (SIGTERM, SIGKILL after 5 s) and reap it; idempotent."""
