@@ -16,7 +16,7 @@ power a unit damper would absorb at the same velocity amplitude, eq. (P2),
     Re Z_sim(w) = P / (|V|^2 / 2),   V = (2 / (M P_w)) sum_n v_n e^{-j w t_n} dt,
 
 so that it compares directly with the ``sampled`` criterion's ``Re Z_T(w)``
-(:func:`wristsim.passivity.sampled_impedance`). The handler inertia in front of the sensor
+(:func:`wristsim.sampled.sampled_impedance`). The handler inertia in front of the sensor
 stores and returns energy within each period and adds nothing to ``P``.
 
 Each probe period is a whole number of controller periods, so the sampled loop's steady state

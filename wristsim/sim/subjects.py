@@ -4,7 +4,7 @@
 parameter's physically admissible range; populations draw them
 (:func:`wristsim.sim.populations.sample_subjects`). The MuJoCo side of a subject (hand inertia,
 grip and wrist impedance) is written into a model or a batch by
-:func:`wristsim.sim.mjcf.set_subject_parameters`; the rest drives the human motor model
+:func:`wristsim.sim.model.set_subject_parameters`; the rest drives the human motor model
 (:mod:`wristsim.sim.human`).
 
 References
