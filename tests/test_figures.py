@@ -106,7 +106,7 @@ def test_compare_fig6_one_row_per_mode_one_line_per_run(ledger):
     for ax in (a for a in fig.axes if a.get_title().endswith("Z-width plane")):
         assert (ax.get_xlabel(), ax.get_ylabel()) == (K_LABEL, B_LABEL)
         assert [ln.get_label() for ln in ax.lines] == [
-            "paper boundary", "exact boundary", "sampled boundary"]
+            "paper boundary", "exact boundary", "sampled boundary", "client boundary"]
         points = [c for c in ax.collections if isinstance(c, PathCollection)]
         assert len(points) == 2 * 2                                  # per run: ok, unstable
         assert sum(len(p.get_offsets()) for p in points) == 2 * POP   # the last generation
@@ -143,3 +143,41 @@ def test_fig6_bands_and_panels():
     assert [ln.get_label() for ln in a.lines] == ["x", "y"]
     assert len([c for c in b.collections if isinstance(c, PolyCollection)]) == 2
     assert fig.get_suptitle() == "t"
+
+
+def test_zwidth_figure_draws_every_criterion_with_the_client_boundary(tmp_path, monkeypatch):
+    """The second panel of the Z-width figure: one line per criterion in its colour, the
+    ``client`` one at ``B_y = sqrt(K_y / c)`` (within one grid step), K_y across, B_y up."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.figure import Figure
+
+    from wristsim import colors
+    from wristsim.passivity import CRITERIA
+    from wristsim.plots import zwidth as zw
+
+    drawn: list[Figure] = []
+
+    class Recorded(Figure):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            drawn.append(self)
+
+    monkeypatch.setattr(zw, "Figure", Recorded)
+    cfg = load_config()
+    out = tmp_path / "z.png"
+    _, panel2 = zw.zwidth_figure(cfg, out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [c.label for c in panel2] == list(CRITERIA)
+    (fig,) = drawn
+    ax = fig.axes[1]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == (K_LABEL, B_LABEL)
+    assert " vs ".join(CRITERIA) in ax.get_title()
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert set(CRITERIA) <= set(lines)
+    for name in CRITERIA:
+        assert to_rgb(lines[name].get_color()) == colors.mpl(colors.CRITERION_COLORS[name])
+    K, B = (np.asarray(a, dtype=float) for a in lines["client"].get_data())
+    z = panel2[list(CRITERIA).index("client")].region
+    B_star = np.sqrt(K / cfg.passivity.client_c)
+    assert np.all(B >= B_star * (1 - 1e-12)) and np.all(B <= B_star * z.B_grid[1] / z.B_grid[0])
+    assert "client" in [t.get_text() for t in ax.get_legend().get_texts()]

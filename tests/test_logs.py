@@ -243,6 +243,9 @@ def test_logs_summary_and_table1(sim_logs, tmp_path, capsys):
     assert r["tau_rms"] == pytest.approx(log.tau_rms, rel=1e-5)
     assert r["T_total"] == pytest.approx(log.T_total, rel=1e-5)
     assert r["n_samples"] == len(log)
+    # the project's first defaults (P = 500 mA/rad) make these gains stiff against the inner
+    # loop: the laws are indistinguishable, and `--controller admittance` keeps them
+    assert {x["controller"] for x in rows} == {"ambiguous"}
     copy = by_path["optLog/carol_const/g09_i04_K14.00_B29.00.csv"]
     assert copy["copy_of"] == "optLog/carol_const/g08_i04_K14.00_B28.00.csv"
     assert {x["subject"] for x in rows} == {subject_label(n) for n in ("alice", "bob", "carol")}

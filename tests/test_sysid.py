@@ -123,6 +123,12 @@ def test_sysid_command_on_a_folder(rig_rate, tmp_path, capsys):
     assert r["admittance_law"] == "spring_damper" and r["delay_samples"] == 3
     assert r["kp"] == pytest.approx(TRUTH["control.kp"], rel=1e-9)
     assert 0 < r["plant_r2"] <= 1 and r["controller_r2"] == pytest.approx(1.0, abs=1e-9)
+    # the per-file spread beside the median, and the configured clamp these movements reach
+    P = TRUTH["control.kp"] / 0.0385 * 1e3
+    assert r["P_mA_per_rad_p10_p90"] == pytest.approx([P, P], rel=1e-9)
+    assert len(r["D_mA_per_rad_s_p10_p90"]) == 2 and r["controller_n_files"] == len(logs)
+    assert r["current_limit"] == 4.5 and r["n_files_at_current_limit"] >= 1
+    assert r["current_max_abs"] == pytest.approx(4.5, rel=1e-12)
 
 
 def test_replay_refuses_a_log_without_current(tmp_path, capsys):

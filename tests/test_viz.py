@@ -192,6 +192,41 @@ def test_boundaries(recording):
                                    atol=1e-6)
 
 
+def test_client_boundary_in_the_zwidth_view(tmp_path):
+    """``boundary_curves`` of the default rig: every criterion's line, the ``client`` one
+    ``B = sqrt(K / c)`` (within one grid step) in its own colour, read back from the file."""
+    from wristsim.config import load_config
+    from wristsim.passivity import CRITERIA, boundary_curves
+
+    cfg = load_config()
+    curves = boundary_curves(cfg, n_B=120)
+    path = tmp_path / "client.rrd"
+    with RerunLogger(path, recording_id="test-client") as viz:
+        viz.log_boundaries(RUN, curves)
+    chunks = _chunks(path)
+    assert {f"/zwidth/{RUN}/boundary/{c}" for c in CRITERIA} <= set(chunks)
+    (c,) = chunks[f"/zwidth/{RUN}/boundary/client"]
+    rb = c.to_record_batch()
+    assert c.is_static
+    (strips,) = rb.column("LineStrips2D:strips").to_pylist()
+    (cols,) = rb.column("LineStrips2D:colors").to_pylist()
+    (labels,) = rb.column("LineStrips2D:labels").to_pylist()
+    assert len(strips) == 1 and labels == ["client"]
+    r, g, b = colors.CRITERION_COLORS["client"]
+    assert cols == [(r << 24) | (g << 16) | (b << 8) | 0xFF]
+    assert colors.CRITERION_COLORS["client"] not in [colors.CRITERION_COLORS[k]
+                                                     for k in CRITERIA if k != "client"]
+    pts = np.array(strips[0])
+    K, B_min = curves["client"]
+    np.testing.assert_allclose(pts, np.column_stack([np.log10(K), np.log10(B_min)]), atol=1e-6)
+    # the line lies on log10 B = (log10 K - log10 c) / 2, at most one B grid step above it
+    # (zwidth's grid: the box widened 10x each way, 120 log-spaced values)
+    o = cfg.optim
+    step = np.log10(100 * o.B_max / o.B_min) / 119
+    above = pts[:, 1] - 0.5 * (pts[:, 0] - np.log10(cfg.passivity.client_c))
+    assert above.min() >= -1e-6 and above.max() <= step + 1e-6
+
+
 def test_zwidth_and_objectives(recording):
     chunks = _chunks(recording[0])
     zw = f"/zwidth/{RUN}"
@@ -470,7 +505,7 @@ def test_named_colours_are_matplotlibs():
         return tuple(round(255 * c) for c in to_rgb(name))
 
     assert colors.CRITERION_COLORS == {"paper": rgb8("tab:blue"), "exact": rgb8("tab:green"),
-                                       "sampled": rgb8("tab:red")}
+                                       "sampled": rgb8("tab:red"), "client": rgb8("tab:olive")}
     assert colors.SERIES_COLORS == tuple(rgb8(f"tab:{n}") for n in
                                          ("blue", "gray", "red", "green", "purple"))
     assert colors.BOUNDARY_PALETTE == tuple(rgb8(f"tab:{n}") for n in

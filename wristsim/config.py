@@ -65,11 +65,16 @@ DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
 #: behaviour before the section existed (``[hardware]`` does not act on a simulation;
 #: ``[human]`` ships with adaptation off). Any other missing section or key is an error.
 ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
+#: Keys added to an existing section after snapshots were first stored, ``(section, key)``;
+#: a snapshot without one gets its shipped default, which must not change what the snapshot
+#: did (``passivity.client_c`` acts only under the ``client`` criterion, added with it).
+ADDED_KEYS: tuple[tuple[str, str], ...] = (("passivity", "client_c"),)
 
 
 #: Passivity criteria (:mod:`wristsim.passivity`): eq. 4, the exact continuous condition,
-#: the sampled-data one.
-CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled")
+#: the sampled-data one, and the boundary the rig's own optimizer client applied
+#: (``K_y <= c B_y^2``, ``c`` = ``passivity.client_c``).
+CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled", "client")
 #: Optimizer modes (:mod:`optim.algorithm`).
 MODES: tuple[str, ...] = ("fixed", "unconstrained", "constrained", "penalty")
 
@@ -162,6 +167,9 @@ class PassivityConfig:
 
     criterion: str = _p("-", doc="passivity criterion", choices=CRITERIA)
     n_frequencies: int = _p("-", 16, 100000, doc="frequency grid size of the sampled criterion")
+    client_c: float = _p("rad/(Nm s^2)", 0.0, 1.0e6, doc="c of the client criterion "
+                         "K_y <= c B_y^2, fixed in SI (identified from the rig's logs)",
+                         lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -322,16 +330,20 @@ class Config:
     def from_dict(cls, raw: Mapping[str, Mapping[str, Any]]) -> Config:
         """Validate a nested dict of every section and key (e.g. a stored snapshot).
 
-        A snapshot stored before a section of :data:`ADDED_SECTIONS` existed gets that
-        section's shipped defaults; every other section and key must be present.
+        A snapshot stored before a section of :data:`ADDED_SECTIONS` (or a key of
+        :data:`ADDED_KEYS`) existed gets that section's (key's) shipped defaults; every other
+        section and key must be present.
         """
         missing = [name for name in ADDED_SECTIONS if name not in raw]
-        if missing:
+        keys = [(s, k) for s, k in ADDED_KEYS if s in raw and k not in raw[s]]
+        if missing or keys:
             shipped: dict[str, dict[str, Any]] = {}
-            for name in missing:
+            for name in {*missing, *(s for s, _ in keys)}:
                 rel = f"params/{name}.toml"
                 merge_sections(shipped, read_toml(MODELS_DIR / rel), rel, _SECTIONS)
-            raw = {**raw, **shipped}
+            raw = {**raw, **{name: shipped[name] for name in missing}}
+            for s, k in keys:
+                raw[s] = {**raw[s], k: shipped[s][k]}
         return _build(raw, source="snapshot")
 
 

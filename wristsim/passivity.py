@@ -1,4 +1,4 @@
-"""Passivity of admittance gains: the three criteria, and the boundary (Z-width) they draw.
+"""Passivity of admittance gains: the four criteria, and the boundary (Z-width) they draw.
 
 A gain pair ``(B, K)`` of the admittance [Nms/rad, Nm/rad] is passive under a criterion of
 :data:`CRITERIA` when its :func:`margin` is ``>= 0``:
@@ -7,7 +7,12 @@ A gain pair ``(B, K)`` of the admittance [Nms/rad, Nm/rad] is passive under a cr
 - ``"exact"``: the exact continuous-time condition, ``Re Z(jw) >= 0`` for the rendered
   impedance of eq. (Z1) (:mod:`wristsim.continuous`, eqs. (R1)-(R4));
 - ``"sampled"``: the sampled-data condition of the loop as the rig runs it, ``Re Z_T(w) >= 0``
-  (:mod:`wristsim.sampled`, eqs. (S1)-(S2)).
+  (:mod:`wristsim.sampled`, eqs. (S1)-(S2));
+- ``"client"``: the boundary the rig's own optimizer client applied, eq. 4's shape with
+  its own constant, ``K_y <= c B_y^2`` (eq. (P1) of :func:`client_margin`), ``c`` =
+  ``passivity.client_c`` identified from the logged constrained gains
+  (:mod:`wristsim.riglogs.boundary`). Not a passivity condition derived from the model: a
+  fixed curve in SI, the same whatever ``cfg.control`` and ``cfg.rig`` say.
 
 :func:`zwidth` evaluates a criterion on a log grid of the (K, B) plane and finds its lower
 edge; :func:`gain_grid` is the one log-spaced grid over the optimizer's gain box.
@@ -26,8 +31,10 @@ from wristsim.sampled import sampled_margin
 
 __all__ = [
     "CRITERIA",
+    "MARGIN_UNITS",
     "ZWidth",
     "boundary_curves",
+    "client_margin",
     "gain_grid",
     "is_passive",
     "margin",
@@ -35,6 +42,24 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: Unit of each criterion's :func:`margin` (``paper``'s is eq. 4's left side, only its sign
+#: is meaningful).
+MARGIN_UNITS: dict[str, str] = {"paper": "(eq. 4 left side)", "exact": "Nms/rad",
+                                "sampled": "Nms/rad", "client": "Nm/rad"}
+
+
+def client_margin(cfg: Config, B: ArrayLike, K: ArrayLike) -> FloatArray:
+    """Margin of the ``client`` criterion [Nm/rad]: ``>= 0`` exactly when ``K_y <= c B_y^2``.
+
+    ``m = c B_y^2 - K_y``                                                           (P1)
+
+    with ``c`` = ``cfg.passivity.client_c`` [rad/(Nm s^2)], ``B_y`` [Nms/rad] and ``K_y``
+    [Nm/rad] broadcast together. ``c`` is fixed in SI: it does not change with
+    ``control.rate_hz`` or any other parameter of the loop.
+    """
+    B, K = np.asarray(B, dtype=float), np.asarray(K, dtype=float)
+    return cfg.passivity.client_c * B**2 - K
 
 
 def gain_grid(cfg: Config, n_B: int, n_K: int | None = None) -> tuple[FloatArray, FloatArray]:
@@ -59,7 +84,7 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
     cfg : Config
     B, K : array_like
         Admittance damping B_y [Nms/rad] and stiffness K_y [Nm/rad], broadcast together.
-    criterion : {"paper", "exact", "sampled"}, optional
+    criterion : {"paper", "exact", "sampled", "client"}, optional
         Default ``cfg.passivity.criterion``.
 
         - ``"paper"``: the left side of eq. 4, ``B^2 D + K (J P - D^2 k_r)`` with ``J`` the
@@ -69,6 +94,7 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
           of ``Re Z`` (eqs. (R1)-(R4) of :mod:`wristsim.continuous`); its sign is exact.
         - ``"sampled"``: ``min_w Re Z_T(w)`` [Nms/rad], eq. (S2) of :mod:`wristsim.sampled`,
           ``-inf`` if the imposed-motion loop is unstable.
+        - ``"client"``: ``c B^2 - K`` [Nm/rad], eq. (P1) (:func:`client_margin`).
 
     Returns
     -------
@@ -84,6 +110,8 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
         return exact_margin(cfg, B, K)
     if criterion == "sampled":
         return sampled_margin(cfg, B, K)
+    if criterion == "client":
+        return client_margin(cfg, B, K)
     raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
 
 
@@ -128,7 +156,7 @@ def zwidth(cfg: Config, criterion: str | None = None, K_values: ArrayLike | None
     ----------
     cfg : Config
     criterion : str, optional
-        ``"paper"``, ``"exact"`` or ``"sampled"``; default ``cfg.passivity.criterion``.
+        One of :data:`CRITERIA`; default ``cfg.passivity.criterion``.
     K_values : array_like, optional
         Stiffnesses [Nm/rad]; default 60 log-spaced values over the optimizer's box.
     B_range : (float, float), optional

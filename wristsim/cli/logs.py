@@ -66,35 +66,41 @@ def _num(x, fmt: str) -> str:
 
 def cmd_logs_summary(args: argparse.Namespace) -> int:
     """One row per movement log under DIR."""
-    from wristsim.riglogs.stats import summarize
+    from wristsim.cli.logs_audit import audited_rows
 
     root, logs = _read_folder(args.dir, args.skip_bad)
-    rows = summarize(logs, root)
+    rows = audited_rows(root, logs)[1]
     if args.json:
         print(json.dumps([r.as_dict() for r in rows], indent=1))
         return 0
     print(f"{'path':58} {'subject':7} {'mode':13} {'gen':>3} {'ind':>3} {'K_rig':>7} "
-          f"{'B_rig':>7} {'tau_rms':>8} {'T_total':>7} {'n':>5}  copy_of")
+          f"{'B_rig':>7} {'tau_rms':>8} {'T_total':>7} {'n':>5} {'controller':10}  copy_of")
     for r in rows:
         print(f"{r.path:58} {r.subject or '-':7} {r.mode:13} {_num(r.generation, 'd'):>3} "
               f"{_num(r.individual, 'd'):>3} {_num(r.K_rig, '.2f'):>7} {_num(r.B_rig, '.2f'):>7} "
-              f"{_num(r.tau_rms, '.4f'):>8} {_num(r.T_total, '.3f'):>7} {r.n_samples:>5}  "
-              f"{r.copy_of or ''}")
+              f"{_num(r.tau_rms, '.4f'):>8} {_num(r.T_total, '.3f'):>7} {r.n_samples:>5} "
+              f"{r.controller or '-':10}  {r.copy_of or ''}")
     return 0
 
 
 def cmd_logs_table1(args: argparse.Namespace) -> int:
     """The paper's Table I (and with --out, Figs. 5 and 6) from the logs under DIR."""
-    from wristsim.riglogs.stats import plot_fig5, plot_fig6, summarize, table1, table1_text
+    from wristsim.cli.logs_audit import audited_rows, keep_admittance
+    from wristsim.riglogs.audit import KEPT
+    from wristsim.riglogs.stats import eligible, plot_fig5, plot_fig6, table1, table1_text
 
     window = _benchmark_window(args.benchmark_movements)
     out = prepare_out_dir(args.out) if args.out is not None else None
     root, logs = _read_folder(args.dir, args.skip_bad)
-    rows = summarize(logs, root)
-    table = table1(rows, window)
+    rows = audited_rows(root, logs)[1]
+    keep_admittance([rows[i].controller for i in eligible(rows, window)], args.controller,
+                    "movements eligible for Table I")
+    only = None if args.controller == "all" else KEPT
+    table = table1(rows, window, only)
     if out is not None:
-        plot_fig5(rows, logs, out / "fig5_torque_profiles.png", window)
-        plot_fig6(rows, out / "fig6_generations.png")
+        plot_fig5(rows, logs, out / "fig5_torque_profiles.png", window, controllers=only)
+        plot_fig6([r for r in rows if only is None or r.controller in only],
+                  out / "fig6_generations.png")
         print(f"wrote {out / 'fig5_torque_profiles.png'} and {out / 'fig6_generations.png'}",
               file=sys.stderr)
     if args.json:
@@ -154,6 +160,8 @@ def sysid_report(cfg, logs) -> dict:
         "kd": c.kd, "kd_sd": c.kd_sd, "kd_ci": [c.D_mA_ci[0] * 1e-3 * kt, c.D_mA_ci[1] * 1e-3 * kt],
         "P_mA_per_rad": c.P_mA, "P_mA_per_rad_sd": c.P_mA_sd,
         "D_mA_per_rad_s": c.D_mA, "D_mA_per_rad_s_sd": c.D_mA_sd,
+        "P_mA_per_rad_p10_p90": list(c.P_mA_spread), "D_mA_per_rad_s_p10_p90": list(c.D_mA_spread),
+        "current_limit": c.current_limit, "n_files_at_current_limit": c.n_files_at_limit,
         "delay_samples": c.delay_samples, "admittance_law": c.law, "gain_map": c.gain_map,
         "controller_r2": c.r2, "controller_n_files": c.n_files,
         "r2_candidates": c.r2_candidates, "current_max_abs": c.current_max_abs,
@@ -167,6 +175,9 @@ def cmd_sysid(args: argparse.Namespace) -> int:
     fig = prepare_out_file(args.boundary_figure, (".png",), "--boundary-figure")
     _, logs = _read_folder(args.dir, args.skip_bad)
     unique = _unique_movements(logs)
+    from wristsim.cli.logs_audit import admittance_only
+
+    unique = admittance_only(unique, args.controller)
     report = sysid_report(cfg, unique)
     if fig is not None:
         import numpy as np
@@ -196,13 +207,19 @@ def cmd_sysid(args: argparse.Namespace) -> int:
     print(f"controller ({r['controller_n_files']} files): admittance law {r['admittance_law']}, "
           f"gains {r['gain_map']}, lag {r['delay_samples']} rows, median r2 "
           f"{r['controller_r2']:.4f}")
-    print(f"  P = {r['P_mA_per_rad']:.0f} ± {r['P_mA_per_rad_sd']:.0f} mA/rad -> control.kp = "
-          f"{r['kp']:.4g} Nm/rad (motor side; CI of the median {r['kp_ci'][0]:.4g}.."
-          f"{r['kp_ci'][1]:.4g})")
-    print(f"  D = {r['D_mA_per_rad_s']:.1f} ± {r['D_mA_per_rad_s_sd']:.1f} mA/(rad/s) -> "
-          f"control.kd = {r['kd']:.3g} Nms/rad (CI {r['kd_ci'][0]:.3g}..{r['kd_ci'][1]:.3g})")
+    P10, P90 = r["P_mA_per_rad_p10_p90"]
+    D10, D90 = r["D_mA_per_rad_s_p10_p90"]
+    print(f"  P = {r['P_mA_per_rad']:.0f} ± {r['P_mA_per_rad_sd']:.0f} mA/rad (median ± per-file "
+          f"sd; files 10..90 % {P10:.0f}..{P90:.0f}) -> control.kp = {r['kp']:.4g} Nm/rad "
+          f"(motor side; CI of the median {r['kp_ci'][0]:.4g}..{r['kp_ci'][1]:.4g})")
+    print(f"  D = {r['D_mA_per_rad_s']:.1f} ± {r['D_mA_per_rad_s_sd']:.1f} mA/(rad/s) (files "
+          f"10..90 % {D10:.1f}..{D90:.1f}) -> control.kd = {r['kd']:.3g} Nms/rad (CI "
+          f"{r['kd_ci'][0]:.3g}..{r['kd_ci'][1]:.3g})")
     clamp = "none reached" if r["clamp_current"] is None else f"{r['clamp_current']:.3f} A"
-    print(f"  largest |current| {r['current_max_abs']:.3f} A; clamp: {clamp}")
+    n_lim, lim = r["n_files_at_current_limit"], r["current_limit"]
+    reach = (f"REACHES rig.current_limit = {lim:g} A in {n_lim} files (rows at it left out)"
+             if n_lim else f"below rig.current_limit = {lim:g} A")
+    print(f"  largest |current| {r['current_max_abs']:.3f} A, {reach}; plateau found: {clamp}")
     print(f"plant behind the sensor ({r['plant_n_files']} files, {r['plant_n_rows']} moving "
           f"rows, median r2 {r['plant_r2']:.3f}):")
     for key, unit in (("inertia_behind_sensor", "kg m^2"), ("damping", "Nms/rad"),
@@ -314,9 +331,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_predict(args: argparse.Namespace) -> int:
     """Simulated metrics at every logged movement's gains, with scores and a scatter figure."""
+    from wristsim.cli.logs_audit import audited_rows, keep_admittance
     from wristsim.plots.predict import plot_prediction
     from wristsim.riglogs.predict import predict_gains, score
-    from wristsim.riglogs.stats import summarize
 
     cfg = config_from_args(args)
     fig = prepare_out_file(args.out, (".png",))
@@ -324,8 +341,10 @@ def cmd_predict(args: argparse.Namespace) -> int:
         raise UsageError("--subjects must be >= 10")
     check_population(args.population)
     root, logs = _read_folder(args.dir, args.skip_bad)
-    rows = [r for r, lg in zip(summarize(logs, root), logs, strict=True)
+    rows = [r for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)
             if r.kind == "movement" and lg.B_y is not None and lg.K_y is not None]
+    keep = keep_admittance([r.controller for r in rows], args.controller)
+    rows = [r for r, k in zip(rows, keep, strict=True) if k]
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
     pairs = sorted({gains[str(root / r.path)] for r in rows})
     pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], args.population,
@@ -355,6 +374,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     """Add ``logs``, ``sysid``, ``replay``, ``calibrate`` and ``predict`` to the CLI."""
+    from wristsim.cli.logs_audit import add_controller_option
+
     p = sub.add_parser("logs", help="read rig / hardware-in-the-loop movement logs")
     logs_sub = p.add_subparsers(dest="logs_command", required=True, metavar="SUBCOMMAND")
     q = logs_sub.add_parser("summary", help="one row per movement log under DIR")
@@ -369,7 +390,12 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     q.add_argument("--benchmark-movements", metavar="FIRST:LAST",
                    help="only these movement numbers of the benchmark sessions (e.g. 3:7)")
     q.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")
+    add_controller_option(q)
     q.set_defaults(logs_handler=cmd_logs_table1)
+    from wristsim.cli.logs_audit import register_logs_audit  # logs audit
+    register_logs_audit(logs_sub, _read_folder)
+    from wristsim.cli.logs_boundary import register_logs_boundary  # logs boundary
+    register_logs_boundary(logs_sub)
     handlers["logs"] = lambda args: args.logs_handler(args)
 
     p = add_command(sub, handlers, "sysid", cmd_sysid,
@@ -380,6 +406,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--boundary-figure", metavar="FILE.png",
                    help="the sampled passivity boundary of the identified rig within the "
                         "evidence's uncertainty (box from --config)")
+    add_controller_option(p)
 
     p = add_command(sub, handlers, "replay", cmd_replay,
                      help="replay a log on the rig model (logged current and torque)")
@@ -412,4 +439,5 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--out", metavar="FILE.png", help="scatter figure of predicted vs logged")
     p.add_argument("--json", action="store_true",
                    help="print a JSON array (the per-subject scores go to stderr)")
+    add_controller_option(p)
     p.add_argument("--skip-bad", action="store_true", help="skip malformed files, list them")

@@ -30,7 +30,7 @@ def _probe_progress(tick: int, n_ticks: int) -> None:
 
 def cmd_passivity(args: argparse.Namespace) -> int:
     """Verdict and margin for each ``--gains B K`` pair."""
-    from wristsim.passivity import margin
+    from wristsim.passivity import MARGIN_UNITS, margin
 
     cfg = config_from_args(args)
     pairs = gain_pairs(args.gains)
@@ -42,7 +42,7 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    unit = "(eq. 4 left side)" if crit == "paper" else "Nms/rad"
+    unit = MARGIN_UNITS[crit]
     print(f"criterion: {crit}   margin unit: {unit}")
     print(f"{'B [Nms/rad]':>12} {'K [Nm/rad]':>12} {'passive':>8} {'margin':>12}")
     for r in rows:

@@ -1,9 +1,11 @@
 """Figures as PNG files (matplotlib, no display): the Z-width plots.
 
 :func:`zwidth_figure` draws the paper's Fig. 3 (eq. 4's boundary for several inner-loop
-gain sets, passive region shaded) and a second panel comparing the ``paper``, ``exact`` and
-``sampled`` boundaries of the configured rig; :func:`zwidth_curves` gives the same curves
-as rows for a CSV file.
+gain sets, passive region shaded) and a second panel comparing the boundaries of every
+criterion of :data:`~wristsim.passivity.CRITERIA` (``paper``, ``exact``, ``sampled`` and the
+rig optimizer's ``client`` curve ``K_y = c B_y^2``) of the configured rig, each in its colour
+of :data:`~wristsim.colors.CRITERION_COLORS`; :func:`zwidth_curves` gives the same curves as
+rows for a CSV file.
 """
 
 from __future__ import annotations
@@ -112,8 +114,8 @@ def zwidth_figure(cfg: Config, path: str | Path, criterion: str = "paper",
           f"Z-width under the '{criterion}' criterion for several (P, D)\n"
           "(shaded: passive; the paper's Fig. 3 is the 'paper' criterion)", cfg)
     _draw(axes[1], panel2, [mpl(CRITERION_COLORS[cv.label]) for cv in panel2],
-          f"paper vs exact vs sampled, rig defaults: {c.admittance_form}, D on "
-          f"{c.derivative_on},\n{c.rate_hz:g} Hz, delay {c.delay_samples}, "
+          f"{' vs '.join(CRITERIA)}, rig defaults:\n{c.admittance_form}, D on "
+          f"{c.derivative_on}, {c.rate_hz:g} Hz, delay {c.delay_samples}, "
           f"b = {cfg.rig.damping:g} Nms/rad", cfg)
     if overlay is not None:
         K, B, passive = (np.asarray(a) for a in overlay)

@@ -5,6 +5,9 @@ How the paper aggregated (worked out from its raw logs; the README, "Against the
 - ``tau_rms`` is the RMS of the logged interaction torque over the rows of a movement's file
   and ``T_total`` the file's duration (:attr:`wristsim.riglogs.format.MovementLog.tau_rms`,
   :attr:`~wristsim.riglogs.format.MovementLog.T_total`).
+- Only movements the identified controller produced enter, by default: the summary's
+  ``controller`` (:mod:`wristsim.riglogs.audit`) must be one of ``controllers``; the stages
+  are chosen first (the latest session is the latest whatever ran in it), then filtered.
 - Each stage's mean and standard deviation pool the movements of all subjects ("all subjects
   were taken into account in the same mean and deviation"); the sd is the sample sd
   (``ddof = 1``).
@@ -26,7 +29,7 @@ How the paper aggregated (worked out from its raw logs; the README, "Against the
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -51,6 +54,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SummaryRow",
+    "eligible",
     "plot_fig5",
     "plot_fig6",
     "stage_rows",
@@ -77,6 +81,7 @@ class SummaryRow:
     session: str
     kind: str
     copy_of: str | None
+    controller: str | None = None
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -92,12 +97,15 @@ def _int_or_none(text: str | None) -> int | None:
         return None
 
 
-def summarize(logs: Sequence[MovementLog], root: str | Path) -> list[SummaryRow]:
-    """One :class:`SummaryRow` per log, paths relative to ``root``."""
+def summarize(logs: Sequence[MovementLog], root: str | Path,
+              controllers: Sequence[str | None] | None = None) -> list[SummaryRow]:
+    """One :class:`SummaryRow` per log, paths relative to ``root``; ``controllers`` (one per
+    log, :attr:`wristsim.riglogs.audit.Audit.controllers`) fills the ``controller`` column."""
     root = Path(root)
+    controllers = controllers if controllers is not None else [None] * len(logs)
     first: dict[str, str] = {}
     rows = []
-    for log in logs:
+    for log, controller in zip(logs, controllers, strict=True):
         rel = Path(log.path).relative_to(root).as_posix()
         digest = file_digest(log.path)
         copy_of = first.setdefault(digest, rel)
@@ -114,12 +122,13 @@ def summarize(logs: Sequence[MovementLog], root: str | Path) -> list[SummaryRow]
                                individual=ind, K_rig=log.K_rig, B_rig=log.B_rig,
                                tau_rms=log.tau_rms, T_total=log.T_total, n_samples=len(log),
                                session=session, kind=kind,
-                               copy_of=None if copy_of == rel else copy_of))
+                               copy_of=None if copy_of == rel else copy_of,
+                               controller=controller))
     return rows
 
 
-def _eligible(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None
-              ) -> list[int]:
+def eligible(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None
+             ) -> list[int]:
     """Indices of the movements Table I may use: every movement of a subject, the fixed-gain
     ones only from the subject's latest session (and ``benchmark_movements``' numbers)."""
     movement = [i for i, r in enumerate(rows) if r.kind == "movement" and r.subject]
@@ -141,26 +150,34 @@ def _eligible(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] |
     return [i for i in movement if keep(rows[i])]
 
 
+def _kept(rows: Sequence[SummaryRow], idx: list[int], controllers: Collection[str] | None
+          ) -> list[int]:
+    return idx if controllers is None else [i for i in idx if rows[i].controller in controllers]
+
+
 def stage_rows(rows: Sequence[SummaryRow], stage: str,
-               benchmark_movements: tuple[int, int] | None = None) -> list[int]:
-    """Indices of the movements of a Table I stage (module docstring)."""
+               benchmark_movements: tuple[int, int] | None = None,
+               controllers: Collection[str] | None = None) -> list[int]:
+    """Indices of the movements of a Table I stage (module docstring); with ``controllers``
+    only those whose ``controller`` is one of them."""
     spec = {s.label: s for s in LOG_STAGES}
     if stage not in spec:
         raise ValueError(f"unknown stage {stage!r}")
-    idx = _eligible(rows, benchmark_movements)
+    idx = _kept(rows, eligible(rows, benchmark_movements), controllers)
     return [idx[j] for j in spec[stage].select([rows[i] for i in idx])]
 
 
-def table1(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None = None
-           ) -> list[dict]:
+def table1(rows: Sequence[SummaryRow], benchmark_movements: tuple[int, int] | None = None,
+           controllers: Collection[str] | None = None) -> list[dict]:
     """The paper's Table I from the logs: one dict per stage of
     :data:`wristsim.table1.LOG_STAGES`.
 
     Keys: ``stage``, ``n_movements``, ``n_subjects``, ``tau_rms_mean``, ``tau_rms_sd`` [Nm],
     ``T_total_mean``, ``T_total_sd`` [s] (``None`` where a stage has no movements), pooled over
-    the movements of all subjects, sample sd.
+    the movements of all subjects, sample sd. With ``controllers``, only the movements whose
+    ``controller`` is one of them (module docstring).
     """
-    recs = [rows[i] for i in _eligible(rows, benchmark_movements)]
+    recs = [rows[i] for i in _kept(rows, eligible(rows, benchmark_movements), controllers)]
     out = []
     for stage in LOG_STAGES:
         r = pooled_row(stage, recs)
@@ -197,20 +214,21 @@ def table1_text(table: Sequence[dict]) -> str:
 def plot_fig5(rows: Sequence[SummaryRow], logs: Sequence[MovementLog],
               path: str | Path | None = None,
               benchmark_movements: tuple[int, int] | None = None, clip_s: float = 4.0,
-              grid_s: float = 0.01) -> Figure:
+              grid_s: float = 0.01, controllers: Collection[str] | None = None) -> Figure:
     """The paper's Fig. 5 from the logs: mean +- sd torque profile per subject and stage.
 
     Each movement's torque is sampled on a common time grid (``grid_s`` [s], linear
     interpolation of the logged rows) from its start to ``clip_s`` [s] (the paper clipped at
     4 s); mean and sd over each subject's movements of the stage
-    (:func:`wristsim.plots.fig5.fig5` with ``by_subject``).
+    (:func:`wristsim.plots.fig5.fig5` with ``by_subject``); ``controllers`` as for
+    :func:`table1`.
     """
     from wristsim.plots.fig5 import Profiles, fig5, resample
 
     grid = np.arange(0.0, clip_s + 0.5 * grid_s, grid_s)
     panels = {}
     for stage in LOG_STAGES:
-        idx = sorted(stage_rows(rows, stage.label, benchmark_movements),
+        idx = sorted(stage_rows(rows, stage.label, benchmark_movements, controllers),
                      key=lambda i: rows[i].subject)
         prof = [resample(logs[i].t, logs[i].tau, grid) for i in idx]
         panels[stage.label] = Profiles(grid, np.array(prof).reshape(len(idx), grid.size),

@@ -189,8 +189,14 @@ class ControllerFit:
     r2 : float
         Median per-file r2 of the winning candidate; ``r2_candidates`` maps
         ``"law/map/d"`` to each candidate's median r2.
+    P_mA_spread, D_mA_spread : (float, float)
+        10th and 90th percentiles of the per-file values (the spread beside the median).
     current_max_abs : float
         Largest logged |current| [A] (compare with the drive clamp).
+    current_limit : float or None
+        The configured clamp [A] the fit was given.
+    n_files_at_limit : int
+        Files whose largest |current| reaches ``current_limit`` (0 without one).
     clamp_current : float or None
         The plateau |current| [A] where some file shows the drive clamping (those rows are
         left out of the fit), None if no file reaches a plateau.
@@ -222,10 +228,19 @@ class ControllerFit:
     per_file_D_mA: FloatArray
     per_file_r2: FloatArray
     per_file_log: list
+    P_mA_spread: tuple[float, float] = (float("nan"), float("nan"))
+    D_mA_spread: tuple[float, float] = (float("nan"), float("nan"))
+    current_limit: float | None = None
+    n_files_at_limit: int = 0
 
 
 def _sd(x: FloatArray) -> float:
     return float(np.std(x, ddof=1)) if x.size > 1 else 0.0
+
+
+def _p10_p90(x: FloatArray) -> tuple[float, float]:
+    lo, hi = np.percentile(x, [10, 90])
+    return float(lo), float(hi)
 
 
 def _bootstrap_median_ci(x: FloatArray, rng: np.random.Generator, n: int = 2000
@@ -286,6 +301,9 @@ def identify_controller(logs: Sequence[MovementLog], torque_constant: float, *,
     P = np.array([f[1][0] for f in fits]) * 1e3
     D = np.array([f[1][1] for f in fits]) * 1e3
     sd = _sd
+    peaks = np.array([np.max(np.abs(lg.current)) for lg in usable])
+    at_limit = (0 if current_limit is None
+                else int(np.sum(peaks >= current_limit * (1.0 - 1e-9))))
     return ControllerFit(
         law=law, gain_map=gmap, delay_samples=int(d),
         P_mA=float(np.median(P)), P_mA_sd=sd(P), P_mA_ci=_bootstrap_median_ci(P, rng),
@@ -293,10 +311,11 @@ def identify_controller(logs: Sequence[MovementLog], torque_constant: float, *,
         kp=float(np.median(P)) * 1e-3 * torque_constant, kp_sd=sd(P) * 1e-3 * torque_constant,
         kd=float(np.median(D)) * 1e-3 * torque_constant, kd_sd=sd(D) * 1e-3 * torque_constant,
         r2=float(np.median(r2)), r2_candidates=scores,
-        current_max_abs=float(max(np.max(np.abs(lg.current)) for lg in usable)),
+        current_max_abs=float(np.max(peaks)),
         clamp_current=max((f[2] for f in fits if f[2] is not None), default=None),
         n_files=len(usable), per_file_P_mA=P, per_file_D_mA=D, per_file_r2=r2,
-        per_file_log=list(usable))
+        per_file_log=list(usable), P_mA_spread=_p10_p90(P), D_mA_spread=_p10_p90(D),
+        current_limit=current_limit, n_files_at_limit=at_limit)
 
 
 def smooth_derivatives(log: MovementLog, window: int = SG_WINDOW
