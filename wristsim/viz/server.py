@@ -73,10 +73,14 @@ def check_grpc_url(url: str) -> str:
 
 
 def listening(port: int) -> bool:
-    """Whether something accepts TCP connections on 127.0.0.1:``port`` (0.2 s timeout)."""
+    """Whether something accepts TCP connections on 127.0.0.1:``port`` (0.2 s timeout).
+
+    A port of the ephemeral range that nothing listens on can still "accept": the kernel may
+    give the probe that very port as its source, and the socket connects to itself (TCP
+    simultaneous open). Such a self-connection is not a listener."""
     try:
-        with socket.create_connection((_HOST, port), timeout=0.2):
-            return True
+        with socket.create_connection((_HOST, port), timeout=0.2) as s:
+            return s.getsockname() != s.getpeername()
     except OSError:
         return False
 
