@@ -93,9 +93,14 @@ class Lines:
 
 
 def _alive(p: psutil.Process) -> bool:
+    """Whether any thread of ``p`` still runs. A killed multi-threaded process shows its
+    leader as a zombie while its other threads (which may hold its sockets) are still being
+    torn down: only a zombie with no thread left in ``/proc/PID/task`` is dead."""
     try:
-        return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
-    except psutil.NoSuchProcess:
+        if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+            return True
+        return len(os.listdir(f"/proc/{p.pid}/task")) > 1
+    except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
         return False
 
 

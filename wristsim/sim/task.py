@@ -14,11 +14,11 @@ then the extension target appears, and the same again. Metrics:
 A movement also ends, flagged with its ``reason``, when (checked every tick, first wins):
 
 - ``"range_of_motion"``: ``|q|`` within ``task.rom_margin`` of the mechanical stops;
-- ``"velocity"``: ``|qdot| > task.velocity_limit``;
+- ``"velocity"``: ``|qvel| > task.velocity_limit``;
 - ``"oscillation"``: ``task.oscillation_reversals`` velocity reversals, each after a peak
   speed above ``task.oscillation_velocity``, within ``task.oscillation_window``;
 - ``"energy"``: the Hannaford-Ryu passivity observer, eq. (T2),
-  ``E_k = E_{k-1} + T tau_k qdot_k`` (energy that entered the robot through the flange,
+  ``E_k = E_{k-1} + T tau_k qvel_k`` (energy that entered the robot through the flange,
   J), falls below ``-task.energy_bound``: the robot returned more energy than it received;
 - ``"timeout"``: ``task.timeout`` reached (not unstable, but penalized).
 
@@ -169,18 +169,18 @@ class Task:
     def done(self) -> NDArray[np.bool_]:
         return ~self.active
 
-    def update(self, t: float, q: ArrayLike, qdot: ArrayLike, tau: ArrayLike) -> None:
+    def update(self, t: float, q: ArrayLike, qvel: ArrayLike, tau: ArrayLike) -> None:
         """Advance one controller tick at time ``t`` [s].
 
         Parameters
         ----------
-        q, qdot : handler angle [rad] and velocity [rad/s].
+        q, qvel : handler angle [rad] and velocity [rad/s].
         tau : measured flange torque [Nm].
         """
         c = self.cfg.task
-        q, qdot, tau = (np.asarray(a, dtype=float) for a in (q, qdot, tau))
+        q, qvel, tau = (np.asarray(a, dtype=float) for a in (q, qvel, tau))
         act = self.active
-        self.energy += np.where(act, self.T * tau * qdot, 0.0)                    # (T2)
+        self.energy += np.where(act, self.T * tau * qvel, 0.0)                    # (T2)
         self._in_band = np.abs(q - self.target) <= c.tolerance
         self.dwell_ticks = np.where(self._in_band & act, self.dwell_ticks + 1, 0)
         # the band was first seen (dwell_ticks - 1) periods ago: held long enough?
@@ -190,8 +190,8 @@ class Task:
         finished = reached & (self.phase >= 2)
 
         # oscillation: ring buffer of the last R reversal times per world
-        sign = np.sign(qdot)
-        self.peak_speed = np.maximum(self.peak_speed, np.abs(qdot))
+        sign = np.sign(qvel)
+        self.peak_speed = np.maximum(self.peak_speed, np.abs(qvel))
         rev = act & (sign != 0) & (self.prev_sign != 0) & (sign != self.prev_sign) \
             & (self.peak_speed > c.oscillation_velocity)
         idx = np.nonzero(rev)[0]
@@ -201,7 +201,7 @@ class Task:
         self.prev_sign = np.where(sign != 0, sign, self.prev_sign)
         oscillating = (t - self._reversals.min(axis=1)) <= c.oscillation_window
 
-        conds = [np.abs(q) >= self._rom_limit, np.abs(qdot) > c.velocity_limit, oscillating,
+        conds = [np.abs(q) >= self._rom_limit, np.abs(qvel) > c.velocity_limit, oscillating,
                  energy_bound_exceeded(self.cfg, self.energy),
                  np.full(self.n, t >= c.timeout - 0.5 * self.T)]
         code = np.select(conds, np.arange(1, len(conds) + 1), 0)        # first listed wins
