@@ -21,10 +21,11 @@ import functools
 import os
 import signal
 import socket
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any, Protocol
 from urllib.parse import urlsplit
 
@@ -34,8 +35,16 @@ from wristsim.children import die_with_parent
 from wristsim.config import Config
 from wristsim.errors import InputError
 
-__all__ = ["CONNECT_TIMEOUT_S", "Executor", "SchedulerError", "check_scheduler",
-           "evaluate_batch", "make_executor", "parse_scheduler"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "Executor",
+    "SchedulerError",
+    "check_scheduler",
+    "evaluate_batch",
+    "executor_for",
+    "make_executor",
+    "parse_scheduler",
+]
 
 #: Seconds to wait for an existing Dask scheduler to answer [s].
 CONNECT_TIMEOUT_S = 5.0
@@ -315,3 +324,20 @@ def make_executor(processes: int | None, workers: int | None, scheduler: str | N
     if processes == 0:
         return _Inline()
     return _LocalPool(processes or os.cpu_count() or 1)
+
+
+@contextmanager
+def executor_for(executor: Executor | None, processes: int | None, workers: int | None,
+                 scheduler: str | None) -> Iterator[Executor]:
+    """``executor`` as given (its caller closes it), or one made by :func:`make_executor`
+    and closed on leaving: at once (``abort``) if the block raised, Ctrl-C included."""
+    if executor is not None:
+        yield executor
+        return
+    ex = make_executor(processes, workers, scheduler)
+    try:
+        yield ex
+    except BaseException:
+        ex.close(abort=True)
+        raise
+    ex.close()

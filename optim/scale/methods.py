@@ -42,7 +42,7 @@ from optim.ledger import LEDGER_NAME, Ledger
 from optim.lock import FolderLock
 from optim.pareto import hypervolume, hypervolume_curve
 from optim.protocol import EvalRequest, scatter_seed
-from optim.scale.executors import Executor, make_executor
+from optim.scale.executors import Executor, executor_for
 from optim.scale.spec import SweepSpec
 from optim.scale.sweep import run_sweep
 from wristsim.config import Config
@@ -263,19 +263,11 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out):
         # one executor for the sweep and the reference grid
-        own = executor is None
-        ex = make_executor(processes, workers, scheduler) if executor is None else executor
-        try:
+        with executor_for(executor, processes, workers, scheduler) as ex:
             run_sweep(out, spec, cfg, executor=ex, progress=progress)
             with Ledger(out / LEDGER_NAME, create=False) as ledger:
                 _run_grid(ledger, spec.config(cfg), spec, criterion, grid, ex, progress)
                 summary, curves = _analyse(ledger, methods, budget, criterion)
-        except BaseException:
-            if own:
-                ex.close(abort=True)
-            raise
-        if own:
-            ex.close()
     rng = np.random.default_rng(boot_seed)
     files = {"json": out / "methods.json", "md": out / "methods.md",
              "figure": out / "methods_hv.png"}

@@ -42,7 +42,7 @@ from optim.lock import FolderLock
 from optim.optimizers import factory
 from optim.protocol import EvalRequest
 from optim.runner import Lockstep, Run, resume_config, subject_record
-from optim.scale.executors import Executor, make_executor
+from optim.scale.executors import Executor, executor_for
 from optim.scale.parquet import PARQUET_NAME, export_parquet
 from optim.scale.progress import Progress, fmt_time
 from optim.scale.spec import RunKey, SweepError, SweepSpec
@@ -277,17 +277,8 @@ def run_sweep(out: Path, spec: SweepSpec | None = None, cfg: Config | None = Non
     t0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out):
-        own = executor is None
-        ex = make_executor(processes, workers, scheduler) if executor is None else executor
-        try:
-            res = _run(out, spec, cfg, resume, ex, progress, t0)
-        except BaseException:
-            if own:
-                ex.close(abort=True)
-            raise
-        if own:
-            ex.close()
-        return res
+        with executor_for(executor, processes, workers, scheduler) as ex:
+            return _run(out, spec, cfg, resume, ex, progress, t0)
 
 
 def _run(out: Path, spec: SweepSpec | None, cfg: Config | None, resume: bool,
