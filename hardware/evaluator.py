@@ -3,7 +3,10 @@
 Implements :class:`optim.protocol.Evaluator` over a :class:`hardware.session.RigSession`.
 For each request: the gains are checked against the run's passivity criterion (a
 non-passive controller is refused unless the run allows it); the operator is asked to start
-the movement (``auto``: no prompt); the movement runs; its CSV goes to ``logs/`` next to the
+the movement (``auto``: no prompt); the configured benchmark (``optim.fixed_B``,
+``optim.fixed_K``, the paper's reference) passes the gate whatever the criterion says, marked
+in the movement log (``gate``) and the summary line when the criterion rejects it; the
+movement runs; its CSV goes to ``logs/`` next to the
 ledger; a one-line summary is printed; the outcome is yielded, and the runner writes it to
 the ledger before the next movement starts.
 
@@ -20,6 +23,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TextIO
 
+from hardware.loop import is_benchmark
 from hardware.session import RigSession
 from hardware.supervisor import RIG_FAULTS
 from optim.protocol import EvalOutcome, EvalRequest
@@ -93,10 +97,14 @@ class RigEvaluator:
             run = self.session.movement(req.B, req.K, log, meta, subject=req.subject,
                                         rng=[req.seed], criterion=self.criterion,
                                         allow_non_passive=self.allow_non_passive)
+            through = not self.allow_non_passive and not run.margin >= 0 and is_benchmark(
+                self.session.cfg, req.B, req.K)
             res = run.result
             f = res.outcome_fields()
             if self.progress is not None:
                 stop = f" stopped by {res.stopped_by}" if res.stopped_by else ""
+                if through:
+                    stop += f" (benchmark, not passive under '{self.criterion}': let through)"
                 print(f"g{req.generation:02d} i{req.individual:02d} B={req.B:.4g} "
                       f"K={req.K:.4g} tau_rms={f['tau_rms']:.4f} Nm T_total="
                       f"{f['T_total']:.2f} s {f['reason'] or 'completed'}{stop} "

@@ -227,6 +227,9 @@ def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
                 allow_non_passive: bool = False) -> float:
     """The passivity margin of ``(B, K)``, refused if negative. Called before anything moves.
 
+    The configured benchmark (:func:`is_benchmark`, the paper's reference) passes whatever
+    its margin: the caller marks it (:func:`benchmark_note`).
+
     Parameters
     ----------
     cfg : Config
@@ -245,12 +248,29 @@ def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
     Raises
     ------
     NonPassiveRefused
-        The margin is negative and ``allow_non_passive`` is False.
+        The margin is negative, ``allow_non_passive`` is False and the gains are not the
+        configured benchmark.
     """
     crit = criterion or cfg.passivity.criterion
     m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
-    _refuse_non_passive(B, K, crit, m, allow_non_passive)
+    _refuse_non_passive(B, K, crit, m, allow_non_passive or is_benchmark(cfg, B, K))
     return m
+
+
+def is_benchmark(cfg: Config, B: float, K: float) -> bool:
+    """Whether ``(B, K)`` is the configured benchmark ``(optim.fixed_B, optim.fixed_K)``: the
+    paper's reference controller, which runs as configured whatever the criterion says of it
+    (it is marked non-passive in the ledger and the movement log when the criterion rejects
+    it)."""
+    return bool(np.isclose(B, cfg.optim.fixed_B, rtol=1e-12, atol=0.0)
+                and np.isclose(K, cfg.optim.fixed_K, rtol=1e-12, atol=0.0))
+
+
+def benchmark_note(B: float, K: float, crit: str, m: float) -> str:
+    """The ledger event and log line of a non-passive benchmark let through the gate."""
+    return (f"the configured benchmark B = {B:g} Nms/rad, K = {K:g} Nm/rad is not passive "
+            f"under the '{crit}' criterion (margin {m:.3g}): let through the gate as the "
+            "paper's reference")
 
 
 def _refuse_non_passive(B: float, K: float, crit: str, m: float,
@@ -293,7 +313,7 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
         check_gains(cfg, B, K, criterion, allow_non_passive)
     else:
         _refuse_non_passive(B, K, criterion or cfg.passivity.criterion, passivity_margin,
-                            allow_non_passive)
+                            allow_non_passive or is_benchmark(cfg, B, K))
     if abs(theta0) > cfg.hardware.start_tolerance:
         raise StartRefused(f"the handler is at {theta0:.3f} rad: bring it within "
                            f"{cfg.hardware.start_tolerance:g} rad of neutral to start")

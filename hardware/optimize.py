@@ -16,29 +16,40 @@ import numpy as np
 
 from hardware.emulator.faults import Fault
 from hardware.evaluator import RigEvaluator
-from hardware.loop import NonPassiveRefused, check_gains
+from hardware.loop import NonPassiveRefused, benchmark_note
 from hardware.session import RigSession
 from optim.ledger import LEDGER_NAME, Ledger
-from optim.runner import Run, drive, resume_config, subject_record
+from optim.runner import Run, check_start, drive, resume_config, subject_record
 from wristsim.config import Config
+from wristsim.passivity import margin
 from wristsim.sim.populations import sample_subjects
 
-__all__ = ["HARDWARE_KEYS", "rig_optimize"]
+__all__ = ["BENCHMARK_EVENT", "HARDWARE_KEYS", "rig_optimize"]
 
 #: config keys a resumed rig session may change (the bus the rig is on today)
 HARDWARE_KEYS = ("interface", "channel")
 #: the ledger event that records a run's ``--allow-non-passive``
 _ALLOW_EVENT = "rig: --allow-non-passive"
+#: the ledger event that records a non-passive configured benchmark let through the gate
+BENCHMARK_EVENT = "rig: benchmark"
 
 
-def _check_mode(cfg: Config, allow_non_passive: bool) -> None:
+def _check_mode(cfg: Config, allow_non_passive: bool) -> str | None:
+    """Refuse a mode that may send non-passive controllers without ``allow_non_passive``.
+    The fixed mode runs the configured benchmark (the paper's reference), which the gate lets
+    through whatever the criterion says: returned is the note to record when the criterion
+    rejects it (None if it is passive)."""
     mode = cfg.optim.mode
     if mode in ("unconstrained", "penalty") and not allow_non_passive:
         raise NonPassiveRefused(f"mode {mode!r} may send controllers the "
                                 f"'{cfg.passivity.criterion}' criterion calls non-passive to "
                                 "the rig: refused without --allow-non-passive")
     if mode == "fixed":
-        check_gains(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, None, allow_non_passive)
+        B, K, crit = cfg.optim.fixed_B, cfg.optim.fixed_K, cfg.passivity.criterion
+        m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
+        if not m >= 0:
+            return benchmark_note(B, K, crit, m)
+    return None
 
 
 def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = None,
@@ -75,6 +86,7 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
         if cfg is None:
             raise ValueError("a new run needs a config")
         _check_mode(cfg, allow_non_passive)            # before anything is written
+        check_start(cfg, cfg.optim.mode, cfg.passivity.criterion)
     out.mkdir(parents=True, exist_ok=True)
     ledger = Ledger(out / LEDGER_NAME)
     try:
@@ -86,6 +98,11 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
             f"{run.subject_info['population']}#{run.subject_info['subject_seed']}")
         ledger.event(run.run_id, f"rig session on {run.cfg.hardware.interface}:"
                      f"{run.cfg.hardware.channel}")
+        note = _check_mode(run.cfg, True)
+        if note is not None:
+            ledger.event(run.run_id, f"{BENCHMARK_EVENT}: {note}")
+            if progress is not None:
+                print(note, file=progress, flush=True)
         with RigSession(run.cfg, faults, realtime) as session:
             evaluator = RigEvaluator(session, out / "logs", run.mode, run.criterion,
                                      allow_non_passive=allow_non_passive, prompt=prompt,

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from hardware.emulator.faults import Fault
-from hardware.loop import MovementResult, check_gains, run_movement
+from hardware.loop import MovementResult, benchmark_note, check_gains, is_benchmark, run_movement
 from hardware.rig import FLAGS, CanRig, SimRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
@@ -126,6 +126,9 @@ class RigSession:
         m = passivity_margin
         if m is None:
             m = check_gains(cfg, B, K, criterion, allow_non_passive)
+        crit = criterion or cfg.passivity.criterion
+        gate = ({"gate": benchmark_note(B, K, crit, m)}
+                if not m >= 0 and not allow_non_passive and is_benchmark(cfg, B, K) else {})
         start_tick = 0
         if self.bench is not None:
             if subject is None or rng is None:
@@ -152,7 +155,7 @@ class RigSession:
         rows = res.rows
         meta = {"B_y [Nms/rad]": float(B), "K_y [Nm/rad]": float(K),
                 "rate_hz": cfg.control.rate_hz, **meta,
-                "passive": bool(m >= 0), "stopped_by": res.stopped_by,
+                "passive": bool(m >= 0), **gate, "stopped_by": res.stopped_by,
                 "source": "emulated-rig" if self.emulated else "rig",
                 "paced": "realtime" if self.realtime else "free-running",
                 "margin": m, "stop_latency_periods": latency,

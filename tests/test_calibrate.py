@@ -15,6 +15,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import HEALTHY_FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
@@ -35,11 +36,12 @@ TRUE_FLEXION, TRUE_EXTENSION = 0.30, -0.15
 
 @pytest.fixture(scope="module")
 def truth():
-    """12 benchmark movements of 4 ``healthy`` subjects at known task targets."""
+    """12 benchmark movements of 4 first-reading ``healthy`` subjects (no scatter: the truth
+    the checks below were derived on) at known task targets."""
     cfg = load_config(PRESET, overrides={"task.target_flexion": TRUE_FLEXION,
                                          "task.target_extension": TRUE_EXTENSION})
     who = np.repeat(np.arange(4), 3)
-    worlds = sample_subjects(np.random.default_rng(5), 4, "healthy").take(who)
+    worlds = sample_subjects(np.random.default_rng(5), 4, HEALTHY_FIRST_READING).take(who)
     logs = simulate_logs(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
                          list(range(len(worlds))))
     return cfg, "healthy", logs, [f"S{i}" for i in who]
@@ -106,7 +108,7 @@ def test_measure_task_recovers_the_hold(tmp_path):
     cfg = load_config(PRESET, overrides={"task.hold_time": hold, "task.tolerance": tol,
                                          "task.target_flexion": TRUE_FLEXION,
                                          "task.target_extension": TRUE_EXTENSION})
-    worlds = sample_subjects(np.random.default_rng(3), 6, "healthy")
+    worlds = sample_subjects(np.random.default_rng(3), 6, HEALTHY_FIRST_READING)
     logs = simulate_logs(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds, list(range(6)))
     ok = [i for i, log in enumerate(logs) if log.metadata["reason"] == ""]
     assert len(ok) >= 4

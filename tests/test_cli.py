@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
@@ -32,6 +33,8 @@ from wristsim.sim.populations import load_population, sample_subjects
 from wristsim.sim.subjects import Subjects
 
 CFG = load_config()
+#: the soft rig the probe tests' pairs were chosen on (passive under `sampled` there)
+CFG_FR = load_config(FIRST_READING)
 EPS = float(np.finfo(float).eps)
 
 
@@ -206,7 +209,8 @@ def test_zwidth_empirical_overlays_the_probe(capsys, tmp_path):
     accuracy in tests/test_probe.py)."""
     out = tmp_path / "z" / "e.png"
     code, text, err = run(capsys, "zwidth", "--empirical", "--quiet", "--out", str(out),
-                          "--set", "optim.B_min=0.2", "--set", "optim.K_min=1",
+                          "--config", str(FIRST_READING), "--set", "optim.B_min=0.2",
+                          "--set", "optim.K_min=1",
                           "--set", "sim.timestep=0.01")
     assert code == 0 and err == ""               # --quiet: no progress lines
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.with_suffix(".csv").is_file()
@@ -218,14 +222,15 @@ def test_zwidth_empirical_overlays_the_probe(capsys, tmp_path):
 def test_probe_json_against_the_sampled_prediction(capsys):
     """Noise-free probe of a passive and a non-passive pair (margin -0.021 Nms/rad)."""
     pairs = [(0.5, 1.0), (0.001, 0.1)]
-    argv = ["probe", "--json", "--set", "sensor.noise_std=0", "--set",
+    argv = ["probe", "--json", "--config", str(FIRST_READING), "--set", "sensor.noise_std=0",
+            "--set",
             "rig.encoder_counts_per_rev=0"]
     for b, k in pairs:
         argv += ["--gains", repr(b), repr(k)]
     code, out, err = run(capsys, *argv)
     assert code == 0 and err == ""                  # --json: no progress on stderr either
     rows = json.loads(out)
-    cfg = CFG.with_overrides({"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0})
+    cfg = CFG_FR.with_overrides({"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0})
     for r, (b, k) in zip(rows, pairs, strict=True):
         assert (r["B"], r["K"]) == (b, k)
         w = np.array(r["frequencies_rad_s"])
@@ -245,7 +250,8 @@ def test_probe_json_against_the_sampled_prediction(capsys):
 
 
 def test_probe_text(capsys):
-    code, out, err = run(capsys, "probe", "--gains", "0.5", "1", "--seed", "3")
+    code, out, err = run(capsys, "probe", "--gains", "0.5", "1", "--seed", "3", "--config",
+                         str(FIRST_READING))
     assert code == 0 and "error" not in err          # stderr: the probe's progress
     lines = out.splitlines()
     assert lines[0].startswith("B = 0.5 Nms/rad, K = 1 Nm/rad: ")
@@ -258,7 +264,7 @@ def test_probe_text(capsys):
     w = 2 * np.pi / (np.array([3, 4, 6, 10, 25, 100, 400]) * CFG.control.period)
     np.testing.assert_allclose(table[:7, 0], w, rtol=5.0001e-3)      # 3 significant digits
     # Re Z_T printed with 4 decimals: within 5e-5 Nms/rad of the prediction
-    np.testing.assert_allclose(table[:7, 2], sampled_impedance(CFG, 0.5, 1.0, w).real,
+    np.testing.assert_allclose(table[:7, 2], sampled_impedance(CFG_FR, 0.5, 1.0, w).real,
                                rtol=0, atol=5.0001e-5)
     assert np.all(table[:, 1] >= 0)
 
@@ -289,7 +295,8 @@ def test_trial_json_is_run_movements_with_the_same_seeds(capsys):
     code, text, _ = run(capsys, "trial", "--gains", "0.5", "1", "--n", "2",
                         "--subject-seed", "3", "--seed", "4")
     lines = text.splitlines()
-    assert lines[0].startswith("B = 0.5 Nms/rad, K = 1 Nm/rad: passive under the")
+    # the benchmark is outside the default criterion (client): re-derived for the defaults
+    assert lines[0].startswith("B = 0.5 Nms/rad, K = 1 Nm/rad: NOT passive under the 'client'")
     assert lines[1].split()[:3] == ["world", "tau_rms", "[Nm]"]
     for i, line in enumerate(lines[2:]):
         cells = line.split()
@@ -350,7 +357,7 @@ def test_optimize_out_creates_missing_parents(capsys, tmp_path):
     assert code == 0, err
     for name in ("ledger.sqlite", "run1.rrd", "run1_fig6.png", "run1_fig5.png"):
         assert (out / name).stat().st_size > 0, name
-    assert text.startswith("run 1 (constrained, criterion sampled, seed 3): 2 movements")
+    assert text.startswith("run 1 (constrained, criterion client, seed 3): 2 movements")
 
 
 # -- the installed console script, run from another folder ---------------------------------

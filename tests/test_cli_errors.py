@@ -23,6 +23,7 @@ from pathlib import Path
 
 import mpmath
 import pytest
+from conftest import FIRST_READING
 
 import wristsim
 from wristsim.cli.common import GAIN_RANGE
@@ -339,8 +340,11 @@ def test_passivity_at_the_range_corners_is_exact(capsys, form, der):
     """At the four corners of ``GAIN_RANGE``, for every admittance form: no floating-point
     warning, and each criterion's verdict is the exact one (and the sampled margin is the
     50-digit margin to 1e-6)."""
-    cfg = load_config(overrides={"control.admittance_form": form, "control.derivative_on": der})
-    argv = [a for B, K in CORNERS for a in ("--gains", repr(B), repr(K))]
+    # the 50-digit reference was derived for the first-reading rig (its preset, explicitly)
+    cfg = load_config(FIRST_READING, overrides={"control.admittance_form": form,
+                                                "control.derivative_on": der})
+    argv = [*(a for B, K in CORNERS for a in ("--gains", repr(B), repr(K))),
+            "--config", str(FIRST_READING)]
     for criterion in ("paper", "exact", "sampled"):
         with warnings.catch_warnings():
             warnings.simplefilter("error")

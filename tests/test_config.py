@@ -66,12 +66,12 @@ def test_defaults_load_and_equal_the_parameter_files():
 def test_dotted_overrides_apply_and_leave_the_rest():
     base = load_config()
     over = {"control.kp": 0.02, "control.admittance_form": "paper", "optim.pop_size": 7,
-            "optim.log_scale": False, "rig.damping": 0, "sensor.cutoff_hz": 50}
+            "optim.log_scale": True, "rig.damping": 0, "sensor.cutoff_hz": 50}
     cfg = load_config(overrides=over)
     assert cfg.control.kp == 0.02
     assert cfg.control.admittance_form == "paper"
     assert cfg.optim.pop_size == 7 and type(cfg.optim.pop_size) is int
-    assert cfg.optim.log_scale is False
+    assert cfg.optim.log_scale is True                 # the default is linear (the logged box)
     assert cfg.rig.damping == 0.0 and type(cfg.rig.damping) is float   # int accepted as float
     assert cfg.sensor.cutoff_hz == 50.0
     changed = {f"{s}.{k}" for s in SECTIONS for k, v in cfg.to_dict()[s].items()
@@ -127,8 +127,8 @@ BAD = [
     ({"control.": 1}, ["'control.'", "section.key"]),
     ({"a.b.c": 1}, ["'a.b.c'", "section.key"]),
     ({"optim.B_min": 2.0}, ["optim box is empty", "B in [2, 1]"]),
-    ({"optim.K_min": 10.0}, ["optim box is empty", "K in [10, 10]"]),
-    ({"optim.B_max": 1e-5}, ["optim box is empty", "B in [0.0001, 1e-05]"]),
+    ({"optim.K_min": 10.0}, ["optim box is empty", "K in [10, 1.6]"]),           # default K_max
+    ({"optim.B_max": 1e-5}, ["optim box is empty", "B in [0.05, 1e-05]"]),     # default B_min
 ]
 
 

@@ -51,6 +51,7 @@ import numpy as np
 import pytest
 
 from optim.ledger import LEDGER_NAME, Ledger
+from optim.protocol import scatter_seed
 from wristsim.cli.main import main
 from wristsim.config import load_config
 from wristsim.sim.movements import run_movements
@@ -137,17 +138,21 @@ def test_movements_do_not_depend_on_threads_or_batch_order(golden_run):
     out, _ = golden_run
     cfg = load_config(overrides={"optim.seed": 1})
     with Ledger(out / LEDGER_NAME) as ledger:
-        rows, subjects = [], []
+        rows, subjects, scatter = [], [], []
         for run_id in range(1, 7):
-            params = ledger.run(run_id)["subject"]["parameters"]
+            info = ledger.run(run_id)["subject"]
             for e in ledger.evaluations(run_id):
                 rows.append(e)
-                subjects.append(params)
+                subjects.append(info["parameters"])
+                # the default population scatters movement to movement: its seed, as drawn
+                scatter.append(scatter_seed(tuple(e["seed"]), info.get("subject_seed", 0),
+                                            info.get("index", 0)))
     assert len(rows) == 2 * (cfg.optim.fixed_movements + 2 * 2 * 3)
-    rows, subjects = rows[::-4], subjects[::-4]
+    rows, subjects, scatter = rows[::-4], subjects[::-4], scatter[::-4]
     batch = Subjects(**{k: [s[k] for s in subjects] for k in Subjects.field_names()})
     res = run_movements(cfg, [e["B"] for e in rows], [e["K"] for e in rows], batch,
-                        [tuple(e["seed"]) for e in rows], record=False, nthread=2)
+                        [tuple(e["seed"]) for e in rows], record=False, nthread=2,
+                        scatter_seeds=scatter)
     m = res.metrics
     assert len({e["run_id"] for e in rows}) == 6
     np.testing.assert_array_equal(m.tau_rms, [e["tau_rms"] for e in rows])

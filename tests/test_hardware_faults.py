@@ -7,6 +7,7 @@ import sqlite3
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from hardware.emulator.faults import FAULT_KINDS, Fault, parse_fault
 from hardware.evaluator import MovementAborted
@@ -43,7 +44,7 @@ def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path
     # (20 s of movement take about 2.5 s here, 4x the 0.7 s the detection needs).
     heartbeat = kind == "heartbeat-loss"
     timeout = 20.0 if heartbeat else 0.5
-    cfg = load_config(overrides={**HW, "task.timeout": timeout, "optim.pop_size": 2,
+    cfg = load_config(FIRST_READING, overrides={**HW, "task.timeout": timeout, "optim.pop_size": 2,
                                  "optim.generations": 1,
                                  **({"task.hold_time": 2 * timeout} if heartbeat else {})})
     T = cfg.control.period

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from hardware.emulator.epos import drive_lag_step
 from hardware.loop import NonPassiveRefused, StartRefused, run_movement
@@ -27,7 +28,7 @@ def _subject(seed: int = 1):
 
 def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
     """closed_loop over RigPlant(SimRig) is run_movements: same plant, same controller."""
-    cfg = load_config(overrides={"task.timeout": 3.0, **HW})
+    cfg = load_config(FIRST_READING, overrides={"task.timeout": 3.0, **HW})
     subject = _subject()
     B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
     ref = run_movements(cfg, B, K, subject, [SEED])
@@ -49,7 +50,7 @@ def test_simrig_through_the_rig_loop_is_the_simulator(tmp_path):
 def test_pacing_to_real_time_does_not_change_the_movement():
     """The paced loop (sleep and spin to each slot) computes what the free-running one does;
     only when each tick starts differs (no wall-clock time is asserted)."""
-    cfg = load_config(overrides={"task.timeout": 0.3})
+    cfg = load_config(FIRST_READING, overrides={"task.timeout": 0.3})
     subject = _subject()
     runs = []
     for realtime in (False, True):
@@ -80,7 +81,7 @@ def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     angle from the bus, the simulator's on the true angle, within half an encoder step):
     equal within one period per target, 2 T.
     """
-    cfg = load_config(overrides=HW)
+    cfg = load_config(FIRST_READING, overrides=HW)
     subject = _subject()
     B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
     ref = run_movements(cfg, B, K, subject, [SEED])
@@ -125,7 +126,7 @@ def test_drive_lag_step_against_the_first_order_solution():
 
 def test_non_passive_gains_are_refused_before_any_frame(tmp_path):
     """No current set value, not even a start-up frame, for a non-passive controller."""
-    cfg = load_config(overrides=HW)
+    cfg = load_config(FIRST_READING, overrides=HW)
     B, K = 1e-4, 1e-3                   # outside the sampled boundary
     from wristsim.passivity import margin
 
@@ -147,7 +148,7 @@ def test_non_passive_gains_are_refused_before_any_frame(tmp_path):
 
 
 def test_start_away_from_neutral_is_refused():
-    cfg = load_config(overrides={"hardware.start_tolerance": 0.01})
+    cfg = load_config(FIRST_READING, overrides={"hardware.start_tolerance": 0.01})
     subject = _subject()
     sim = SimRig(cfg, subject, [SEED])
     with pytest.raises(StartRefused):
@@ -169,7 +170,7 @@ def test_the_gains_are_checked_once_per_rig_movement(tmp_path, monkeypatch, caps
         return margin(*args, **kw)
 
     monkeypatch.setattr(hardware.loop, "margin", counted)
-    cfg = load_config(overrides={**HW, "task.timeout": 0.2})
+    cfg = load_config(FIRST_READING, overrides={**HW, "task.timeout": 0.2})
     meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "s",
             "criterion": cfg.passivity.criterion}
     with RigSession(cfg, realtime=False) as session:
@@ -183,8 +184,9 @@ def test_the_gains_are_checked_once_per_rig_movement(tmp_path, monkeypatch, caps
                  "--set", "hardware.heartbeat_consumer_ms=500"])
     assert code == 0, capsys.readouterr().err
     assert calls == [(0.5, 1.0)]
-    # a margin passed in is still refused if negative
+    # a margin passed in is still refused if negative (gains other than the configured
+    # benchmark, which the gate lets through: tests/test_defaults.py)
     sim = SimRig(cfg, _subject(), [SEED])
     with pytest.raises(NonPassiveRefused):
-        run_movement(cfg, sim, 0.5, 1.0, theta0=0.0, realtime=False, passivity_margin=-1e-3)
+        run_movement(cfg, sim, 0.5, 1.1, theta0=0.0, realtime=False, passivity_margin=-1e-3)
     assert sim.plant._ticks == 0

@@ -8,6 +8,7 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
 from hardware.optimize import rig_optimize
@@ -38,7 +39,7 @@ def _reading(**kw) -> RigReading:
 
 
 def test_each_condition_stops_and_the_first_listed_wins():
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     hw = cfg.hardware
     assert Supervisor(cfg).check(OK) == ""
     cases = {
@@ -88,7 +89,7 @@ def test_stop_reasons_come_in_named_groups():
 
 
 def test_passivity_observer_bound_and_task_instability_stop_the_motor():
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     task = Task(cfg, 1)
     T = cfg.control.period
     # energy leaves the robot: tau qdot < 0, until E < -task.energy_bound (eq. T2)
@@ -108,7 +109,7 @@ def test_passivity_observer_bound_and_task_instability_stop_the_motor():
 
 
 def test_ctrl_c_stops_the_motor_at_once(tmp_path):
-    cfg = load_config(overrides={**HW, "task.timeout": 20.0})
+    cfg = load_config(FIRST_READING, overrides={**HW, "task.timeout": 20.0})
     subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
     meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "s",
             "criterion": cfg.passivity.criterion}
@@ -142,7 +143,8 @@ def test_ctrl_c_stops_the_motor_at_once(tmp_path):
 
 @pytest.mark.parametrize("allow", [True])
 def test_unconstrained_search_on_the_rig_is_recorded_in_the_ledger(tmp_path, allow):
-    cfg = load_config(overrides={**HW, "task.timeout": 0.2, "optim.mode": "unconstrained",
+    cfg = load_config(
+        FIRST_READING, overrides={**HW, "task.timeout": 0.2, "optim.mode": "unconstrained",
                                  "optim.pop_size": 2, "optim.generations": 1})
     rig_optimize(tmp_path, cfg, allow_non_passive=allow, realtime=False)
     with Ledger(tmp_path / "ledger.sqlite") as ledger:

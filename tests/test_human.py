@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from conftest import FIRST_READING, HEALTHY_FIRST_READING
 from scipy import optimize
 
 from wristsim.config import load_config
@@ -21,7 +22,7 @@ from wristsim.sim.model import WristModel, set_subject_parameters
 from wristsim.sim.populations import load_population, nominal_subjects, sample_subjects
 from wristsim.sim.subjects import Subjects
 
-CFG = load_config()
+CFG = load_config(FIRST_READING)
 TARGET = CFG.task.target_flexion          # 0.8 rad
 TOL = CFG.task.tolerance                  # 0.08 rad half-band
 TICK = 1.0 / CFG.control.rate_hz          # the human is evaluated once per controller tick
@@ -106,7 +107,7 @@ def test_adapted_noise_free_subject_follows_its_plan():
     # cancels the plant in continuous time: q = x. Sampling at TICK with a zero-order hold delays
     # the torque by TICK/2 on average; integration adds DT. The band is entered when the plan
     # reaches (A - tol)/A of the amplitude: t = RT + s* T(A), to within TICK + DT.
-    subjects = _with(nominal_subjects("healthy"), noise_coefficient=0.0)
+    subjects = _with(nominal_subjects(HEALTHY_FIRST_READING), noise_coefficient=0.0)
     j_robot = CFG.rig.total_inertia
     reach, qs, _, _ = _simulate(subjects, j_robot=j_robot,
                                 options=HumanOptions(load_inertia=j_robot))
@@ -120,7 +121,7 @@ def test_healthy_subjects_reach_within_a_second():
     # Relaxed (naive: J_load = 0), noisy subjects with the handler's inertia only. The plan
     # ends at RT + T(A); the ideal entry is at RT + s* T with s* = 0.69, so the unmodelled
     # inertia may cost up to (1 - s*) T of lag; RT + T <= 0.3 + 0.8 s for this population.
-    subjects = sample_subjects(np.random.default_rng(1), 200, "healthy")
+    subjects = sample_subjects(np.random.default_rng(1), 200, HEALTHY_FIRST_READING)
     reach, qs, _, human = _simulate(subjects, t_end=2.0)
     assert not np.isnan(reach).any()
     plan_end = subjects.reaction_time + subjects.movement_duration
@@ -134,7 +135,7 @@ def test_healthy_subjects_reach_within_a_second():
 
 
 def test_nothing_happens_before_the_reaction_time():
-    subjects = nominal_subjects("healthy")
+    subjects = nominal_subjects(HEALTHY_FIRST_READING)
     human = HumanModel(subjects, np.random.default_rng(0))
     rt = subjects.reaction_time[0]
     for t in np.arange(0.0, rt, TICK):
@@ -145,7 +146,7 @@ def test_nothing_happens_before_the_reaction_time():
 # -- fighting the robot ----------------------------------------------------------------------
 
 def test_a_stiff_environment_slows_but_does_not_stop_the_subject():
-    subjects = nominal_subjects("healthy")
+    subjects = nominal_subjects(HEALTHY_FIRST_READING)
     free, _, _, _ = _simulate(subjects)
     k_env = 5.0
     stiff, _, taus, human = _simulate(subjects, k_env=k_env, t_end=10.0)
@@ -158,7 +159,7 @@ def test_a_stiff_environment_slows_but_does_not_stop_the_subject():
 
 
 def test_saturation_at_max_voluntary_torque():
-    subjects = _with(nominal_subjects("healthy"), max_torque=0.5)
+    subjects = _with(nominal_subjects(HEALTHY_FIRST_READING), max_torque=0.5)
     reach, _, taus, _ = _simulate(subjects, k_env=5.0, t_end=4.0)
     assert np.abs(taus).max() == pytest.approx(0.5)
     # 0.5 Nm cannot hold (k_w + k_env)(target - tol) = 4.5 Nm: the band is never reached
@@ -208,7 +209,7 @@ def _scene_run(subjects, t_end=2.0):
 
 
 def test_scene_subject_reaches_with_the_motor_off():
-    subjects = nominal_subjects("healthy")
+    subjects = nominal_subjects(HEALTHY_FIRST_READING)
     reach, _, q_end, warnings = _scene_run(subjects)
     # robot inertia here: handler + reflected rotor (1.7e-3 kg m^2), plus the rig's damping
     assert reach < subjects.reaction_time[0] + subjects.movement_duration[0] < 1.0
@@ -224,7 +225,9 @@ def test_extreme_impaired_subject_is_stable_at_the_tick_rate():
               "noise_coefficient")}
     worst["hand_inertia"] = pop["hand_inertia"].lo
     subjects = _with(nominal_subjects("impaired"), **worst)
-    reach, qmax, _, warnings = _scene_run(subjects, t_end=3.0)
+    # long enough to reach: impaired's timing is the calibrated healthy one's times its ratios
+    # (reaction ~0.56 s, a 0.8 rad movement ~2.8 s)
+    reach, qmax, _, warnings = _scene_run(subjects, t_end=6.0)
     assert not any(warnings)
     assert qmax < CFG.rig.range_of_motion
     assert np.isfinite(reach)
@@ -238,7 +241,7 @@ def test_movement_scatter_is_drawn_per_world_at_reset():
     the plan must then be exactly the documented one (up to float rounding).
     """
     n = 5
-    subjects = _with(nominal_subjects(n=n), aim_gain=0.9, aim_scatter=0.04,
+    subjects = _with(nominal_subjects(HEALTHY_FIRST_READING, n=n), aim_gain=0.9, aim_scatter=0.04,
                      reaction_scatter=0.05, duration_scatter=0.3)
     human = HumanModel(subjects, np.random.default_rng(0),
                        scatter_rng=np.random.default_rng(42))
@@ -265,13 +268,13 @@ def test_movement_scatter_has_the_subjects_spread():
     that of a model built without a scatter generator.
     """
     n = 4000
-    subjects = _with(nominal_subjects(n=n), aim_scatter=0.05)
+    subjects = _with(nominal_subjects(HEALTHY_FIRST_READING, n=n), aim_scatter=0.05)
     human = HumanModel(subjects, np.random.default_rng(1), scatter_rng=np.random.default_rng(2))
     human(0.0, np.zeros(n), np.zeros(n), TARGET, False)
     human(1.0, np.zeros(n), np.zeros(n), TARGET, True)
     assert abs(human._xe.std(ddof=1) / 0.05 - 1) < 5 / np.sqrt(2 * (n - 1))
     assert abs(human._xe.mean() - TARGET) < 5 * 0.05 / np.sqrt(n)
-    plain = nominal_subjects(n=3)
+    plain = nominal_subjects(HEALTHY_FIRST_READING, n=3)
     a = HumanModel(plain, np.random.default_rng(7), scatter_rng=np.random.default_rng(8))
     b = HumanModel(plain, np.random.default_rng(7))
     for t in (0.0, 0.5, 1.0):

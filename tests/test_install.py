@@ -66,7 +66,8 @@ def test_installed_commands_run_from_another_folder(installed, tmp_path):
     assert Path(proc.stdout.strip()) == installed / "wristsim" / "models", proc.stderr
     p = _run(installed, where, "passivity", "--gains", "0.5", "1", "--json")
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)[0]["passive"] is True
+    row = json.loads(p.stdout)[0]          # the benchmark is outside the default client bound
+    assert row["criterion"] == "client" and row["passive"] is False
     # the optimizer's commands arrive through the installed entry point
     out = where / "a" / "b" / "cmp"
     p = _run(installed, where, "compare", "--subjects", "1", "--generations", "1", "--pop", "2",

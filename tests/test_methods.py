@@ -15,6 +15,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from optim.ledger import Ledger
 from optim.optimizers import OptunaSearch, PassiveRandomSearch, expand_optimizers, factory
@@ -73,7 +74,7 @@ class ClosedFormEvaluator:
                               float((b + 3.0) ** 2 + (k - 0.5) ** 2), False, "completed", True)
 
 
-CFG = load_config(overrides={"optim.generations": 4, "optim.pop_size": 4})
+CFG = load_config(FIRST_READING, overrides={"optim.generations": 4, "optim.pop_size": 4})
 
 
 def _subject() -> dict:

@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 from mujoco import batch as mjbatch
 
 from wristsim.config import load_config
@@ -34,7 +35,7 @@ _KINDS = {
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config()
+    return load_config(FIRST_READING)
 
 
 @pytest.fixture(scope="module", params=list(SCENES))
@@ -262,7 +263,7 @@ def test_interaction_torque_sign(cfg):
 @pytest.mark.parametrize("overrides", [{}, {"rig.handler_inertia": 0.0},
                                        {"rig.gear_ratio": 10.0, "rig.rotor_inertia": 1e-4}])
 def test_inertia_behind_sensor_is_reflected_rotor(overrides):
-    cfg = load_config(overrides=overrides)
+    cfg = load_config(FIRST_READING, overrides=overrides)
     expected = cfg.rig.gear_ratio**2 * cfg.rig.rotor_inertia
     for scene in SCENES:
         model = build_model(cfg, scene)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from optim.evaluator import EvalOutcome, EvalRequest, SimEvaluator
 from optim.ledger import LEDGER_NAME, Ledger, LedgerError
@@ -64,7 +65,8 @@ def _evals(ledger: Ledger, run_id: int) -> list[tuple]:
 
 @pytest.mark.parametrize("repair", ["resample", "project"])
 def test_constrained_never_evaluates_a_non_passive_controller(tmp_path, repair):
-    cfg = load_config(overrides={**SMALL, "optim.generations": 6, "optim.repair": repair})
+    cfg = load_config(
+        FIRST_READING, overrides={**SMALL, "optim.generations": 6, "optim.repair": repair})
     ledger = Ledger(tmp_path / "ledger.sqlite")
     for criterion in ("paper", "exact", "sampled"):
         runs = [Run.create(ledger, cfg, "constrained", criterion, seed, _subject())
@@ -79,7 +81,7 @@ def test_constrained_never_evaluates_a_non_passive_controller(tmp_path, repair):
 
 
 def test_unconstrained_evaluates_non_passive_controllers_when_the_box_allows(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     o = cfg.optim
     Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), 30),
                          np.logspace(np.log10(o.K_min), np.log10(o.K_max), 30))
@@ -96,20 +98,20 @@ def test_constrained_in_the_simulator_for_both_repairs(tmp_path):
     ledger = Ledger(tmp_path / "ledger.sqlite")
     runs = []
     for repair in ("resample", "project"):
-        cfg = load_config(overrides={**SMALL, "optim.repair": repair})
+        cfg = load_config(FIRST_READING, overrides={**SMALL, "optim.repair": repair})
         runs += [Run.create(ledger, cfg, "constrained", "sampled", s, _subject(s))
                  for s in (3, 4)]
-    drive(runs, SimEvaluator(load_config(overrides=SMALL), keep_traces=False))
+    drive(runs, SimEvaluator(load_config(FIRST_READING, overrides=SMALL), keep_traces=False))
     rows = [e for r in runs for e in ledger.evaluations(r.run_id)]
     assert len(rows) == 4 * 3 * 4
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     B, K = (np.array([e[k] for e in rows]) for k in ("B", "K"))
     assert np.all(margin(cfg, B, K, "sampled") >= 0)
     assert not any(e["unstable"] for e in rows)
 
 
 def test_same_seed_same_evaluations(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     out = []
     for name in ("a", "b"):
         ledger = Ledger(tmp_path / f"{name}.sqlite")
@@ -124,7 +126,7 @@ def test_same_seed_same_evaluations(tmp_path):
 
 
 def test_penalty_mode_uses_pymoo_constraints(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     ledger = Ledger(tmp_path / "ledger.sqlite")
     run = Run.create(ledger, cfg, "penalty", "sampled", 2, _subject())
     drive([run], AnalyticEvaluator())
@@ -135,13 +137,13 @@ def test_penalty_mode_uses_pymoo_constraints(tmp_path):
 
 
 def test_resume_refusals(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     ledger = Ledger(tmp_path / "ledger.sqlite")
     run = Run.create(ledger, cfg, "constrained", "sampled", 1, _subject())
     drive([run], AnalyticEvaluator())
     with pytest.raises(LedgerError, match=r"run 99 is not in"):
         Run.resume(ledger, 99)
-    other = load_config(overrides={**SMALL, "control.kp": 0.03})
+    other = load_config(FIRST_READING, overrides={**SMALL, "control.kp": 0.03})
     with pytest.raises(ConfigMismatch, match=r"control\.kp"):
         Run.resume(ledger, run.run_id, other)
     forced = Run.resume(ledger, run.run_id, other, force=True)
@@ -152,20 +154,20 @@ def test_resume_refusals(tmp_path):
 
 
 def test_generations_raised_on_resume_continue_a_finished_run(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     la, lb = Ledger(tmp_path / "a.sqlite"), Ledger(tmp_path / "b.sqlite")
     ra = Run.create(la, cfg, "constrained", "sampled", 7, _subject())
     drive([ra], AnalyticEvaluator())
     assert ra.finished and la.run(ra.run_id)["status"] == "finished"
     drive([Run.resume(la, ra.run_id, generations=5)], AnalyticEvaluator())
-    rb = Run.create(lb, load_config(overrides={**SMALL, "optim.generations": 5}),
+    rb = Run.create(lb, load_config(FIRST_READING, overrides={**SMALL, "optim.generations": 5}),
                     "constrained", "sampled", 7, _subject())
     drive([rb], AnalyticEvaluator())
     assert _evals(la, ra.run_id) == _evals(lb, rb.run_id)
 
 
 def test_box_without_passive_point_is_refused(tmp_path):
-    cfg = load_config(overrides={**SMALL, "rig.damping": 0.0})
+    cfg = load_config(FIRST_READING, overrides={**SMALL, "rig.damping": 0.0})
     ledger = Ledger(tmp_path / "ledger.sqlite")
     with pytest.raises(NoPassivePoint, match="no gains in the box"):
         Run.create(ledger, cfg, "constrained", "sampled", 1, _subject())
@@ -175,7 +177,7 @@ def test_box_without_passive_point_is_refused(tmp_path):
 def test_the_box_check_is_computed_once_per_physics_box_and_criterion(tmp_path):
     from optim import repair
 
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     repair._passive_fraction.cache_clear()
     with Ledger(tmp_path / "l") as ledger:
         for seed in range(3):       # runs of other seeds and modes: the same box, one grid
@@ -190,7 +192,7 @@ def test_the_box_check_is_computed_once_per_physics_box_and_criterion(tmp_path):
 
 
 def test_resume_config_is_the_snapshot_then_the_file_then_the_overrides(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     (tmp_path / "c.toml").write_text("[control]\nkp = 0.02\n[optim]\npop_size = 6\n")
     got = resume_config(cfg.to_dict(), tmp_path / "c.toml", {"optim.pop_size": 7})
     assert (got.control.kp, got.optim.pop_size, got.optim.generations) == (0.02, 7, 3)
@@ -210,7 +212,7 @@ def _wristsim(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     (["--criterion", "vibes"], "invalid choice"),
     (["--pop", "0"], "optim.pop_size"),
     (["--generations", "-1"], "optim.generations"),
-    (["--set", "rig.damping=0"], "no gains in the box"),
+    (["--config", str(FIRST_READING), "--set", "rig.damping=0"], "no gains in the box"),
     (["--population", "martians"], "unknown population"),
 ])
 def test_bad_input_errors_and_writes_nothing(tmp_path, args, message):
@@ -321,7 +323,7 @@ def test_compare_end_to_end_table(tmp_path):
     stages = [r["stage"] for r in rows]
     assert stages == ["No optimization", "1st gen. unconstrained", "last gen. unconstrained",
                       "1st gen. constrained", "last gen. constrained"]
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     movements = {r["stage"]: int(r["movements"]) for r in rows}
     assert movements["No optimization"] == 2 * cfg.optim.fixed_movements
     assert all(movements[s] == 2 * 3 for s in stages[1:])
@@ -384,7 +386,7 @@ def test_cli_resume_applies_changes_to_the_snapshot_and_refuses_them_unless_forc
     # the snapshot (pop 3) is the base: only the --set key differs
     proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--set", "control.kp=0.03")
     assert proc.returncode == 2
-    assert "control.kp: 0.01925 -> 0.03" in proc.stderr and "pop_size" not in proc.stderr
+    assert "control.kp: 0.3998 -> 0.03" in proc.stderr and "pop_size" not in proc.stderr
     proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--generations", "0")
     assert proc.returncode == 2 and "error:" in proc.stderr
     proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--set", "control.kp=0.03",
@@ -397,7 +399,7 @@ def test_cli_resume_applies_changes_to_the_snapshot_and_refuses_them_unless_forc
 
 
 def test_forced_resume_cannot_change_what_the_run_is(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     ledger = Ledger(tmp_path / "ledger.sqlite")
     run = Run.create(ledger, cfg, "constrained", "exact", 3, _subject())
     assert ledger.run(run.run_id)["config"]["passivity"]["criterion"] == "exact"
@@ -413,7 +415,7 @@ def test_subjects_sharing_a_seed_scatter_independently(tmp_path):
     (common random numbers); the movement-to-movement scatter is keyed by the subject too, so
     two subjects with the same parameters but different identities make different movements
     at the same gains and seed."""
-    cfg = load_config(overrides={"optim.generations": 1, "optim.pop_size": 2})
+    cfg = load_config(FIRST_READING, overrides={"optim.generations": 1, "optim.pop_size": 2})
     subjects = sample_subjects(np.random.default_rng(4), 1, "paper-2021")
     assert subjects.has_scatter()
     recs = [subject_record(subjects, "paper-2021", 4, 0),
@@ -435,7 +437,7 @@ def test_a_run_stored_before_an_added_config_section_resumes_unforced(tmp_path):
     defaults, which are what ran."""
     import json
 
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     with Ledger(tmp_path / "l") as ledger:
         run = Run.create(ledger, cfg, "constrained", "sampled", 3, _subject())
         old = {k: v for k, v in cfg.to_dict().items() if k not in ("human", "hardware")}
@@ -491,7 +493,7 @@ def _v1_copy(src: Path, dst: Path, allow: set[int]) -> Path:
 
 
 def test_a_version_1_ledger_opens_migrated_and_resumes(tmp_path):
-    cfg = load_config(overrides=SMALL)
+    cfg = load_config(FIRST_READING, overrides=SMALL)
     with Ledger(tmp_path / "ref.sqlite") as ledger:
         ref = Run.create(ledger, cfg, "constrained", "sampled", 3, _subject())
         drive([ref], AnalyticEvaluator())
@@ -525,7 +527,8 @@ def test_a_version_1_rig_run_resumes_with_its_allow_non_passive(tmp_path):
     from hardware.loop import NonPassiveRefused
     from hardware.optimize import rig_optimize
 
-    cfg = load_config(overrides={"hardware.heartbeat_consumer_ms": 500, "task.timeout": 0.2,
+    cfg = load_config(
+        FIRST_READING, overrides={"hardware.heartbeat_consumer_ms": 500, "task.timeout": 0.2,
                                  "optim.mode": "unconstrained", "optim.pop_size": 2,
                                  "optim.generations": 1})
     rig_optimize(tmp_path / "new", cfg, allow_non_passive=True, realtime=False)

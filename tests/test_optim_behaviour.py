@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 from pymoo.core.repair import Repair
 from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
@@ -110,7 +111,7 @@ def test_the_known_front_and_its_hypervolume():
     """The analytic front dominates every point of a dense grid, and pymoo's HV of a dense
     sample of it converges to ``r^2 - L^4/6`` (so the closed form and the indicator agree)."""
     prob = TwoCentres(LOW, HIGH)
-    space = GainSpace.from_config(load_config())
+    space = GainSpace.from_config(load_config(FIRST_READING))
     X = space.sample(np.random.default_rng(0), 20000)
     F = prob.objectives(*space.decode(X))
     # no sampled point lies below the front: sqrt f1 + sqrt f2 >= L (triangle inequality)
@@ -130,7 +131,8 @@ def _nondominated(F: np.ndarray) -> np.ndarray:
 def test_nsga2_beats_random_search_on_the_same_budget(ledger_dir):
     """Hypervolume gap to the known front after POP x GENERATIONS movements: NSGA-II (the
     runner's unconstrained mode) against as many uniform draws of the search box."""
-    cfg = load_config(overrides={"optim.pop_size": POP, "optim.generations": GENERATIONS})
+    cfg = load_config(
+        FIRST_READING, overrides={"optim.pop_size": POP, "optim.generations": GENERATIONS})
     prob = TwoCentres(LOW, HIGH)
     r = 1.5 * prob.L**2
     hv = HV(ref_point=np.array([r, r]))
@@ -168,7 +170,8 @@ PULL_GENERATIONS = 10            # the unconstrained runs are all non-passive by
 
 
 def _pull_runs(folder: Path, mode: str, seeds: range) -> tuple[Ledger, list[Run]]:
-    cfg = load_config(overrides={"optim.pop_size": POP, "optim.generations": PULL_GENERATIONS})
+    cfg = load_config(
+        FIRST_READING, overrides={"optim.pop_size": POP, "optim.generations": PULL_GENERATIONS})
     ledger = Ledger(folder / f"{mode}.sqlite")
     runs = [Run.create(ledger, cfg, mode, PULL_CRITERION, s, _subject()) for s in seeds]
     # both objectives pull towards the box's low corner, deep in the non-passive region
@@ -196,7 +199,7 @@ def test_penalty_mode_steers_the_population_to_passive_gains(ledger_dir):
       it, pulled by the objectives): unlike the repair, the penalty does not keep non-passive
       controllers from being run.
     """
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     lp, penalty = _pull_runs(ledger_dir, "penalty", range(SEEDS))
     lu, unconstrained = _pull_runs(ledger_dir, "unconstrained", range(SEEDS, 2 * SEEDS))
     last = PULL_GENERATIONS
@@ -242,7 +245,7 @@ def test_runner_stops_a_non_passive_controller_the_repair_let_through(ledger_dir
     Seed 6 with the pull to the corner: the tampered repair's first batch already holds a
     non-passive individual in each case (asserted below, else the test would prove nothing).
     """
-    cfg = load_config(overrides={"optim.pop_size": POP, "optim.generations": 6})
+    cfg = load_config(FIRST_READING, overrides={"optim.pop_size": POP, "optim.generations": 6})
     ledger = Ledger(ledger_dir / "ledger.sqlite")
     run = Run.create(ledger, cfg, "constrained", "sampled", 6, _subject())
     prob = TwoCentres(PULL.a, PULL.c)                           # pulls to non-passive gains

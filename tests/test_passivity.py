@@ -23,6 +23,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import FIRST_READING
 
 from wristsim import continuous as cont
 from wristsim import passivity as ps
@@ -30,7 +31,7 @@ from wristsim import sampled as sd
 from wristsim.config import load_config
 from wristsim.control import AdmittanceController
 
-BASE = load_config()
+BASE = load_config(FIRST_READING)
 EPS = float(np.finfo(float).eps)
 CASES = [("spring_damper", "error"), ("spring_damper", "measurement"),
          ("paper", "error"), ("paper", "measurement")]

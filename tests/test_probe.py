@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from wristsim import passivity, sampled
 from wristsim.config import load_config
@@ -23,7 +24,7 @@ TICKS = (3, 4, 6, 10, 25)
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config(overrides=LINEAR)
+    return load_config(FIRST_READING, overrides=LINEAR)
 
 
 def _damping_scale(cfg) -> float:

@@ -15,6 +15,7 @@ import types
 import mujoco
 import numpy as np
 import pytest
+from conftest import FIRST_READING, HEALTHY_FIRST_READING
 from mujoco import batch as mjbatch
 
 import wristsim.sim.engine
@@ -35,7 +36,7 @@ EPS = float(np.finfo(float).eps)
 
 
 def _linear_cfg(**overrides):
-    return load_config(overrides={**LINEAR, **overrides})
+    return load_config(FIRST_READING, overrides={**LINEAR, **overrides})
 
 
 def _warning_counts(batch: mjbatch.Batch) -> np.ndarray:
@@ -268,20 +269,23 @@ def test_rig_error_shrinks_linearly_with_the_sample_time():
 # == b. time-step convergence ================================================================
 
 def test_timestep_convergence():
-    # Halving sim.timestep (0.5 -> 0.25 ms; the 10 ms period stays a whole number of steps)
-    # changes tau_rms and T_total by under 1 % for 6 default-population subjects at passive
-    # gains (the benchmark and one near the boundary). T_total is a whole number of
-    # controller periods, so a threshold crossing that moves by a hair moves it by T: 1 % of
-    # the ~5 s movements is >= 5 periods, so the criterion tolerates that quantization.
+    # Re-measured on the shipped defaults (the identified rig, 1 ms step): halving
+    # sim.timestep (1 -> 0.5 ms; the 10 ms period stays a whole number of steps) changes
+    # tau_rms by at most 8.5e-4 (median 5e-5, relative) and T_total by 0 for 20
+    # default-population subjects at the benchmark and at a client-passive pair (the numbers
+    # in models/params/sim.toml). Asserted with a margin: 2e-3 and one controller period
+    # (T_total is a whole number of periods, a threshold crossing that moves by a hair moves
+    # it by T).
     cfg = load_config()
-    assert cfg.sim.timestep == 5e-4
-    subjects = sample_subjects(np.random.default_rng(SEED), 6, "healthy")
-    pairs = [(cfg.optim.fixed_B, cfg.optim.fixed_K), (3e-3, 1e-3)]
-    assert np.all(passivity.is_passive(cfg, *np.array(pairs).T))
-    B = np.repeat([p[0] for p in pairs], 6)
-    K = np.repeat([p[1] for p in pairs], 6)
-    subj = subjects.take(np.tile(np.arange(6), len(pairs)))
-    seeds = [(SEED, i) for i in range(len(B))]
+    assert cfg.sim.timestep == 1e-3
+    n = 20
+    subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
+    pairs = [(cfg.optim.fixed_B, cfg.optim.fixed_K), (0.3, 0.039)]
+    assert list(passivity.is_passive(cfg, *np.array(pairs).T)) == [False, True]
+    B = np.repeat([p[0] for p in pairs], n)
+    K = np.repeat([p[1] for p in pairs], n)
+    subj = subjects.take(np.tile(np.arange(n), len(pairs)))
+    seeds = [(1, i) for i in range(len(B))]
     out = []
     for dt in (cfg.sim.timestep, cfg.sim.timestep / 2):
         c = cfg.with_overrides({"sim.timestep": dt})
@@ -290,9 +294,8 @@ def test_timestep_convergence():
     coarse, fine = out
     assert coarse.completed.all() and fine.completed.all()
     T = cfg.control.period
-    assert np.all(np.abs(coarse.tau_rms / fine.tau_rms - 1) < 0.01)
-    assert np.all(np.abs(coarse.T_total - fine.T_total) < 0.01 * fine.T_total)
-    assert np.all(fine.T_total / T > 100)        # so 1 % covers several periods
+    assert np.all(np.abs(coarse.tau_rms / fine.tau_rms - 1) < 2e-3)
+    assert np.all(np.abs(coarse.T_total - fine.T_total) <= T + 1e-9)
 
 
 # == c. determinism and per-world reproducibility ============================================
@@ -303,7 +306,7 @@ def _metrics_equal(a, b, i=slice(None), j=slice(None)):
 
 
 def test_same_seed_same_metrics_and_traces():
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     subjects = sample_subjects(np.random.default_rng(SEED), 4, "healthy")
     B, K = [0.5, 3e-3, 1e-4, 0.05], [1.0, 1e-3, 1e-3, 0.3]   # incl. an unstable pair
     runs = [run_movements(cfg, B, K, subjects, np.random.default_rng(5), nthread=nt)
@@ -317,16 +320,17 @@ def test_same_seed_same_metrics_and_traces():
     assert not np.array_equal(other.metrics.tau_rms, runs[0].metrics.tau_rms)
 
 
-@pytest.mark.parametrize("population", ["healthy", "paper-2021"])
-def test_a_world_alone_equals_the_same_world_in_a_batch(population):
+@pytest.mark.parametrize(("population", "scatter"), [(HEALTHY_FIRST_READING, False),
+                                                   ("healthy", True)], ids=["first", "healthy"])
+def test_a_world_alone_equals_the_same_world_in_a_batch(population, scatter):
     # With one seed per world, world i alone (N = 1, the same code path) reproduces world i of
     # an N-world batch exactly: metrics and its trace while it runs. Noise on (sensor and
-    # motor), encoder on; with paper-2021, the movement-to-movement scatter on too.
-    cfg = load_config()
+    # motor), encoder on; with healthy (calibrated), the movement-to-movement scatter on too.
+    cfg = load_config(FIRST_READING)
     assert cfg.sensor.noise_std > 0
     subjects = sample_subjects(np.random.default_rng(SEED), 4, population)
     assert np.all(subjects.noise_coefficient > 0)
-    assert subjects.has_scatter() == (population == "paper-2021")
+    assert subjects.has_scatter() == scatter
     B, K = np.array([0.5, 3e-3, 1e-4, 0.05]), np.array([1.0, 1e-3, 1e-3, 0.3])
     seeds = [(SEED, 7, i) for i in range(4)]
     batch = run_movements(cfg, B, K, subjects, seeds)
@@ -394,7 +398,7 @@ def instability_table(pairs=None, n_subjects: int = 20, seed: int = SEED,
     Each row: ``B``, ``K``, ``where``, ``margin`` (default criterion), ``passive``,
     ``n_unstable``, ``reasons`` (Counter of end reasons; ``""`` = completed), ``n``.
     """
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     pairs = PASSIVE_PAIRS + NON_PASSIVE_PAIRS if pairs is None else pairs
     subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
     P = len(pairs)
@@ -415,7 +419,7 @@ def instability_table(pairs=None, n_subjects: int = 20, seed: int = SEED,
 
 
 def instability_markdown(rows: list[dict]) -> str:
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     lines = [f"Criterion `{cfg.passivity.criterion}`; {rows[0]['n']} subjects of the default "
              f"population (seed {SEED}); margin in Nms/rad (-inf: the imposed-motion loop is "
              "unstable).", "",
@@ -430,7 +434,7 @@ def instability_markdown(rows: list[dict]) -> str:
 
 
 def test_default_box_holds_passive_and_non_passive_gains():
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     o = cfg.optim
     Bg, Kg = np.meshgrid(np.logspace(np.log10(o.B_min), np.log10(o.B_max), 25),
                          np.logspace(np.log10(o.K_min), np.log10(o.K_max), 25))
@@ -442,7 +446,7 @@ def test_default_box_holds_passive_and_non_passive_gains():
 
 def _check_table(rows):
     # near-boundary passive pairs keep a margin: at least 5 % of the physical damping scale
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     scale = cfg.rig.damping + cfg.rig.gear_ratio * cfg.control.kd
     for r in rows:
         if r["passive"]:
@@ -488,7 +492,7 @@ def test_no_mujoco_warnings_in_any_scene(batch_spy):
     # "scene": movements of 6 subjects, passive and unstable gains (the unstable ones drive
     # the handler hardest); "probe": imposed motion; "rig": checked inside the frequency
     # response helper above.
-    cfg = load_config()
+    cfg = load_config(FIRST_READING)
     subjects = sample_subjects(np.random.default_rng(SEED), 6, "healthy")
     B = [0.5, 3e-3, 1e-4, 3e-4, 1e-4, 1.0]
     K = [1.0, 1e-3, 1e-3, 3e-2, 10.0, 1e-3]

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HEALTHY_FIRST_READING
 from scipy import stats
 
 from wristsim.config import load_config
@@ -139,14 +140,19 @@ def test_populations_differ_in_documented_direction():
 
 
 def test_ranges_match_design():
-    # the healthy population's ranges of models/README.md
+    # the healthy population's ranges of models/README.md: the body's as in the table; the
+    # timing the calibration's (paper-2021), the table's timing column the first-reading one
     p = load_population("healthy").parameters
+    assert p == load_population("paper-2021").parameters
+    first = load_population(HEALTHY_FIRST_READING).parameters
     assert (p["hand_inertia"].lo, p["hand_inertia"].hi) == (2e-3, 5e-3)
     assert (p["wrist_stiffness"].lo, p["wrist_stiffness"].hi) == (0.5, 3.0)
     assert (p["wrist_damping"].lo, p["wrist_damping"].hi) == (0.01, 0.1)
     assert (p["grip_stiffness"].lo, p["grip_stiffness"].hi) == (10.0, 100.0)
-    assert (p["reaction_time"].lo, p["reaction_time"].hi) == (0.15, 0.3)
-    assert (p["movement_duration"].lo, p["movement_duration"].hi) == (0.3, 0.8)
+    assert (first["reaction_time"].lo, first["reaction_time"].hi) == (0.15, 0.3)
+    assert (first["movement_duration"].lo, first["movement_duration"].hi) == (0.3, 0.8)
+    for name in ("hand_inertia", "wrist_stiffness", "wrist_damping", "grip_stiffness"):
+        assert p[name] == first[name], name
     assert load_population("impaired").parameters["cocontraction_stiffness"].hi == 20.0
 
 
@@ -167,7 +173,7 @@ def test_bad_population_files(tmp_path):
     text.write_text('name = "x"\n[parameters.hand_inertia]\ndistribution = "gamma"\n')
     with pytest.raises(PopulationError, match="missing parameters"):
         load_population(text)
-    healthy = load_population("healthy").path.read_text()
+    healthy = HEALTHY_FIRST_READING.read_text()      # the formatting the edits below match
     text.write_text(healthy.replace('distribution = "uniform"\nbounds = [0.10, 0.20]',
                                     'distribution = "gamma"\nbounds = [0.10, 0.20]'))
     with pytest.raises(PopulationError, match=r"visual_delay.*allowed: lognormal"):

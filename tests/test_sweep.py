@@ -9,6 +9,7 @@ tests stay within a minute or two on a shared 2-core machine.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import signal
@@ -22,6 +23,7 @@ import numpy as np
 import psutil
 import pyarrow.parquet as pq
 import pytest
+from conftest import FIRST_READING
 
 from optim.ledger import Ledger
 from optim.repair import NoPassivePoint
@@ -124,7 +126,8 @@ def test_the_ledger_owns_the_sweep_tables(tmp_path):
     bad = tmp_path / "bad"
     bad.mkdir()
     with pytest.raises(NoPassivePoint, match="no gains in the box"):
-        open_sweep(bad, spec, _cfg().with_overrides({"rig.damping": 0.0}), resume=False)
+        open_sweep(bad, dataclasses.replace(spec, criteria=("sampled",)),
+                   _cfg().with_overrides({"rig.damping": 0.0}), resume=False)
     assert list(bad.iterdir()) == []
 
 
@@ -147,7 +150,9 @@ def test_cli_bad_input_is_one_error_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "none"
     for args, message in ((["--subjects", "2", "--optimizers", "gradient"],
                            "unknown optimizer"),
-                          (["--subjects", "2", "--set", "rig.damping=0"], "no gains in the box"),
+                          (["--subjects", "2", "--config", str(FIRST_READING), "--set",
+                            "rig.damping=0"],
+                           "no gains in the box"),
                           (["--resume"], "no ledger.sqlite"),
                           (["--subjects", "2", "--workers", "2", "--processes", "2"],
                            "choose one of")):
@@ -344,7 +349,7 @@ def test_report_figures_show_what_they_plot(traced, tmp_path):
     assert fig6.get_suptitle().startswith("healthy: 2 subjects, mean over subjects")
     for ax in fig6.axes:
         assert ax.get_xlabel() == "generation"
-        assert [ln.get_label() for ln in ax.lines] == ["unconstrained", "constrained (sampled)"]
+        assert [ln.get_label() for ln in ax.lines] == ["unconstrained", "constrained (client)"]
         assert len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 2
         assert all(list(ln.get_xdata()) == [1, 2] for ln in ax.lines)
     assert "no stored trace" not in files["table1_ci.md"].read_text()

@@ -34,6 +34,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING, HEALTHY_FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import load_config
@@ -50,8 +51,8 @@ K = [1.0, 0.5, 0.3, 2.0]
 
 
 def _logs(rate_hz: float, n: int, **extra):
-    cfg = load_config(overrides={**TRUTH, "control.rate_hz": rate_hz, **extra})
-    subjects = sample_subjects(np.random.default_rng(3), n, "healthy")
+    cfg = load_config(FIRST_READING, overrides={**TRUTH, "control.rate_hz": rate_hz, **extra})
+    subjects = sample_subjects(np.random.default_rng(3), n, HEALTHY_FIRST_READING)
     return cfg, simulate_logs(cfg, B[:n], K[:n], subjects, list(range(100, 100 + n)))
 
 
@@ -106,7 +107,7 @@ def test_replay_of_a_synthetic_log(fast_rate, tmp_path, capsys):
     write_movement_log(path, logs[0])
     overrides = [f"--set={k}={v}" for k, v in TRUTH.items()] + ["--set=control.rate_hz=1000.0"]
     assert main(["replay", str(path), "--json", "--out", str(tmp_path / "r.png"),
-                 *overrides]) == 0
+                 "--config", str(FIRST_READING), *overrides]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["velocity_nrmse"] == pytest.approx(result.velocity_nrmse, rel=1e-6)
     assert (tmp_path / "r.png").stat().st_size > 10_000
@@ -116,7 +117,8 @@ def test_sysid_command_on_a_folder(rig_rate, tmp_path, capsys):
     _, logs = rig_rate
     for i, log in enumerate(logs):
         write_movement_log(tmp_path / f"m{i}.csv", log)
-    assert main(["sysid", str(tmp_path), "--json"]) == 0
+    # the logs were made on the first-reading rig (clamp 4.5 A): sysid reads its config
+    assert main(["sysid", str(tmp_path), "--json", "--config", str(FIRST_READING)]) == 0
     r = json.loads(capsys.readouterr().out)
     for key in ("inertia_behind_sensor", "damping", "coulomb_friction", "kp", "kd"):
         assert key in r and f"{key}_sd" in r and f"{key}_ci" in r

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 
 from wristsim.config import load_config
 from wristsim.sim.human import minimum_jerk
@@ -17,7 +18,7 @@ from wristsim.sim.task import REASONS, Task, energy_bound_exceeded, movement_tic
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config()
+    return load_config(FIRST_READING)
 
 
 def _drive(cfg, q, qd, tau, targets=None):
@@ -344,7 +345,7 @@ def test_energy_bound_is_strictly_below_minus_the_bound(cfg):
 @pytest.mark.parametrize("timeout, rate", [(8.0, 100.0), (0.3, 100.0), (0.305, 100.0),
                                            (1.0, 333.0)])
 def test_movement_ticks_cover_the_timeout_tick(timeout, rate):
-    cfg = load_config(overrides={"task.timeout": timeout, "control.rate_hz": rate})
+    cfg = load_config(FIRST_READING, overrides={"task.timeout": timeout, "control.rate_hz": rate})
     T = cfg.control.period
     n = movement_ticks(cfg)
     # ticks 0 .. n-1: the last one is at or after the timeout, the one before it is not

@@ -66,7 +66,9 @@ def _csv(text: str | None) -> tuple[str, ...] | None:
     return items
 
 
-def _spec_from_args(args: argparse.Namespace):
+def _spec_from_args(args: argparse.Namespace, criterion: str):
+    """The sweep's spec: the flags over ``--spec`` over the defaults, whose criteria are the
+    config's ``passivity.criterion``."""
     from optim.scale.spec import SweepSpec
 
     given = {
@@ -75,9 +77,10 @@ def _spec_from_args(args: argparse.Namespace):
         "criteria": _csv(args.criteria), "optimizers": _csv(args.optimizers),
         "generations": args.generations, "pop": args.pop, "group_runs": args.group_runs,
         "traces": args.traces}
+    defaults = {"criteria": (criterion,)}
     if args.spec:
-        return SweepSpec.from_toml(args.spec, **given)
-    return SweepSpec(**{k: v for k, v in given.items() if v is not None})
+        return SweepSpec.from_toml(args.spec, defaults, **given)
+    return SweepSpec(**{**defaults, **{k: v for k, v in given.items() if v is not None}})
 
 
 def _executor_args(args: argparse.Namespace) -> dict:
@@ -131,8 +134,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         with _executor(ex) as executor:
             res = run_sweep(out, resume=True, executor=executor, progress=sys.stderr)
     else:
-        spec = _spec_from_args(args)
-        cfg = spec.config(config_from_args(args))
+        base = config_from_args(args)
+        spec = _spec_from_args(args, base.passivity.criterion)
+        cfg = spec.config(base)
         spec.check(cfg)
         if (Path(args.out) / LEDGER_NAME).exists():
             raise UsageError(f"--out {args.out}: already holds a ledger (use --resume)")
@@ -236,7 +240,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--seeds", type=int, help="optimizer seeds per subject (default 1)")
     p.add_argument("--modes", help="comma-separated (default fixed,unconstrained,constrained)")
     p.add_argument("--criteria", help=f"comma-separated of {', '.join(CRITERIA)} "
-                   "(default sampled)")
+                   "(default passivity.criterion, shipped: client)")
     p.add_argument("--optimizers", help="comma-separated: nsga2, random, optuna-nsga2, "
                    "optuna-tpe, optuna (= both) (default nsga2)")
     p.add_argument("--generations", type=int, help="generations per run (default 10)")

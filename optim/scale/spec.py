@@ -63,7 +63,7 @@ class SweepSpec:
     subject_seed: int = 1
     seeds: int = 1
     modes: tuple[str, ...] = ("fixed", "unconstrained", "constrained")
-    criteria: tuple[str, ...] = ("sampled",)
+    criteria: tuple[str, ...] = ("client",)      # passivity.criterion's shipped default
     optimizers: tuple[str, ...] = ("nsga2",)
     generations: int = 10
     pop: int = 5
@@ -103,8 +103,10 @@ class SweepSpec:
             raise SweepError(f"sweep traces must be stages, all or none, got {self.traces!r}")
 
     @classmethod
-    def from_toml(cls, path: str | Path, **overrides: Any) -> SweepSpec:
-        """A spec from a TOML file (keys = the field names), ``overrides`` on top."""
+    def from_toml(cls, path: str | Path, defaults: dict[str, Any] | None = None,
+                  **overrides: Any) -> SweepSpec:
+        """A spec from a TOML file (keys = the field names) over ``defaults``, ``overrides``
+        on top."""
         try:
             raw = tomllib.loads(Path(path).read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -116,6 +118,7 @@ class SweepSpec:
         unknown = sorted(set(raw) - names)
         if unknown:
             raise SweepError(f"--spec {path}: unknown keys {unknown}; known: {sorted(names)}")
+        raw = {**(defaults or {}), **raw}
         raw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**raw)
 

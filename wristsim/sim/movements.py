@@ -20,9 +20,10 @@ N = 1 runs the same code.
 
 Time step
 ---------
-``sim.timestep`` defaults to 0.5 ms: halving it changes ``tau_rms`` and ``T_total`` of the
-default population by well under 1 % (``tests/test_sim.py::test_timestep_convergence``
-checks it on every run). The stiffest element is the grip coupling (up to ~100 Nm/rad on a
+``sim.timestep`` defaults to 1 ms: halving it changes ``tau_rms`` of the default population
+on the identified rig by at most 8.5e-4 (relative) and ``T_total`` by 0
+(``tests/test_sim.py::test_timestep_convergence`` checks it on every run; the first-reading
+preset keeps 0.5 ms). The stiffest element is the grip coupling (up to ~100 Nm/rad on a
 hand of ~3e-3 kg m^2, ~30 Hz), integrated by MuJoCo's semi-implicit Euler with implicit
 joint damping.
 """
