@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import FIRST_READING
 from matplotlib.collections import PathCollection, PolyCollection
 from matplotlib.container import ErrorbarContainer
 
@@ -95,7 +96,9 @@ def test_compare_fig6_one_row_per_mode_one_line_per_run(ledger):
     gains = [ax for ax in fig.axes if ax.get_title().endswith("gains per generation")]
     for ax in gains:
         assert ax.get_ylabel() == "$B_y$ [Nms/rad] (o), $K_y$ [Nm/rad] (s)"
-        assert ax.get_xlabel() == "generation" and ax.get_yscale() == "log"
+        # the gains' axis is the search's: linear on the defaults' linear box
+        assert ax.get_xlabel() == "generation" and ax.get_yscale() == (
+            "log" if cfg.optim.log_scale else "linear")
         bars = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
         assert len(bars) == 2 * 2                                    # 2 runs x (B, K)
         assert all(len(b.lines[0].get_xdata()) == GENERATIONS for b in bars)
@@ -163,7 +166,10 @@ def test_fig6_legends_by_subject_bars_above_zero_distinct_colours_and_a_title():
     rng = np.random.default_rng(1)
     modes = {m: {f"subject {s}": _wide_rows(3 * s + k, rng) for s in range(3)}
              for k, m in enumerate(("unconstrained", "constrained"))}
-    fig = fig6_from_rows(load_config(), modes, title="Fig. 6, 3 subjects")
+    # a log-scale search (the first-reading box): sds larger than the mean meet the log axis
+    cfg = load_config(FIRST_READING)
+    assert cfg.optim.log_scale
+    fig = fig6_from_rows(cfg, modes, title="Fig. 6, 3 subjects")
     assert fig.get_suptitle().startswith("Fig. 6, 3 subjects: gains and metrics per generation")
     gains = [ax for ax in fig.axes if ax.get_title().endswith("gains per generation")]
     planes = [ax for ax in fig.axes if ax.get_title().endswith("Z-width plane")]
@@ -234,3 +240,34 @@ def test_zwidth_figure_draws_every_criterion_with_the_client_boundary(tmp_path, 
     B_star = np.sqrt(K / cfg.passivity.client_c)
     assert np.all(B >= B_star * (1 - 1e-12)) and np.all(B <= B_star * z.B_grid[1] / z.B_grid[0])
     assert "client" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_fig6_on_a_linear_box_and_too_many_subjects_to_name():
+    """The defaults search a linear box: gains and the Z-width plane on linear axes within
+    the box; beyond MAX_LEGEND_GROUPS subjects the legends name none of them (they would
+    cover the panels) but every subject keeps its line and its dots."""
+    from wristsim.plots.fig6 import MAX_LEGEND_GROUPS
+
+    cfg = load_config()
+    assert not cfg.optim.log_scale
+    rng = np.random.default_rng(2)
+    n = MAX_LEGEND_GROUPS + 2
+    modes = {m: {f"subject {s}": _wide_rows(3 * s + k, rng) for s in range(n)}
+             for k, m in enumerate(("unconstrained", "constrained"))}
+    fig = fig6_from_rows(cfg, modes)
+    gains = [ax for ax in fig.axes if ax.get_title().endswith("gains per generation")]
+    planes = [ax for ax in fig.axes if ax.get_title().endswith("Z-width plane")]
+    o = cfg.optim
+    for ax in gains:
+        assert ax.get_yscale() == "linear" and ax.get_legend() is None
+        assert len([c for c in ax.containers if isinstance(c, ErrorbarContainer)]) == 2 * n
+    for ax in planes:
+        assert (ax.get_xscale(), ax.get_yscale()) == ("linear", "linear")
+        (k0, k1), (b0, b1) = ax.get_xlim(), ax.get_ylim()
+        assert k0 <= o.K_min < o.K_max <= k1 and b0 <= o.B_min < o.B_max <= b1
+        assert k1 - k0 < 1.2 * (o.K_max - o.K_min)          # the box fills the plane
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert not any(lb.startswith("subject") for lb in labels)
+        dots = [c for c in ax.collections if isinstance(c, PathCollection)
+                and len(c.get_offsets())]
+        assert len(dots) >= n

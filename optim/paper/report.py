@@ -25,8 +25,15 @@ from wristsim.passivity import boundary_curves
 from wristsim.plots.fig5 import Profiles, fig5, resample
 from wristsim.plots.fig6 import GainPlane, Group, Panel, fig6, sd_curves
 
-__all__ = ["FIG6_PANELS", "fig5_from_ledger", "fig6_from_rows", "generation_stats",
-           "ledger_profiles", "progress_line", "zwidth_plane"]
+__all__ = [
+    "fig5_from_ledger",
+    "fig6_from_rows",
+    "fig6_panels",
+    "generation_stats",
+    "ledger_profiles",
+    "progress_line",
+    "zwidth_plane",
+]
 
 
 def generation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
@@ -63,21 +70,27 @@ def progress_line(rows: Sequence[Mapping[str, Any]], generation: int, generation
             f"non-passive {s['non_passive'][0]}  unstable {s['unstable'][0]}")
 
 
-#: Fig. 6's per-generation panels for ledger rows (gains, metrics) [SI units].
-FIG6_PANELS: tuple[Panel, ...] = (
-    Panel(("B", "K"), "$B_y$ [Nms/rad] (o), $K_y$ [Nm/rad] (s)", "{row}: gains per generation",
-          log=True, legend=True),
-    Panel(("tau_rms",), r"$\tau_{rms}$ [Nm] (o, solid)", "{row}: metrics per generation",
-          twin=("T_total",), twin_ylabel="$T_{total}$ [s] (s, dashed)"),
-)
+def fig6_panels(log: bool) -> tuple[Panel, ...]:
+    """Fig. 6's per-generation panels for ledger rows (gains, metrics) [SI units]; the gains
+    on a log axis when the search is (``optim.log_scale``)."""
+    return (
+        Panel(("B", "K"), "$B_y$ [Nms/rad] (o), $K_y$ [Nm/rad] (s)",
+              "{row}: gains per generation", log=log, legend=True),
+        Panel(("tau_rms",), r"$\tau_{rms}$ [Nm] (o, solid)", "{row}: metrics per generation",
+              twin=("T_total",), twin_ylabel="$T_{total}$ [s] (s, dashed)"),
+    )
 
 
 def zwidth_plane(cfg: Config, title: str = "{row}: last generation on the Z-width plane"
                  ) -> GainPlane:
-    """The Z-width plane of ``cfg``'s search box with every criterion's boundary."""
+    """The Z-width plane of ``cfg``'s search box with every criterion's boundary, on log axes
+    when the search is (``optim.log_scale``), else linear."""
     o = cfg.optim
-    return GainPlane(title, log=True,
-                     xlim=(o.K_min, o.K_max), ylim=(o.B_min / 2, o.B_max * 2),
+    pad_K, pad_B = 0.05 * (o.K_max - o.K_min), 0.05 * (o.B_max - o.B_min)
+    lims = (((o.K_min, o.K_max), (o.B_min / 2, o.B_max * 2)) if o.log_scale else
+            ((max(o.K_min - pad_K, 0.0), o.K_max + pad_K),
+             (max(o.B_min - pad_B, 0.0), o.B_max + pad_B)))
+    return GainPlane(title, log=o.log_scale, xlim=lims[0], ylim=lims[1],
                      boundaries={f"{crit} boundary": (K, B_min, mpl(CRITERION_COLORS[crit]))
                                  for crit, (K, B_min) in boundary_curves(cfg).items()},
                      legend_loc="lower right", label_points=True)
@@ -108,7 +121,7 @@ def fig6_from_rows(cfg: Config,
             rows[mode].append(Group(
                 label, sd_curves(r, ("B", "K", "tau_rms", "T_total")),
                 {k: np.array([e[k] for e in last]) for k in ("B", "K", "unstable")}))
-    return fig6(rows, FIG6_PANELS, path, plane=zwidth_plane(cfg),
+    return fig6(rows, fig6_panels(cfg.optim.log_scale), path, plane=zwidth_plane(cfg),
                 title=f"{title}: gains and metrics per generation (mean +- sd over each "
                       "generation's individuals), last generation on the Z-width plane")
 

@@ -49,7 +49,7 @@ from wristsim.table1 import (
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FIG6_PANELS", "TABLE_COLUMNS", "fig5_panels", "rates_rows", "sweep_stages",
+__all__ = ["TABLE_COLUMNS", "fig5_panels", "fig6_panels", "rates_rows", "sweep_stages",
            "table_rows", "write_report"]
 
 
@@ -202,13 +202,15 @@ def _rates_md(rows: list[dict]) -> str:
             + markdown_table(rows, columns))
 
 
-#: Fig. 6 at scale: one panel per metric, CI bands over subjects.
-FIG6_PANELS: tuple[Panel, ...] = (
-    Panel(("B",), "$B_y$ [Nms/rad]", log=True, legend=True),
-    Panel(("K",), "$K_y$ [Nm/rad]", log=True),
-    Panel(("tau_rms",), r"$\tau_{rms}$ [Nm]"),
-    Panel(("T_total",), "$T_{total}$ [s]"),
-)
+def fig6_panels(log: bool) -> tuple[Panel, ...]:
+    """Fig. 6 at scale: one panel per metric, CI bands over subjects; the gains on log axes
+    when the search is (``optim.log_scale``)."""
+    return (
+        Panel(("B",), "$B_y$ [Nms/rad]", log=log, legend=True),
+        Panel(("K",), "$K_y$ [Nm/rad]", log=log),
+        Panel(("tau_rms",), r"$\tau_{rms}$ [Nm]"),
+        Panel(("T_total",), "$T_{total}$ [s]"),
+    )
 
 
 def _fig6_groups(spec: SweepSpec, rows: list[dict], pop: str, rng: np.random.Generator,
@@ -290,7 +292,7 @@ def write_report(src: Path, out: Path, n_boot: int = 2000, seed: int = 0,
                 p = files[f"fig6_{pop}"] = out / f"fig6_ci_{pop}.png"
                 n = len(_subjects(rows, pop))
                 figures[f"fig6_{pop}"] = fig6(
-                    {"": groups}, FIG6_PANELS, p, band=True,
+                    {"": groups}, fig6_panels(cfg.optim.log_scale), p, band=True,
                     title=f"{pop}: {n} subjects, mean over subjects per generation, 95 % "
                           "bootstrap CI")
             panels = fig5_panels(ledger, spec, rows, pop)

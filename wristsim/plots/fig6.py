@@ -12,6 +12,8 @@ drawn down to the panel's bottom edge, its floor (a tenth of its smallest positi
 a bar that runs into the bottom of the panel reaches below it. The
 groups' colours skip those of the gain plane's boundaries, so that a run is never the colour
 of a boundary; the plane's legend names the boundaries, the groups' dots and the markers.
+Beyond :data:`MAX_LEGEND_GROUPS` groups (e.g. 20 subjects) the groups are not named in the
+legends, which would cover the panels: the lines stay, one colour per group in turn.
 """
 
 from __future__ import annotations
@@ -32,7 +34,11 @@ from wristsim.plots.zwidth import zwidth_axes
 from wristsim.table1 import bootstrap_mean_ci, unit_means
 from wristsim.table1 import field as record_field
 
-__all__ = ["Curve", "GainPlane", "Group", "Panel", "ci_curves", "fig6", "sd_curves"]
+__all__ = ["MAX_LEGEND_GROUPS", "Curve", "GainPlane", "Group", "Panel", "ci_curves", "fig6",
+           "sd_curves"]
+
+#: The most groups a legend names (more would cover the panel).
+MAX_LEGEND_GROUPS = 6
 
 
 @dataclass(frozen=True)
@@ -174,7 +180,7 @@ def _metric_panel(ax: Axes, panel: Panel, groups: Sequence[Group], row: str,
         tw.set_ylabel(panel.twin_ylabel)
     if panel.title:
         ax.set_title(panel.title.format(row=row), fontsize=10)
-    if panel.legend and groups:
+    if panel.legend and 0 < len(groups) <= MAX_LEGEND_GROUPS:
         ax.legend(fontsize=6, ncol=2)
     return [ax] if tw is None else [ax, tw]
 
@@ -193,7 +199,7 @@ def _plane(ax: Axes, plane: GainPlane, groups: Sequence[Group], row: str,
         dots = ax.scatter(x[~bad], y[~bad], color=color, s=25, label=g.label)
         ax.scatter(x[bad], y[bad], color=color, marker="x", s=40)
         any_points = any_points or x.size > 0
-        if plane.label_points:
+        if plane.label_points and len(groups) <= MAX_LEGEND_GROUPS:
             handles.append(dots)
     if any_points:      # what the markers mean, in grey: the colours name the groups
         handles += [Line2D([], [], color="0.4", marker="o", ls="", label="last generation"),
