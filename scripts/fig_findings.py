@@ -1,6 +1,6 @@
 """Figure of two findings that hold on the rig's own numbers: ``docs/findings.png``.
 
-Run: ``python scripts/fig_findings.py [--preset models/params/presets/paper-2021.toml]
+Run: ``python scripts/fig_findings.py [--first models/params/presets/first-reading.toml]
 [--out docs/findings.png]``.
 
 (a) The rendered static stiffness ``lim_{s->0} s Z(s)`` (eq. Z1 of :mod:`wristsim.continuous`)
@@ -38,11 +38,12 @@ def box_share(cfg: Config, n: int = 40) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--preset", default=str(MODELS_DIR / "params/presets/paper-2021.toml"))
+    ap.add_argument("--first", default=str(MODELS_DIR / "params/presets/first-reading.toml"),
+                    help="the first-reading rig (the shipped defaults are the identified one)")
     ap.add_argument("--out", default="docs/findings.png")
     args = ap.parse_args()
-    rigs = {"first defaults": load_config(),
-            "identified (paper-2021 preset)": load_config(args.preset)}
+    rigs = {"first reading (preset)": load_config(args.first),
+            "identified (the defaults)": load_config()}
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     a, b = fig.subplots(1, 2)
     K = np.logspace(-3, 1, 60)
