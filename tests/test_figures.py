@@ -108,8 +108,7 @@ def test_compare_fig6_one_row_per_mode_one_line_per_run(ledger):
     assert all(len(ax.containers) == 2 for ax in metrics + twins)    # one per run
     for ax in (a for a in fig.axes if a.get_title().endswith("Z-width plane")):
         assert (ax.get_xlabel(), ax.get_ylabel()) == (K_LABEL, B_LABEL)
-        assert [ln.get_label() for ln in ax.lines] == [
-            "paper boundary", "exact boundary", "sampled boundary", "client boundary"]
+        assert [ln.get_label() for ln in ax.lines] == [f"{c} boundary" for c in CRITERIA]
         points = [c for c in ax.collections if isinstance(c, PathCollection)]
         assert len(points) == 2 * 2                                  # per run: ok, unstable
         assert sum(len(p.get_offsets()) for p in points) == 2 * POP   # the last generation

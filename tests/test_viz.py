@@ -505,7 +505,8 @@ def test_named_colours_are_matplotlibs():
         return tuple(round(255 * c) for c in to_rgb(name))
 
     assert colors.CRITERION_COLORS == {"paper": rgb8("tab:blue"), "exact": rgb8("tab:green"),
-                                       "sampled": rgb8("tab:red"), "client": rgb8("tab:olive")}
+                                       "sampled": rgb8("tab:red"), "client": rgb8("tab:olive"),
+                                       "coupled": rgb8("tab:purple")}
     assert colors.SERIES_COLORS == tuple(rgb8(f"tab:{n}") for n in
                                          ("blue", "gray", "red", "green", "purple"))
     assert colors.BOUNDARY_PALETTE == tuple(rgb8(f"tab:{n}") for n in

@@ -29,10 +29,11 @@ __all__ = [
 
 RGB = tuple[int, int, int]
 
-#: One colour per passivity criterion (matplotlib's tab:blue, tab:green, tab:red, tab:olive).
+#: One colour per passivity criterion (matplotlib's tab:blue, tab:green, tab:red, tab:olive,
+#: tab:purple).
 CRITERION_COLORS: dict[str, RGB] = {
     "paper": (31, 119, 180), "exact": (44, 160, 44), "sampled": (214, 39, 40),
-    "client": (188, 189, 34)}
+    "client": (188, 189, 34), "coupled": (148, 103, 189)}
 #: Boundaries of criteria without a colour of their own, in turn (matplotlib's tab:purple,
 #: tab:brown, tab:pink, tab:cyan).
 BOUNDARY_PALETTE: tuple[RGB, ...] = ((148, 103, 189), (140, 86, 75), (227, 119, 194),

@@ -67,14 +67,21 @@ DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
 ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
 #: Keys added to an existing section after snapshots were first stored, ``(section, key)``;
 #: a snapshot without one gets its shipped default, which must not change what the snapshot
-#: did (``passivity.client_c`` acts only under the ``client`` criterion, added with it).
-ADDED_KEYS: tuple[tuple[str, str], ...] = (("passivity", "client_c"),)
+#: did (``passivity.client_c`` acts only under the ``client`` criterion, the ``human_*`` keys
+#: only under ``coupled``, each added with its criterion).
+ADDED_KEYS: tuple[tuple[str, str], ...] = (
+    ("passivity", "client_c"),
+    *(("passivity", k) for k in ("human_hand_inertia", "human_grip_stiffness",
+                                 "human_grip_damping", "human_wrist_stiffness",
+                                 "human_wrist_damping", "human_levels")),
+)
 
 
 #: Passivity criteria (:mod:`wristsim.passivity`): eq. 4, the exact continuous condition,
-#: the sampled-data one, and the boundary the rig's own optimizer client applied
-#: (``K_y <= c B_y^2``, ``c`` = ``passivity.client_c``).
-CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled", "client")
+#: the sampled-data one, the boundary the rig's own optimizer client applied
+#: (``K_y <= c B_y^2``, ``c`` = ``passivity.client_c``), and coupled stability with every
+#: human of a bounded set (:mod:`wristsim.coupled`).
+CRITERIA: tuple[str, ...] = ("paper", "exact", "sampled", "client", "coupled")
 #: Optimizer modes (:mod:`optim.algorithm`).
 MODES: tuple[str, ...] = ("fixed", "unconstrained", "constrained", "penalty")
 
@@ -170,6 +177,20 @@ class PassivityConfig:
     client_c: float = _p("rad/(Nm s^2)", 0.0, 1.0e6, doc="c of the client criterion "
                          "K_y <= c B_y^2, fixed in SI (identified from the rig's logs)",
                          lo_open=True)
+    human_hand_inertia: tuple[float, float] = _p(
+        "kg m^2", 1e-6, 1.0, doc="[min, max] hand inertia of the coupled criterion's humans")
+    human_grip_stiffness: tuple[float, float] = _p(
+        "Nm/rad", 1e-3, 1e5, doc="[min, max] grip stiffness of the coupled criterion's humans")
+    human_grip_damping: tuple[float, float] = _p(
+        "Nms/rad", 0.0, 1e3, doc="[min, max] grip damping of the coupled criterion's humans")
+    human_wrist_stiffness: tuple[float, float] = _p(
+        "Nm/rad", 0.0, 1e4, doc="[min, max] wrist stiffness with co-contraction of the coupled "
+        "criterion's humans")
+    human_wrist_damping: tuple[float, float] = _p(
+        "Nms/rad", 0.0, 1e3, doc="[min, max] wrist damping with co-contraction of the coupled "
+        "criterion's humans")
+    human_levels: int = _p("-", 2, 16, doc="values per interval of the coupled criterion's "
+                           "human grid (2: the corners)")
 
 
 @dataclass(frozen=True)
@@ -306,8 +327,11 @@ class Config:
     human: HumanConfig
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Nested plain dict, the form a snapshot stores."""
-        return {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
+        """Nested plain dict, the form a snapshot stores (intervals as ``[min, max]`` lists,
+        as TOML and JSON write them)."""
+        return {name: {k: list(v) if isinstance(v, tuple) else v
+                       for k, v in dataclasses.asdict(getattr(self, name)).items()}
+                for name in _SECTIONS}
 
     def digest(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`to_dict` (identifies a config)."""

@@ -12,7 +12,10 @@ A gain pair ``(B, K)`` of the admittance [Nms/rad, Nm/rad] is passive under a cr
   its own constant, ``K_y <= c B_y^2`` (eq. (P1) of :func:`client_margin`), ``c`` =
   ``passivity.client_c`` identified from the logged constrained gains
   (:mod:`wristsim.riglogs.boundary`). Not a passivity condition derived from the model: a
-  fixed curve in SI, the same whatever ``cfg.control`` and ``cfg.rig`` say.
+  fixed curve in SI, the same whatever ``cfg.control`` and ``cfg.rig`` say;
+- ``"coupled"``: not passivity but coupled stability: the sampled loop coupled with every
+  linear human of the set ``passivity.human_*`` is stable (:mod:`wristsim.coupled`,
+  eqs. (K1)-(K4)); margin ``1 -`` the largest spectral radius of the one-period map.
 
 :func:`zwidth` evaluates a criterion on a log grid of the (K, B) plane and finds its lower
 edge; :func:`gain_grid` is the one log-spaced grid over the optimizer's gain box.
@@ -20,6 +23,7 @@ edge; :func:`gain_grid` is the one log-spaced grid over the optimizer's gain box
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,9 +31,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import CRITERIA, Config
 from wristsim.continuous import exact_margin, paper_margin
+from wristsim.coupled import coupled_margin
 from wristsim.sampled import sampled_margin
 
 __all__ = [
+    "COUPLED_N_B",
     "CRITERIA",
     "MARGIN_UNITS",
     "ZWidth",
@@ -46,7 +52,8 @@ FloatArray = NDArray[np.float64]
 #: Unit of each criterion's :func:`margin` (``paper``'s is eq. 4's left side, only its sign
 #: is meaningful).
 MARGIN_UNITS: dict[str, str] = {"paper": "(eq. 4 left side)", "exact": "Nms/rad",
-                                "sampled": "Nms/rad", "client": "Nm/rad"}
+                                "sampled": "Nms/rad", "client": "Nm/rad",
+                                "coupled": "(1 - spectral radius)"}
 
 
 def client_margin(cfg: Config, B: ArrayLike, K: ArrayLike) -> FloatArray:
@@ -84,7 +91,7 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
     cfg : Config
     B, K : array_like
         Admittance damping B_y [Nms/rad] and stiffness K_y [Nm/rad], broadcast together.
-    criterion : {"paper", "exact", "sampled", "client"}, optional
+    criterion : {"paper", "exact", "sampled", "client", "coupled"}, optional
         Default ``cfg.passivity.criterion``.
 
         - ``"paper"``: the left side of eq. 4, ``B^2 D + K (J P - D^2 k_r)`` with ``J`` the
@@ -95,6 +102,8 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
         - ``"sampled"``: ``min_w Re Z_T(w)`` [Nms/rad], eq. (S2) of :mod:`wristsim.sampled`,
           ``-inf`` if the imposed-motion loop is unstable.
         - ``"client"``: ``c B^2 - K`` [Nm/rad], eq. (P1) (:func:`client_margin`).
+        - ``"coupled"``: ``1 - max_h rho(M_h)`` [-], eq. (K4) of :mod:`wristsim.coupled`
+          (coupled stability over the human set; "passive" then means coupled-stable).
 
     Returns
     -------
@@ -112,6 +121,8 @@ def margin(cfg: Config, B: ArrayLike, K: ArrayLike, criterion: str | None = None
         return sampled_margin(cfg, B, K)
     if criterion == "client":
         return client_margin(cfg, B, K)
+    if criterion == "coupled":
+        return coupled_margin(cfg, B, K)
     raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
 
 
@@ -184,6 +195,19 @@ def boundary_curves(cfg: Config, n_B: int = 300
     """Each criterion's boundary over the optimizer's box (Z-width lower edge).
 
     Returns ``{criterion: (K [Nm/rad], lowest passive B [Nms/rad], NaN where none)}`` for
-    every criterion of :data:`CRITERIA`, on :func:`zwidth`'s grid with ``n_B`` B values.
+    every criterion of :data:`CRITERIA`, on :func:`zwidth`'s grid with ``n_B`` B values
+    (``coupled``: at most :data:`COUPLED_N_B`, its eigenvalue problems being the costly
+    ones). Computed once per config and ``n_B`` (the figures and views of a run share it).
     """
-    return {c: (z.K, z.B_min) for c in CRITERIA for z in [zwidth(cfg, c, n_B=n_B)]}
+    return {c: (K.copy(), B.copy()) for c, (K, B) in _boundary_curves(cfg, n_B).items()}
+
+
+#: The B grid of the ``coupled`` boundary in :func:`boundary_curves` (60 K values x this).
+COUPLED_N_B = 80
+
+
+@functools.lru_cache(maxsize=8)
+def _boundary_curves(cfg: Config, n_B: int
+                     ) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    return {c: (z.K, z.B_min) for c in CRITERIA
+            for z in [zwidth(cfg, c, n_B=min(n_B, COUPLED_N_B) if c == "coupled" else n_B)]}

@@ -53,6 +53,8 @@ def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> 
     key = f"{section}.{f.name}"
     meta = f.metadata
     allowed = "" if meta["lo"] is None else f"; allowed range is {_range_text(meta)}"
+    if f.type in (tuple, "tuple[float, float]"):
+        return _check_interval(key, f, value, source)
     want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "str": str,
                                                       "bool": bool}[f.type]
     if want is float:
@@ -82,6 +84,26 @@ def check_value(section: str, f: dataclasses.Field, value: Any, source: str) -> 
             raise ConfigError(f"{key} = {value!r} ({source}): allowed range is "
                               f"{_range_text(meta)}")
     return value
+
+
+def _check_interval(key: str, f: dataclasses.Field, value: Any, source: str
+                    ) -> tuple[float, float]:
+    """An interval field, ``[lo, hi]``: two finite numbers in the field's range, ``lo <= hi``."""
+    if (not isinstance(value, list | tuple) or len(value) != 2
+            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
+        raise ConfigError(f"{key} = {value!r} ({source}): expected [min, max], two numbers; "
+                          f"allowed range is {_range_text(f.metadata)}")
+    lo, hi = (check_value(key.split(".")[0], _as_float_field(f, key), v, source) for v in value)
+    if lo > hi:
+        raise ConfigError(f"{key} = {value!r} ({source}): min must not exceed max")
+    return (lo, hi)
+
+
+def _as_float_field(f: dataclasses.Field, key: str) -> dataclasses.Field:
+    """The interval field ``f`` as a float field of the same name, range and unit."""
+    g = field(metadata=f.metadata)
+    g.name, g.type = key.split(".", 1)[1], float
+    return g
 
 
 def merge_sections(base: dict[str, dict[str, Any]], extra: Mapping[str, Any], source: str,

@@ -259,6 +259,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     register_logs_audit(logs_sub, read_folder)
     from wristsim.cli.logs_boundary import register_logs_boundary  # logs boundary
     register_logs_boundary(logs_sub)
+    from wristsim.cli.logs_coupled import register_logs_coupled  # logs coupled
+    register_logs_coupled(logs_sub)
     handlers["logs"] = lambda args: args.logs_handler(args)
 
     p = add_command(sub, handlers, "sysid", cmd_sysid,

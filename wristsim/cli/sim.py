@@ -42,16 +42,27 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     m = margin(cfg, B, K, crit)
     rows = [{"B": float(b), "K": float(k), "criterion": crit, "passive": bool(mi >= 0),
              "margin": json_number(mi)} for b, k, mi in zip(B, K, m, strict=True)]
+    if crit == "coupled":          # "passive" here is coupled-stable; which human is worst
+        from wristsim.coupled import HUMAN_KEYS, coupled_verdict
+
+        worst = coupled_verdict(cfg, B, K).worst_human
+        for r, h in zip(rows, worst, strict=True):
+            r["worst_human"] = {name: float(v) for (name, _, _), v in
+                                zip(HUMAN_KEYS, h, strict=True)}
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     unit = MARGIN_UNITS[crit]
     print(f"criterion: {crit}   margin unit: {unit}")
-    print(f"{'B [Nms/rad]':>12} {'K [Nm/rad]':>12} {'passive':>8} {'margin':>12}")
+    print(f"{'B [Nms/rad]':>12} {'K [Nm/rad]':>12} {'passive':>8} {'margin':>12}"
+          + ("  worst human (J_hand, K_grip, B_grip, K_wrist, B_wrist; SI)"
+             if crit == "coupled" else ""))
     for r in rows:
         mtxt = "unstable" if r["margin"] is None else f"{r['margin']:.4g}"
+        human = ("  " + ", ".join(f"{v:.4g}" for v in r["worst_human"].values())
+                 if "worst_human" in r else "")
         print(f"{r['B']:>12.4g} {r['K']:>12.4g} {'yes' if r['passive'] else 'NO':>8} "
-              f"{mtxt:>12}")
+              f"{mtxt:>12}{human}")
     return 0
 
 
