@@ -37,6 +37,17 @@ from wristsim.cli.logs_sysid import cmd_sysid
 __all__ = ["register"]
 
 
+def _register_analyses(logs_sub: argparse._SubParsersAction) -> None:
+    """``logs audit``, ``logs boundary`` and ``logs coupled``, each from its own module."""
+    from wristsim.cli.logs_audit import register_logs_audit
+    from wristsim.cli.logs_boundary import register_logs_boundary
+    from wristsim.cli.logs_coupled import register_logs_coupled
+
+    register_logs_audit(logs_sub, read_folder)
+    register_logs_boundary(logs_sub)
+    register_logs_coupled(logs_sub)
+
+
 def cmd_logs_summary(args: argparse.Namespace) -> int:
     """One row per movement log under DIR."""
     from wristsim.cli.logs_audit import audited_rows
@@ -255,12 +266,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)
     add_controller_option(q)
     q.set_defaults(logs_handler=cmd_logs_table1)
-    from wristsim.cli.logs_audit import register_logs_audit  # logs audit
-    register_logs_audit(logs_sub, read_folder)
-    from wristsim.cli.logs_boundary import register_logs_boundary  # logs boundary
-    register_logs_boundary(logs_sub)
-    from wristsim.cli.logs_coupled import register_logs_coupled  # logs coupled
-    register_logs_coupled(logs_sub)
+    _register_analyses(logs_sub)
     handlers["logs"] = lambda args: args.logs_handler(args)
 
     p = add_command(sub, handlers, "sysid", cmd_sysid,
