@@ -4,9 +4,11 @@ Run: ``python scripts/bench_sim.py [--n 1 5 64 256] [--nthread 1]``. For each ba
 it times (a) :func:`wristsim.sim.movements.run_movements` (controller, sensor model, human model,
 task, every tick) on N default-population subjects with passive gains, and (b) bare
 ``Batch.step`` of the same scene, ``T / sim.timestep`` substeps per call, replaying the
-commands (a) recorded so that the physics is identical and only the closed loop's Python work
-is missing; it prints physics steps per second of both, their ratio, and movements per second
-of the closed loop (wall time including model building).
+torques (a) recorded at the ticks as held open-loop commands, so that only the closed loop's
+Python work is missing (the replayed motion is close to the closed loop's, not identical: the
+muscles' impedance, which acts between the ticks in (a), is not in the replay); it prints
+physics steps per second of both, their ratio, and movements per second of the closed loop
+(wall time including model building).
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ from wristsim.sim.populations import sample_subjects
 
 
 def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:
-    """Bare stepping of the same movements: the recorded commands written, nothing computed.
+    """Bare stepping of the same movements: the recorded torques written, nothing computed.
 
-    The physics (solver iterations depend on the motion) is the closed loop's own; the only
+    The motion (solver iterations depend on it) is close to the closed loop's; the only
     Python work per tick is one ``ctrl`` write and the ``step`` call.
     """
     scene = SceneBatch(cfg, "scene", len(subjects), subjects, nthread)

@@ -6,9 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import FIRST_READING, HEALTHY_FIRST_READING
-from scipy import optimize
+from scipy import linalg, optimize
 
 from wristsim.config import load_config
+from wristsim.sim.engine import SceneBatch
 from wristsim.sim.human import (
     MIN_REACTION_TIME,
     REFERENCE_AMPLITUDE,
@@ -44,7 +45,8 @@ def _s_at(fraction: float) -> float:
 
 def _simulate(subjects, *, j_robot=CFG.rig.handler_inertia, k_env=0.0, options=None, seed=0,
               t_end=4.0, target=TARGET):
-    """Rigid hand + robot inertia, passive wrist, an environment spring; human at TICK (ZOH).
+    """Rigid hand + robot inertia, passive wrist, an environment spring; the human's command
+    at TICK (held), its torque (eq. (H3), the impedance on the current state) at every DT.
 
     ``J q'' = tau - (k_w + k_env) q - b_w q'``, semi-implicit Euler at DT.
     Returns the first time each world is inside the band, the angles and the torques.
@@ -52,14 +54,15 @@ def _simulate(subjects, *, j_robot=CFG.rig.handler_inertia, k_env=0.0, options=N
     n = len(subjects)
     human = HumanModel(subjects, np.random.default_rng(seed), options)
     j = subjects.hand_inertia + j_robot
-    q, qd, tau = np.zeros(n), np.zeros(n), np.zeros(n)
+    q, qd = np.zeros(n), np.zeros(n)
     every = round(TICK / DT)
     steps = round(t_end / DT)
     reach = np.full(n, np.nan)
     qs, taus = np.empty((steps, n)), np.empty((steps, n))
     for k in range(steps):
         if k % every == 0:
-            tau = human(k * DT, q, qd, target, np.abs(q - target) <= TOL)
+            command = human(k * DT, q, target, np.abs(q - target) <= TOL)
+        tau = command.torque(q, qd)
         acc = (tau - (subjects.wrist_stiffness + k_env) * q - subjects.wrist_damping * qd) / j
         qd = qd + DT * acc
         q = q + DT * qd
@@ -139,8 +142,8 @@ def test_nothing_happens_before_the_reaction_time():
     human = HumanModel(subjects, np.random.default_rng(0))
     rt = subjects.reaction_time[0]
     for t in np.arange(0.0, rt, TICK):
-        assert human(t, 0.0, 0.0, TARGET, False)[0] == 0.0   # resting at 0: zero torque
-    assert human(rt + 0.05, 0.0, 0.0, TARGET, False)[0] > 0.0
+        assert human(t, 0.0, TARGET, False).torque(0.0, 0.0)[0] == 0.0   # resting at 0
+    assert human(rt + 0.05, 0.0, TARGET, False).torque(0.0, 0.0)[0] > 0.0
 
 
 # -- fighting the robot ----------------------------------------------------------------------
@@ -196,9 +199,9 @@ def _scene_run(subjects, t_end=2.0):
     for k in range(round(t_end / dt)):
         if k % every == 0:   # motor at zero torque; the marker shows the handler angle
             q_marker = idx.handler_angle(data.qpos)
-            tau = human(data.time, idx.wrist_angle(data.qpos), idx.wrist_velocity(data.qvel),
-                        TARGET, abs(q_marker - TARGET) <= TOL)
-            idx.set_muscle_torque(data.ctrl, tau[0])
+            command = human(data.time, idx.wrist_angle(data.qpos), TARGET,
+                            abs(q_marker - TARGET) <= TOL)
+            idx.set_muscle_command(data.ctrl, command)
         mujoco.mj_step(model, data)
         q = idx.handler_angle(data.qpos)
         qmax = max(qmax, abs(q))
@@ -217,8 +220,9 @@ def test_scene_subject_reaches_with_the_motor_off():
     assert not any(warnings)
 
 
-def test_extreme_impaired_subject_is_stable_at_the_tick_rate():
-    # The sampled impedance loop's worst case: lightest hand, highest co-contraction and grip.
+def test_extreme_impaired_subject_is_stable_in_the_scene():
+    # The stiffest hand: lightest, with the highest co-contraction and grip (the corner where a
+    # per-tick hold of the impedance reached K_c h^2 / J_hand = 1 at 100 Hz).
     pop = load_population("impaired").parameters
     worst = {name: pop[name].hi for name in
              ("cocontraction_stiffness", "cocontraction_damping", "grip_stiffness",
@@ -246,10 +250,10 @@ def test_movement_scatter_is_drawn_per_world_at_reset():
     human = HumanModel(subjects, np.random.default_rng(0),
                        scatter_rng=np.random.default_rng(42))
     z = np.random.default_rng(42).standard_normal((SCATTER_DRAWS, 3, n))[0]   # movement 0
-    human(0.0, np.zeros(n), np.zeros(n), TARGET, False)
+    human(0.0, np.zeros(n), TARGET, False)
     onset = np.maximum(MIN_REACTION_TIME, subjects.reaction_time + 0.05 * z[1])
     np.testing.assert_allclose(human._onset, onset, rtol=0, atol=1e-15)
-    human(1.0, np.zeros(n), np.zeros(n), TARGET, True)      # after every onset, no correction
+    human(1.0, np.zeros(n), TARGET, True)      # after every onset, no correction
     aim = 0.9 * TARGET + 0.04 * z[0]
     np.testing.assert_allclose(human._xe, aim, rtol=0, atol=1e-15)
     o = human.options
@@ -270,16 +274,16 @@ def test_movement_scatter_has_the_subjects_spread():
     n = 4000
     subjects = _with(nominal_subjects(HEALTHY_FIRST_READING, n=n), aim_scatter=0.05)
     human = HumanModel(subjects, np.random.default_rng(1), scatter_rng=np.random.default_rng(2))
-    human(0.0, np.zeros(n), np.zeros(n), TARGET, False)
-    human(1.0, np.zeros(n), np.zeros(n), TARGET, True)
+    human(0.0, np.zeros(n), TARGET, False)
+    human(1.0, np.zeros(n), TARGET, True)
     assert abs(human._xe.std(ddof=1) / 0.05 - 1) < 5 / np.sqrt(2 * (n - 1))
     assert abs(human._xe.mean() - TARGET) < 5 * 0.05 / np.sqrt(n)
     plain = nominal_subjects(HEALTHY_FIRST_READING, n=3)
     a = HumanModel(plain, np.random.default_rng(7), scatter_rng=np.random.default_rng(8))
     b = HumanModel(plain, np.random.default_rng(7))
     for t in (0.0, 0.5, 1.0):
-        np.testing.assert_array_equal(a(t, np.zeros(3), np.zeros(3), TARGET, False),
-                                      b(t, np.zeros(3), np.zeros(3), TARGET, False))
+        np.testing.assert_array_equal(a(t, np.zeros(3), TARGET, False).torque(0.0, 0.0),
+                                      b(t, np.zeros(3), TARGET, False).torque(0.0, 0.0))
 
 
 def test_worlds_without_reaction_scatter_keep_their_reaction_time_exactly():
@@ -289,6 +293,133 @@ def test_worlds_without_reaction_scatter_keep_their_reaction_time_exactly():
     subjects = Subjects(**{**base.to_dict(), "reaction_time": [0.01, 0.01],
                            "reaction_scatter": [0.0, 0.05]})
     human = HumanModel(subjects, np.random.default_rng(0), scatter_rng=np.random.default_rng(1))
-    human(0.0, np.zeros(2), np.zeros(2), TARGET, False)
+    human(0.0, np.zeros(2), TARGET, False)
     assert human._onset[0] == 0.01
     assert human._onset[1] >= MIN_REACTION_TIME
+
+
+# -- the hand's impedance is continuous ------------------------------------------------------
+
+#: Inertia given to the handler and the forearm to hold them still [kg m^2] (see below).
+J_FIXED = 1.0e6
+
+
+def _euler_hand(J, k, b_joint, b_actuator, dt, n_steps, theta0):
+    """The hand's free response under MuJoCo's semi-implicit Euler step, at every step [rad].
+
+    ``v' = (J v - dt (k theta + b_actuator v)) / (J + dt b_joint)``, ``theta' = theta + dt v'``:
+    the joint dampers (grip, wrist) implicit, the actuator's damping (co-contraction) explicit,
+    the springs at the step's start (MuJoCo's ``Euler`` integrator).
+    """
+    a = -dt * k / (J + dt * b_joint)
+    c = (J - dt * b_actuator) / (J + dt * b_joint)
+    step = np.array([[1.0 + dt * a, dt * c], [a, c]])
+    x, out = np.array([theta0, 0.0]), np.empty(n_steps + 1)
+    out[0] = theta0
+    for i in range(n_steps):
+        x = step @ x
+        out[i + 1] = x[0]
+    return out
+
+
+def _held_impedance_hand(J, k_passive, b_passive, K_c, B_c, h, n_ticks, theta0):
+    """The same hand with the co-contraction held over each tick (the sampled-data loop of a
+    per-tick human), exactly: ``x_{k+1} = (Phi - Gamma [K_c, B_c]) x_k`` with ``Phi, Gamma``
+    the zero-order-hold discretization of the passive hand over ``h`` [rad], at the ticks."""
+    a = np.array([[0.0, 1.0, 0.0], [-k_passive / J, -b_passive / J, 1.0 / J], [0.0, 0.0, 0.0]])
+    m = linalg.expm(a * h)
+    closed = m[:2, :2] - m[:2, 2:] @ np.array([[K_c, B_c]])
+    x, out = np.array([theta0, 0.0]), np.empty(n_ticks + 1)
+    out[0] = theta0
+    for i in range(n_ticks):
+        x = closed @ x
+        out[i + 1] = x[0]
+    return out
+
+
+@pytest.mark.parametrize("timestep", [1.0e-3, 5.0e-4])
+def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
+    """The hand alone, co-contracted at the population's bound, decays as the continuous
+    2nd-order system does, to within the physics step's own error; a per-tick hold does not.
+
+    Fixture: the scene of the defaults (100 Hz ticks), the handler and the forearm given
+    ``J_FIXED`` so that they stay put (with the hand's torque ``|tau| <= tau_w`` on them they turn
+    by at most ``tau_w t^2 / (2 J_FIXED)`` ~ 1e-7 rad in the window), the subject the impaired
+    population's corner of the hand's own sampled loop: lightest hand, largest co-contraction
+    stiffness and damping (``K_c h^2 / J_hand`` = 1.0, ``B_c h / J_hand`` = 0.75), grip and
+    passive wrist at their lower bounds (so that the co-contraction dominates), no noise and no
+    scatter. The human model holds the target 0 at full co-contraction (its command: no torque
+    at ``q = 0``, level 1) while the hand is released from ``theta0`` at rest, and its command
+    is written each tick through :meth:`WristModel.set_muscle_command` as in the simulator.
+
+    Reference: ``J theta'' + b theta' + k theta = 0`` with ``k = k_g + k_w + K_c``,
+    ``b = b_g + b_w + B_c``: ``theta = theta0 e^(-s t) (cos w t + s/w sin w t)``, ``s = b/(2J)``,
+    ``w = sqrt(k/J - s^2)``.
+
+    Tolerance: MuJoCo's semi-implicit Euler at ``dt`` integrates that system with a first-order
+    error; its exact step map (:func:`_euler_hand`) departs from the continuous solution by
+    ``e_dt`` = max over the ticks (4.2e-3 rad of theta0 = 0.1 rad at 1 ms, half that at
+    0.5 ms: first order in ``dt``). Allowed: ``e_dt`` + 1e-6 rad (the fixture's motion, above,
+    and the round-off of a mass matrix conditioned ~1e9: MuJoCo and the map agree to ~1e-9).
+
+    The old per-tick hold (the impedance evaluated at the tick and held, a sampled-data loop)
+    departs by ``e_hold`` (:func:`_held_impedance_hand`, exact): 3.6e-2 rad, more than 8 times
+    the tolerance at 1 ms. A second world runs that hold in the same fixture (the command's
+    torque at the tick's state, written as an open-loop torque) and must fail the check.
+    """
+    cfg = load_config(overrides={"sim.timestep": timestep})
+    pop = load_population("impaired").parameters
+    lo = {name: pop[name].lo for name in ("hand_inertia", "grip_stiffness", "grip_damping",
+                                          "wrist_stiffness", "wrist_damping")}
+    hi = {name: pop[name].hi for name in ("cocontraction_stiffness", "cocontraction_damping")}
+    subjects = _with(nominal_subjects("impaired", n=2), **lo, **hi, noise_coefficient=0.0,
+                     aim_gain=1.0, aim_scatter=0.0, reaction_scatter=0.0, duration_scatter=0.0)
+    J, K_c, B_c = lo["hand_inertia"], hi["cocontraction_stiffness"], hi["cocontraction_damping"]
+    k_p = lo["grip_stiffness"] + lo["wrist_stiffness"]      # the passive hand [Nm/rad]
+    b_p = lo["grip_damping"] + lo["wrist_damping"]           # [Nms/rad], joint dampers
+    h, theta0, n_ticks = cfg.control.period, 0.1, 30
+    assert K_c * h**2 / J == pytest.approx(1.0) and B_c * h / J == pytest.approx(0.75)
+
+    scene = SceneBatch(cfg, "scene", 2, subjects)
+    idx = scene.idx
+    inertia = scene.batch.expand("body_inertia")
+    inertia[:, idx.handler_body] = J_FIXED
+    inertia[:, idx.forearm_body] = J_FIXED
+    scene.batch.set_const()
+    human = HumanModel(subjects, np.random.default_rng(0))
+    o = human.options
+    k0 = int(np.ceil((subjects.reaction_time[0] + o.min_duration) / h)) + 1   # plan at rest
+    theta = np.empty((n_ticks + 1, 2))
+    for k in range(k0 + n_ticks + 1):
+        if k == k0:   # release the hand from theta0 at rest; handler and forearm at 0
+            scene.qpos[:, idx.grip_qpos] = theta0
+            scene.qpos[:, idx.wrist_qpos] = -theta0
+        q_w, qd_w = idx.wrist_angle(scene.qpos), idx.wrist_velocity(scene.qvel)
+        command = human(k * h, q_w, 0.0, True)
+        if k >= k0:
+            theta[k - k0] = q_w
+            np.testing.assert_array_equal(command.activation, 1.0)
+            np.testing.assert_array_equal(command.drive, 0.0)
+        if k == k0 + n_ticks:
+            break
+        idx.set_muscle_command(scene.ctrl, command)                     # world 0: as simulated
+        idx.set_muscle_torque(scene.ctrl[1], command.torque(q_w, qd_w)[1])  # world 1: held
+        scene.hold([0, 1])
+    assert not scene.warning_counts().any()
+
+    t = np.arange(n_ticks + 1) * h
+    s = (b_p + B_c) / (2 * J)
+    w = np.sqrt((k_p + K_c) / J - s**2)
+    continuous = theta0 * np.exp(-s * t) * (np.cos(w * t) + s / w * np.sin(w * t))
+    n_sub = round(h / cfg.sim.timestep)
+    euler = _euler_hand(J, k_p + K_c, b_p, B_c, cfg.sim.timestep, n_ticks * n_sub, theta0)
+    e_dt = np.abs(euler[::n_sub] - continuous).max()
+    tolerance = e_dt + 1.0e-6
+    held = _held_impedance_hand(J, k_p, b_p, K_c, B_c, h, n_ticks, theta0)
+    e_hold = np.abs(held - continuous).max()
+    # the integrator's error: first order in dt, a few % of theta0 per ms (measured 4.2 %)
+    assert e_dt <= 0.05 * theta0 * cfg.sim.timestep / 1.0e-3
+    assert e_hold > 8 * tolerance
+
+    np.testing.assert_allclose(theta[:, 0], continuous, rtol=0, atol=tolerance)
+    assert np.abs(theta[:, 1] - continuous).max() > 4 * tolerance   # the hold is caught

@@ -12,6 +12,7 @@ from conftest import FIRST_READING
 from mujoco import batch as mjbatch
 
 from wristsim.config import load_config
+from wristsim.sim.human import MuscleCommand
 from wristsim.sim.mjcf import (
     HANDLER_INERTIA_FLOOR,
     MODEL_DIR,
@@ -118,6 +119,8 @@ def test_xml_holds_placeholders_not_config_values():
     for name in ("grip", "wrist"):
         joint = scene.find(f".//joint[@name='{name}']")
         assert joint.get("stiffness") == "0" and joint.get("damping") == "0"
+    assert scene.find(".//joint[@name='wrist']").get("actuatorfrcrange") == "-1 1"
+    assert scene.find(".//default[@class='cocontraction']/general").get("gainprm") == "0 0 0"
 
 
 def test_config_values_applied(cfg):
@@ -140,6 +143,12 @@ def test_config_values_applied(cfg):
     nominal = nominal_subjects("healthy")
     assert model.jnt_stiffness[idx.grip_joint] == nominal.grip_stiffness[0]
     assert model.body_inertia[idx.hand_body][2] == nominal.hand_inertia[0]
+    np.testing.assert_array_equal(model.actuator_gainprm[idx.cocontraction_actuator, :3],
+                                  [0.0, -nominal.cocontraction_stiffness[0],
+                                   -nominal.cocontraction_damping[0]])
+    assert model.jnt_actfrclimited[idx.wrist_joint]
+    np.testing.assert_array_equal(model.jnt_actfrcrange[idx.wrist_joint],
+                                  [-nominal.max_torque[0], nominal.max_torque[0]])
 
 
 def test_unknown_scene_lists_known(cfg):
@@ -287,7 +296,10 @@ def test_inertia_behind_sensor_is_reflected_rotor(overrides):
 # -- the forearm weld and the probe ----------------------------------------------------------
 
 def test_forearm_weld_holds_under_10_Nm(cfg):
-    model = build_model(cfg, "scene")
+    # a subject strong enough for 10 Nm (the muscles saturate at max_torque)
+    strong = nominal_subjects("healthy").to_dict()
+    strong["max_torque"] = np.array([15.0])
+    model = build_model(cfg, "scene", type(nominal_subjects())(**strong))
     idx = WristModel(model)
     data = mujoco.MjData(model)
     idx.set_muscle_torque(data.ctrl, 10.0)
@@ -390,6 +402,46 @@ def test_subject_parameters_reach_the_physics(cfg):
             subjects.wrist_stiffness[w] * 0.02, rel=1e-12)
         assert data.qfrc_damper[idx.wrist_dof] == pytest.approx(
             -subjects.wrist_damping[w] * 0.3, rel=1e-12)
+
+
+def test_muscle_actuators_apply_eq_H3_at_every_state(cfg):
+    """MuJoCo's two muscle actuators on the hand are eq. (H3) of wristsim.sim.human.
+
+    In a batch of three different subjects, at random wrist states and random commands (some
+    beyond the saturation), the net muscle torque on the hand, ``-qfrc_actuator[wrist]`` (gear
+    -1), equals :meth:`MuscleCommand.torque` at the world's wrist angle and velocity: the
+    impedance about the equilibrium is computed by MuJoCo from the current state, with the
+    world's ``K_c, B_c`` and ``max_torque``. Both sides add the same few products of O(10 Nm)
+    terms: 1e3 ulps of the largest term bounds their difference.
+    """
+    model = build_model(cfg, "scene")
+    idx = WristModel(model)
+    subjects = sample_subjects(np.random.default_rng(8), 3, "impaired")
+    b = mjbatch.Batch(model, 3, 1)
+    set_subject_parameters(b, subjects)
+    qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+    qfrc_actuator = b.bind("qfrc_actuator")   # an output: registered before the calls
+    rng = np.random.default_rng(9)
+    saturated = 0
+    for _ in range(200):
+        qpos[:, idx.grip_qpos] = rng.uniform(-0.1, 0.1, 3)
+        qpos[:, idx.wrist_qpos] = rng.uniform(-1.0, 1.0, 3)
+        qvel[:, idx.wrist_dof] = rng.uniform(-5.0, 5.0, 3)
+        command = MuscleCommand(
+            feedforward=rng.uniform(-3.0, 3.0, 3), activation=rng.uniform(0.0, 1.5, 3),
+            equilibrium=rng.uniform(-1.0, 1.0, 3), equilibrium_velocity=rng.uniform(-4, 4, 3),
+            stiffness=subjects.cocontraction_stiffness, damping=subjects.cocontraction_damping,
+            max_torque=subjects.max_torque)
+        idx.set_muscle_command(ctrl, command)
+        b.forward()
+        got = -qfrc_actuator[:, idx.wrist_dof]
+        q_w, qd_w = idx.wrist_angle(qpos), idx.wrist_velocity(qvel)
+        want = command.torque(q_w, qd_w)
+        scale = np.max(np.abs(command.drive) + command.activation * (
+            command.stiffness * np.abs(q_w) + command.damping * np.abs(qd_w)))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e3 * EPS * scale)
+        saturated += int(np.sum(np.abs(want) == subjects.max_torque))
+    assert saturated > 10                          # the clamp was exercised
 
 
 def test_set_subject_parameters_checks(cfg):

@@ -1,8 +1,24 @@
-"""The human motor model: a subject's wrist muscle torque, vectorized over N worlds.
+"""The human motor model: a subject's wrist muscle command, vectorized over N worlds.
 
-Pure numpy, independent of MuJoCo: state in (time, wrist angle and velocity, current target,
-whether the marker is in the target band), net muscle torque out, evaluated once per controller
-tick and held (zero-order hold) until the next. Positive torque flexes the hand (+q).
+Pure numpy, independent of MuJoCo: state in (time, wrist angle, current target, whether the
+marker is in the target band), the subject's motor command out
+(:class:`MuscleCommand`), evaluated once per controller tick and held until the next. Positive
+torque flexes the hand (+q).
+
+What runs at the tick, and what is continuous
+---------------------------------------------
+The command holds what the nervous system plans: the active (feedforward) torque, the planned
+equilibrium ``x`` and its velocity ``xd``, and the co-contraction level ``a`` (motor noise
+included), each sampled at the tick and held over it (zero-order hold; within a tick the plan
+moves on by about ``xd h``, 0.03 rad at 3 rad/s and 100 Hz). The muscles' impedance about that
+equilibrium, ``a [K_c (x - q) + B_c (xd - qd)]``, is mechanics: it acts on the wrist's current
+angle and velocity, as a real wrist's does. In the scene MuJoCo evaluates it at every physics
+step (the ``cocontraction`` actuator, :meth:`wristsim.sim.model.WristModel.set_muscle_command`);
+a numpy plant calls :meth:`MuscleCommand.torque` at each of its integration steps. The passive
+wrist and the grip coupling are MuJoCo joint springs and dampers
+(:func:`wristsim.sim.model.set_subject_parameters`), so all of the hand's impedance is
+continuous; only the plan (1.-3.), the visual corrections (4.) and the noise (5.) are sampled at
+the tick. The saturation (6.) applies to the continuous torque.
 
 Model
 -----
@@ -20,7 +36,8 @@ Model
    lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. (H2); ``T_move`` is
    the subject's ``movement_duration`` for ``A_ref`` = :data:`REFERENCE_AMPLITUDE`).
 3. **Tracking.** The muscle torque is feedforward through the subject's internal model of its
-   own hand and passive wrist plus impedance feedback about the plan (eq. (H3)) [2]_:
+   own hand and passive wrist plus the muscles' impedance about the plan (eq. (H3)) [2]_, the
+   plan's terms taken at the tick, ``q`` and ``qd`` the current ones:
 
    ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
 
@@ -37,8 +54,11 @@ Model
    ``target - q`` (so repeated corrections integrate the visual error: this is how the
    subject overcomes a resisting robot).
 5. **Noise.** Signal-dependent [3]_: ``tau <- tau (1 + c n)``, ``n`` a unit-variance AR(1)
-   process with correlation time ``noise_time_constant``, from the injected generator.
-6. **Saturation** at ``+-max_torque``.
+   process with correlation time ``noise_time_constant``, from the injected generator, drawn at
+   the tick and held over it. It scales the whole torque, the co-contraction's impedance with
+   it (the activation is noisy, and so is the stiffness it makes).
+6. **Saturation** at ``+-max_torque``, of the continuous torque (in MuJoCo the ``wrist`` joint's
+   ``actuatorfrcrange``).
 
 Equations
 ---------
@@ -50,8 +70,10 @@ Equations
 (H2) ``T(A) = max(T_min, T_move (|A| / A_ref)^p)``, ``A`` the planned amplitude (for a correction,
 the visual error).
 
-(H3) ``tau = sat(tau_max, [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd
-+ g(t) (K_c (x - q) + B_c (xd - qd))] (1 + c n))``.
+(H3) For ``t`` in ``[t_k, t_k + h)``, subscript ``k`` = sampled at tick ``k``:
+``tau(t) = sat(tau_max, tau_ff,k + a_k [K_c (x_k - q(t)) + B_c (xd_k - qd(t))])`` with the
+feedforward ``tau_ff,k = (1 + c n_k) [(J_hand + J_load) xdd_k + (k_w + k_exp) x_k + b_w xd_k]``
+and the co-contraction level ``a_k = g_k (1 + c n_k)`` (:class:`MuscleCommand`).
 
 References
 ----------
@@ -79,6 +101,7 @@ __all__ = [
     "SCATTER_DRAWS",
     "HumanModel",
     "HumanOptions",
+    "MuscleCommand",
     "minimum_jerk",
 ]
 
@@ -125,6 +148,63 @@ class HumanOptions:
     noise_time_constant: float = 0.04
     load_inertia: float = 0.0
     correction_gain: float = 1.0
+
+
+@dataclass(frozen=True)
+class MuscleCommand:
+    """A tick's motor command of N subjects, held until the next tick (eq. (H3)).
+
+    Every attribute has shape ``(n,)``. The command is what is sampled; the torque it makes
+    depends on the current wrist angle and velocity (:meth:`torque`), continuously.
+
+    Attributes
+    ----------
+    feedforward : ndarray
+        ``tau_ff = (1 + c n) [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd]``, the active
+        torque of the plan with its noise [Nm].
+    activation : ndarray
+        Co-contraction level ``a = g (1 + c n)`` [-]: 1 at full co-contraction,
+        ``rest_cocontraction`` at rest, times the motor noise.
+    equilibrium : ndarray
+        The planned equilibrium (virtual trajectory) ``x`` at the tick [rad].
+    equilibrium_velocity : ndarray
+        Its velocity ``xd`` at the tick [rad/s], the damping's reference.
+    stiffness : ndarray
+        The subjects' co-contraction stiffness ``K_c`` at full level [Nm/rad].
+    damping : ndarray
+        The subjects' co-contraction damping ``B_c`` at full level [Nms/rad].
+    max_torque : ndarray
+        The subjects' saturation ``tau_max`` [Nm].
+    """
+
+    feedforward: np.ndarray
+    activation: np.ndarray
+    equilibrium: np.ndarray
+    equilibrium_velocity: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+    max_torque: np.ndarray
+
+    @property
+    def drive(self) -> np.ndarray:
+        """``tau_ff + a (K_c x + B_c xd)`` [Nm]: the torque at ``q = qd = 0`` before the
+        saturation, the part of eq. (H3) that does not depend on the state (MuJoCo's
+        ``muscle`` actuator control; the ``cocontraction`` actuator adds
+        ``-a (K_c q + B_c qd)``)."""
+        return self.feedforward + self.activation * (
+            self.stiffness * self.equilibrium + self.damping * self.equilibrium_velocity)
+
+    def torque(self, q: np.ndarray | float, qd: np.ndarray | float) -> np.ndarray:
+        """Net muscle torque on the hand at wrist angle ``q`` [rad] and velocity ``qd``
+        [rad/s], eq. (H3): ``sat(tau_max, tau_ff + a [K_c (x - q) + B_c (xd - qd)])`` [Nm].
+
+        A plant evaluates it at each of its integration steps with the current ``q, qd``
+        (MuJoCo's actuators compute the same at each physics step).
+        """
+        tau = self.feedforward + self.activation * (
+            self.stiffness * (self.equilibrium - q)
+            + self.damping * (self.equilibrium_velocity - qd))
+        return np.clip(tau, -self.max_torque, self.max_torque)
 
 
 def minimum_jerk(t: np.ndarray, t0: np.ndarray, duration: np.ndarray, x0: np.ndarray,
@@ -182,11 +262,15 @@ class HumanModel:
 
     Notes
     -----
-    The feedback is evaluated at the tick rate and held, so it is a sampled-data loop: with
-    tick period ``h`` it needs ``B_c h / J_hand`` well below 2 and ``K_c h^2 / J_hand`` below
-    about 1 (the hand alone on the grip spring is the fastest mode). The populations' bounds
-    keep them at most 0.75 and 1.0 at 100 Hz (the tests run the worst impaired subject in the
-    scene); call the model faster (it is rate-independent) for stiffer subjects.
+    Only the plan is sampled at the tick; the impedance acts on the current state (module
+    docstring), so the tick rate sets no stability limit on ``K_c`` and ``B_c``. Held over the
+    tick instead, the impedance would be a sampled-data loop of the hand's own, needing
+    ``K_c h^2 / J_hand`` below about 1 and ``B_c h / J_hand`` well below 2 at tick period ``h``:
+    the populations' bounds reach 1.0 and 0.75 at 100 Hz. What remains is the physics step's
+    integration: MuJoCo's semi-implicit Euler at ``sim.timestep`` ``dt``, the joint dampers
+    implicit and the co-contraction damping explicit (an actuator force), with ``B_c dt / J_hand
+    <= 0.075`` and ``K_c dt^2 / J_hand <= 0.01`` at the bounds and 1 ms
+    (``tests/test_human.py`` checks the hand's free response against the continuous one).
     """
 
     def __init__(self, subjects: Subjects, rng: np.random.Generator | WorldNoise,
@@ -259,16 +343,19 @@ class HumanModel:
         return self._z[:, self.primaries[sel] % SCATTER_DRAWS, sel]
 
     # -- evaluation ----------------------------------------------------------------------
-    def __call__(self, t: np.ndarray | float, q: np.ndarray, qd: np.ndarray,
-                 target: np.ndarray | float, in_band: np.ndarray | bool) -> np.ndarray:
-        """Muscle torque for this tick [Nm], shape ``(n,)``.
+    def __call__(self, t: np.ndarray | float, q: np.ndarray, target: np.ndarray | float,
+                 in_band: np.ndarray | bool) -> MuscleCommand:
+        """The motor command for this tick, held until the next.
 
         Parameters
         ----------
         t : float or ndarray
             Time [s], non-decreasing from call to call.
-        q, qd : ndarray
-            Wrist angle [rad] and velocity [rad/s], hand relative to forearm, + = flexion.
+        q : ndarray
+            Wrist angle [rad], hand relative to forearm, + = flexion: where the first call
+            holds, and the visual error of the corrections (4.). The command does not depend
+            on the wrist's velocity, nor otherwise on its angle: the impedance acts on the
+            state through :meth:`MuscleCommand.torque` (or MuJoCo's actuators).
         target : float or ndarray
             Current target angle [rad]; NaN = no target shown. A change starts a movement.
         in_band : bool or ndarray
@@ -276,13 +363,13 @@ class HumanModel:
 
         Returns
         -------
-        ndarray
-            Net muscle torque on the hand [Nm], positive = flexion, ``|tau| <= max_torque``.
+        MuscleCommand
+            Its :meth:`~MuscleCommand.torque` is the net muscle torque on the hand [Nm],
+            positive = flexion, ``|tau| <= max_torque``, at any state until the next tick.
         """
         n = self.n
         t = np.broadcast_to(np.asarray(t, dtype=float), (n,))
         q = np.broadcast_to(np.asarray(q, dtype=float), (n,))
-        qd = np.broadcast_to(np.asarray(qd, dtype=float), (n,))
         target = np.broadcast_to(np.asarray(target, dtype=float), (n,))
         in_band = np.broadcast_to(np.asarray(in_band, dtype=bool), (n,))
 
@@ -293,10 +380,8 @@ class HumanModel:
             self._t0[first] = t[first]
         shown = self._react(t, target)                              # 1.
         self._start_primaries(t)                                    # 2.
-        self._correct(t, q, shown, in_band)                         # 3.
-        tau = self._noisy(t, self._tracking_torque(t, q, qd, shown))  # 4., 5.
-        # 6. saturation
-        return np.clip(tau, -self.subjects.max_torque, self.subjects.max_torque)
+        self._correct(t, q, shown, in_band)                         # 4.
+        return self._command(t, shown)                              # 3., 5.; 6. in torque()
 
     def _react(self, t: np.ndarray, target: np.ndarray) -> np.ndarray:
         """1. A new target: the primary movement starts one reaction time later (1b. with the
@@ -336,7 +421,7 @@ class HumanModel:
 
     def _correct(self, t: np.ndarray, q: np.ndarray, shown: np.ndarray,
                  in_band: np.ndarray) -> None:
-        """3. Visual corrections: a submovement by the visual error ``target - q`` once the
+        """4. Visual corrections: a submovement by the visual error ``target - q`` once the
         marker has been out of the band, and the last movement over, for ``visual_delay``."""
         s, o = self.subjects, self.options
         out = shown & ~in_band
@@ -352,24 +437,27 @@ class HumanModel:
                          error)
             self.corrections[correct] += 1
 
-    def _tracking_torque(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                         shown: np.ndarray) -> np.ndarray:
-        """4. Feedforward plus co-contraction impedance about the plan [Nm], eq. (H3) before
-        the noise and the saturation."""
+    def _command(self, t: np.ndarray, shown: np.ndarray) -> MuscleCommand:
+        """3. The plan's feedforward and the co-contraction level, eq. (H3), with the noise
+        factor of 5. (the saturation applies to the torque, :meth:`MuscleCommand.torque`)."""
         s, o = self.subjects, self.options
         x, xd, xdd = self.plan(t)
         g = np.where(self._moved & shown, 1.0, o.rest_cocontraction)
-        return ((s.hand_inertia + o.load_inertia) * xdd
-                + (s.wrist_stiffness + s.expected_stiffness) * x
-                + s.wrist_damping * xd
-                + g * (s.cocontraction_stiffness * (x - q) + s.cocontraction_damping * (xd - qd)))
+        noise = self._noise_factor(t)
+        feedforward = ((s.hand_inertia + o.load_inertia) * xdd
+                       + (s.wrist_stiffness + s.expected_stiffness) * x
+                       + s.wrist_damping * xd)
+        return MuscleCommand(feedforward=noise * feedforward, activation=noise * g,
+                             equilibrium=x, equilibrium_velocity=xd,
+                             stiffness=s.cocontraction_stiffness,
+                             damping=s.cocontraction_damping, max_torque=s.max_torque)
 
-    def _noisy(self, t: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """5. Signal-dependent noise ``tau (1 + c n)`` [Nm], ``n`` a unit-variance AR(1)
+    def _noise_factor(self, t: np.ndarray) -> np.ndarray:
+        """5. The signal-dependent noise's factor ``1 + c n`` [-], ``n`` a unit-variance AR(1)
         process in time: ``n_k = a n_{k-1} + sqrt(1 - a^2) w_k``, ``a = exp(-dt / tau_n)``."""
         dt = t - self._t_last
         a = np.where(np.isfinite(dt),
                      np.exp(-np.maximum(dt, 0.0) / self.options.noise_time_constant), 0.0)
         self._noise = a * self._noise + np.sqrt(1.0 - a * a) * self.rng.standard_normal(self.n)
         self._t_last = t.copy()
-        return tau * (1.0 + self.subjects.noise_coefficient * self._noise)
+        return 1.0 + self.subjects.noise_coefficient * self._noise

@@ -142,6 +142,11 @@ def _apply_subject_spec(spec: mujoco.MjSpec, subject: Subjects) -> None:
     grip.damping[0] = float(subject.grip_damping[0])
     wrist.stiffness[0] = float(subject.wrist_stiffness[0])
     wrist.damping[0] = float(subject.wrist_damping[0])
+    tau_max = float(subject.max_torque[0])
+    wrist.actfrcrange = [-tau_max, tau_max]
+    cc = spec.actuator("cocontraction")
+    cc.gainprm[1] = -float(subject.cocontraction_stiffness[0])
+    cc.gainprm[2] = -float(subject.cocontraction_damping[0])
 
 
 def build_spec(cfg: Config, scene: str = "scene", subject: Subjects | None = None
@@ -156,7 +161,9 @@ def build_spec(cfg: Config, scene: str = "scene", subject: Subjects | None = Non
         ``"rig"``: the robot alone; ``"scene"``: robot and subject; ``"probe"``: robot with the
         handler welded to a mocap body (imposed motion).
     subject : Subjects, optional
-        One subject for the ``"scene"`` model's hand and joints; default: the representative
+        One subject for the ``"scene"`` model's hand, joints and muscle actuators (inertia, grip
+        and wrist springs and dampers, co-contraction gain, torque limit; the values
+        :func:`wristsim.sim.model.set_subject_parameters` writes); default: the representative
         subject of :data:`NOMINAL_POPULATION`. Per-world subjects go in later, without
         recompiling, through :func:`wristsim.sim.model.set_subject_parameters`.
 

@@ -10,8 +10,16 @@ Sign conventions (derivation: ``models/wrist_rig/README.md``)
 * Angles: ``q`` (the ``motor`` joint) is the handler angle, positive = flexion. The wrist angle
   of the subject (hand relative to forearm) is ``-qpos[wrist]``.
 * ``ctrl[motor]`` is the motor-side torque [Nm]; the handler sees ``gear_ratio`` times it.
-* ``ctrl[muscle]`` is the net wrist muscle torque on the hand [Nm], positive = flexion (+q);
-  the actuator has gear -1 because the ``wrist`` joint measures the forearm relative to the hand.
+* ``ctrl[muscle]`` is a wrist muscle torque on the hand [Nm], positive = flexion (+q); the
+  actuator has gear -1 because the ``wrist`` joint measures the forearm relative to the hand, so
+  its length is the wrist angle ``q_w`` (hand relative to forearm).
+* ``ctrl[cocontraction]`` is the co-contraction level ``a`` [-]: the ``cocontraction`` actuator
+  (gear -1, affine gain ``gainprm = (0, -K_c, -B_c)`` per subject) puts
+  ``-a (K_c q_w + B_c qdot_w)`` on the hand, evaluated by MuJoCo at every physics step. With
+  ``ctrl[muscle] = tau_ff + a (K_c x + B_c xdot)`` the two are the human model's eq. (H3),
+  ``tau_ff + a [K_c (x - q_w) + B_c (xdot - qdot_w)]``, about the planned equilibrium ``x``
+  (:meth:`WristModel.set_muscle_command`); the ``wrist`` joint clamps their sum to
+  ``+-max_torque`` (``actuatorfrcrange``), the saturation of eq. (H3), also every step.
 * ``sensordata[flange_torque z]`` is the torque the shaft applies to the handler (subtree),
   about +z, so ``flange_z = J_h qacc_motor - tau_h`` where ``tau_h`` is the torque the human (or
   any body-level load) applies to the handler. :meth:`WristModel.interaction_torque` returns
@@ -33,6 +41,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from wristsim.sim.human import MuscleCommand
 from wristsim.sim.subjects import Subjects
 
 __all__ = ["ModelError", "WristModel", "inertia_behind_sensor", "set_subject_parameters"]
@@ -79,6 +88,8 @@ class WristModel:
     hand_body, forearm_body, grip_joint, grip_qpos, grip_dof : int
     wrist_joint, wrist_qpos, wrist_dof : int
     muscle_actuator, muscle_ctrl : int
+    cocontraction_actuator, cocontraction_ctrl : int
+        The co-contraction impedance actuator and its ctrl address (module docstring).
     forearm_weld : int
         Equality id of ``forearm_fixed``.
     probe_body, probe_mocap, probe_weld : int
@@ -106,6 +117,8 @@ class WristModel:
     wrist_dof: int
     muscle_actuator: int
     muscle_ctrl: int
+    cocontraction_actuator: int
+    cocontraction_ctrl: int
     forearm_weld: int
     probe_body: int
     probe_mocap: int
@@ -137,6 +150,16 @@ class WristModel:
         m = _id(model, o.mjOBJ_ACTUATOR, "muscle", subject)
         ids["muscle_actuator"] = m
         ids["muscle_ctrl"] = int(model.actuator_ctrladr[m]) if m >= 0 else -1
+        c = _id(model, o.mjOBJ_ACTUATOR, "cocontraction", subject)
+        ids["cocontraction_actuator"] = c
+        ids["cocontraction_ctrl"] = int(model.actuator_ctrladr[c]) if c >= 0 else -1
+        if c >= 0 and (model.actuator_gaintype[c] != mujoco.mjtGain.mjGAIN_AFFINE
+                       or model.actuator_biastype[c] != mujoco.mjtBias.mjBIAS_NONE
+                       or model.actuator_gainprm[c, 0] != 0.0
+                       or model.actuator_trnid[c, 0] != ids["wrist_joint"]
+                       or model.actuator_gear[c, 0] != -1.0):
+            raise ModelError("cocontraction must be a gear -1 actuator on the wrist joint "
+                             "with an affine gain (0, -K_c, -B_c) and no bias")
         ids["forearm_weld"] = _id(model, o.mjOBJ_EQUALITY, "forearm_fixed", subject)
         probe = _id(model, o.mjOBJ_BODY, "probe", False)
         ids["probe_body"] = probe
@@ -188,9 +211,25 @@ class WristModel:
         ctrl[..., self.motor_ctrl] = torque
 
     def set_muscle_torque(self, ctrl: np.ndarray, torque: np.ndarray | float) -> None:
-        """Write the wrist muscle torque on the hand [Nm], positive = flexion."""
+        """Write a wrist muscle torque on the hand [Nm], positive = flexion, with no
+        co-contraction (``ctrl[cocontraction] = 0``): an open-loop torque, held as written."""
         self._need_subject()
         ctrl[..., self.muscle_ctrl] = torque
+        ctrl[..., self.cocontraction_ctrl] = 0.0
+
+    def set_muscle_command(self, ctrl: np.ndarray, command: MuscleCommand) -> None:
+        """Write the human model's command of a tick (:class:`wristsim.sim.human.MuscleCommand`).
+
+        ``ctrl[muscle] = command.drive`` = ``tau_ff + a (K_c x + B_c xdot)`` [Nm] and
+        ``ctrl[cocontraction] = a`` [-]: MuJoCo then applies eq. (H3) of
+        :mod:`wristsim.sim.human`, ``tau_ff + a [K_c (x - q_w) + B_c (xdot - qdot_w)]`` clamped to
+        ``+-max_torque``, at every physics step until the next write, with the world's
+        ``K_c, B_c, max_torque`` as :func:`set_subject_parameters` wrote them (the command's
+        subjects must be the worlds').
+        """
+        self._need_subject()
+        ctrl[..., self.muscle_ctrl] = command.drive
+        ctrl[..., self.cocontraction_ctrl] = command.activation
 
     def set_handler_torque(self, xfrc_applied: np.ndarray, torque: np.ndarray | float) -> None:
         """Write an external torque about +z on the handler [Nm] (``xfrc_applied``)."""
@@ -293,12 +332,18 @@ def _subject_values(idx: WristModel, subjects: Subjects
                     ) -> list[tuple[str, tuple[int | slice, ...], np.ndarray]]:
     """(model field, index within one world's field, per-world values) to write."""
     j = np.asarray(subjects.hand_inertia, dtype=float)
+    tau_max = np.asarray(subjects.max_torque, dtype=float)
+    cc = idx.cocontraction_actuator
     return [
         ("body_inertia", (idx.hand_body, slice(None)), np.repeat(j[:, None], 3, axis=1)),
         ("jnt_stiffness", (idx.grip_joint,), subjects.grip_stiffness),
         ("dof_damping", (idx.grip_dof,), subjects.grip_damping),
         ("jnt_stiffness", (idx.wrist_joint,), subjects.wrist_stiffness),
         ("dof_damping", (idx.wrist_dof,), subjects.wrist_damping),
+        ("actuator_gainprm", (cc, 1), -np.asarray(subjects.cocontraction_stiffness)),
+        ("actuator_gainprm", (cc, 2), -np.asarray(subjects.cocontraction_damping)),
+        ("jnt_actfrcrange", (idx.wrist_joint, slice(None)),
+         np.stack([-tau_max, tau_max], axis=1)),
     ]
 
 
@@ -307,9 +352,12 @@ def set_subject_parameters(target: mjbatch.Batch | mujoco.MjModel, subjects: Sub
 
     Writes, for world ``i``: the hand's inertia (all three principal moments =
     ``hand_inertia[i]``, its mass stays on the axis), the ``grip`` joint's stiffness and
-    damping, and the ``wrist`` joint's stiffness and damping; then runs ``mj_setConst`` (per
-    world for a batch) so that the derived constants (constraint impedances, ``actuator_acc0``)
-    follow. The other :class:`Subjects` fields belong to the human model.
+    damping, the ``wrist`` joint's stiffness and damping, the co-contraction stiffness and
+    damping into the ``cocontraction`` actuator's gain (``gainprm[1:3] = -K_c, -B_c``) and the
+    muscles' torque limit ``+-max_torque`` into the ``wrist`` joint's ``actuatorfrcrange``; then
+    runs ``mj_setConst`` (per world for a batch) so that the derived constants (constraint
+    impedances, ``actuator_acc0``) follow. The other :class:`Subjects` fields belong to the
+    human model (:mod:`wristsim.sim.human`).
 
     Parameters
     ----------

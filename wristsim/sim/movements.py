@@ -12,20 +12,24 @@ the plant of the one per-tick loop :func:`wristsim.sim.engine.closed_loop`. Ever
    quantization, torque noise) to the one controller
    (:class:`wristsim.control.AdmittanceController`) and to the task
    (:class:`wristsim.sim.task.Task`);
-3. evaluate the human motor model (:class:`wristsim.sim.human.HumanModel`) on the wrist angle;
-4. write both torques to ``ctrl`` and step the physics ``T / sim.timestep`` times (zero-order
-   hold in between). Finished worlds are no longer stepped.
+3. evaluate the human motor model (:class:`wristsim.sim.human.HumanModel`): its command (the
+   plan's feedforward torque, equilibrium and co-contraction level) for this tick;
+4. write the motor torque and the muscle command to ``ctrl`` and step the physics
+   ``T / sim.timestep`` times with both held (zero-order hold); the muscles' impedance about
+   the held equilibrium acts on the current wrist angle and velocity at every physics step
+   (MuJoCo's ``cocontraction`` actuator, :meth:`wristsim.sim.model.WristModel.set_muscle_command`).
+   Finished worlds are no longer stepped.
 
 N = 1 runs the same code.
 
 Time step
 ---------
 ``sim.timestep`` defaults to 1 ms: halving it changes ``tau_rms`` of the default population
-on the identified rig by at most 8.5e-4 (relative) and ``T_total`` by 0
+on the identified rig by at most 7.8e-4 (relative) and ``T_total`` by at most one period
 (``tests/test_sim.py::test_timestep_convergence`` checks it on every run; the first-reading
 preset keeps 0.5 ms). The stiffest element is the grip coupling (up to ~100 Nm/rad on a
 hand of ~3e-3 kg m^2, ~30 Hz), integrated by MuJoCo's semi-implicit Euler with implicit
-joint damping.
+joint damping (the co-contraction's damping, an actuator force, explicit).
 """
 
 from __future__ import annotations
@@ -67,7 +71,9 @@ class Trace:
     target : current target [rad]
     tau_meas : measured flange torque, the controller's input [Nm]
     tau_motor : motor torque at the handler, ``k_r`` times the held command [Nm]
-    tau_human : net wrist muscle torque [Nm]
+    tau_human : net wrist muscle torque at the tick [Nm]: the tick's command at the tick's
+        wrist angle and velocity (eq. (H3) of :mod:`wristsim.sim.human`); between ticks the torque
+        follows the state
     energy : passivity observer, energy into the robot through the flange [J]
     active : whether the movement was still running at this tick
     """
@@ -112,9 +118,9 @@ class MovementPlant:
     The scene (rig + subject) in a :class:`~wristsim.sim.engine.SceneBatch`, the sensor model, the
     subjects' motor model and the task. :meth:`sense` reads the state at a tick, passes it
     through the sensor model, updates the task and evaluates the human; :meth:`actuate`
-    records the tick, then holds the motor and muscle torques for one period. Finished worlds
-    are no longer stepped. The hardware's simulated rig drives the same plant with the torque
-    its emulated drive produces.
+    records the tick, then holds the motor torque and the muscle command for one period.
+    Finished worlds are no longer stepped. The hardware's simulated rig drives the same plant
+    with the torque its emulated drive produces.
 
     Parameters
     ----------
@@ -177,8 +183,9 @@ class MovementPlant:
         self._qvel = idx.handler_velocity(sc.qvel)
         theta, self._tau = self.sensors.measure(self._q, idx.interaction_torque(sc.sensordata))
         self.task.update(t, self._q, self._qvel, self._tau)
-        self._h = self.human(t, idx.wrist_angle(sc.qpos), idx.wrist_velocity(sc.qvel),
-                             self.task.target, self.task.in_band)
+        q_w = idx.wrist_angle(sc.qpos)
+        self._command = self.human(t, q_w, self.task.target, self.task.in_band)
+        self._h = self._command.torque(q_w, idx.wrist_velocity(sc.qvel))
         return theta, self._tau
 
     def actuate(self, k: int, torque: FloatArray) -> bool:
@@ -195,7 +202,7 @@ class MovementPlant:
             return False
         sc = self.scene
         sc.idx.set_motor_torque(sc.ctrl, torque)
-        sc.idx.set_muscle_torque(sc.ctrl, self._h)
+        sc.idx.set_muscle_command(sc.ctrl, self._command)
         sc.hold(self._ids[active])
         return True
 

@@ -3,9 +3,9 @@
 :class:`Subjects` holds one entry per world of every parameter, checked against the
 parameter's physically admissible range; populations draw them
 (:func:`wristsim.sim.populations.sample_subjects`). The MuJoCo side of a subject (hand inertia,
-grip and wrist impedance) is written into a model or a batch by
-:func:`wristsim.sim.model.set_subject_parameters`; the rest drives the human motor model
-(:mod:`wristsim.sim.human`).
+grip and wrist impedance, co-contraction impedance, the muscles' torque limit) is written into a
+model or a batch by :func:`wristsim.sim.model.set_subject_parameters`; the rest drives the human
+motor model (:mod:`wristsim.sim.human`).
 
 References
 ----------
@@ -58,8 +58,9 @@ class Subjects:
     grip_damping : ndarray
         Handle-to-hand coupling damping [Nms/rad]; ``grip`` joint.
     cocontraction_stiffness : ndarray
-        Extra wrist stiffness from co-contraction while moving [Nm/rad]; realized by the
-        human model's impedance feedback (:mod:`wristsim.sim.human`), not by the MuJoCo joint.
+        Extra wrist stiffness from co-contraction while moving [Nm/rad], about the planned
+        equilibrium; the MuJoCo ``cocontraction`` actuator's gain, scaled by the human model's
+        co-contraction level (:mod:`wristsim.sim.human`, eq. (H3)).
     cocontraction_damping : ndarray
         Extra wrist damping from co-contraction while moving [Nms/rad]; likewise.
     reaction_time : ndarray
@@ -70,7 +71,8 @@ class Subjects:
     visual_delay : ndarray
         Visuomotor latency before a corrective submovement [s].
     max_torque : ndarray
-        Maximum voluntary wrist torque, both directions [Nm].
+        Maximum voluntary wrist torque, both directions [Nm]; the MuJoCo ``wrist`` joint's
+        ``actuatorfrcrange``.
     noise_coefficient : ndarray
         Signal-dependent motor noise: std of the muscle torque noise divided by the
         magnitude of the commanded torque [-] ([2]_).
