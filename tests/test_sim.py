@@ -271,8 +271,9 @@ def test_rig_error_shrinks_linearly_with_the_sample_time():
 def test_timestep_convergence():
     # Re-measured on the shipped defaults (the identified rig, 1 ms step): halving
     # sim.timestep (1 -> 0.5 ms; the 10 ms period stays a whole number of steps) changes
-    # tau_rms by at most 8.5e-4 (median 5e-5, relative) and T_total by 0 for 20
-    # default-population subjects at the benchmark and at a client-passive pair (the numbers
+    # tau_rms by at most 7.8e-4 (median 4.4e-5, relative) and T_total by at most one period
+    # (1 of the 40 movements) for 20 default-population subjects at the benchmark and at a
+    # client-passive pair (the numbers
     # in models/params/sim.toml). Asserted with a margin: 2e-3 and one controller period
     # (T_total is a whole number of periods, a threshold crossing that moves by a hair moves
     # it by T).
