@@ -58,7 +58,7 @@ def test_expected_stiffness_is_compensated_by_feedforward():
     for subjects in (base, adapted):
         human = HumanModel(subjects, np.random.default_rng(0))
         human.reset(q0=0.3)
-        taus.append(human(0.0, q, np.zeros(2), np.nan, False))
+        taus.append(human(0.0, q, np.nan, False).torque(q, np.zeros(2)))
     ratio = (base.wrist_stiffness + np.array([0.0, 0.7])) / base.wrist_stiffness
     np.testing.assert_allclose(taus[1] / taus[0], ratio, rtol=1e-12)
 

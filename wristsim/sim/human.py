@@ -1,24 +1,20 @@
 """The human motor model: a subject's wrist muscle command, vectorized over N worlds.
 
 Pure numpy, independent of MuJoCo: state in (time, wrist angle, current target, whether the
-marker is in the target band), the subject's motor command out
-(:class:`MuscleCommand`), evaluated once per controller tick and held until the next. Positive
-torque flexes the hand (+q).
+marker is in the target band), the motor command out (:class:`MuscleCommand`), evaluated once
+per controller tick and held until the next. Positive torque flexes the hand (+q).
 
 What runs at the tick, and what is continuous
 ---------------------------------------------
-The command holds what the nervous system plans: the active (feedforward) torque, the planned
-equilibrium ``x`` and its velocity ``xd``, and the co-contraction level ``a`` (motor noise
-included), each sampled at the tick and held over it (zero-order hold; within a tick the plan
-moves on by about ``xd h``, 0.03 rad at 3 rad/s and 100 Hz). The muscles' impedance about that
-equilibrium, ``a [K_c (x - q) + B_c (xd - qd)]``, is mechanics: it acts on the wrist's current
-angle and velocity, as a real wrist's does. In the scene MuJoCo evaluates it at every physics
-step (the ``cocontraction`` actuator, :meth:`wristsim.sim.model.WristModel.set_muscle_command`);
-a numpy plant calls :meth:`MuscleCommand.torque` at each of its integration steps. The passive
-wrist and the grip coupling are MuJoCo joint springs and dampers
-(:func:`wristsim.sim.model.set_subject_parameters`), so all of the hand's impedance is
-continuous; only the plan (1.-3.), the visual corrections (4.) and the noise (5.) are sampled at
-the tick. The saturation (6.) applies to the continuous torque.
+The command holds the plan: the active (feedforward) torque, the planned equilibrium ``x``, its
+velocity ``xd`` and the co-contraction level ``a`` (noise included), sampled at the tick and held
+(zero-order hold; the plan moves on by about ``xd h`` within a tick, 0.03 rad at 3 rad/s and
+100 Hz). The muscles' impedance about it, ``a [K_c (x - q) + B_c (xd - qd)]``, is mechanics and
+acts on the current state: MuJoCo evaluates it every physics step (the ``cocontraction``
+actuator, :meth:`wristsim.sim.model.WristModel.set_muscle_command`), a numpy plant calls
+:meth:`MuscleCommand.torque` every integration step. Grip and passive wrist are MuJoCo joint
+springs and dampers, so all of the hand's impedance is continuous, and so is the saturation
+(6.); only the plan (1.-3.), the visual corrections (4.) and the noise (5.) run at the tick.
 
 Model
 -----
@@ -154,25 +150,20 @@ class HumanOptions:
 class MuscleCommand:
     """A tick's motor command of N subjects, held until the next tick (eq. (H3)).
 
-    Every attribute has shape ``(n,)``. The command is what is sampled; the torque it makes
-    depends on the current wrist angle and velocity (:meth:`torque`), continuously.
+    Every attribute has shape ``(n,)``; the torque it makes depends on the current wrist
+    angle and velocity (:meth:`torque`).
 
     Attributes
     ----------
     feedforward : ndarray
-        ``tau_ff = (1 + c n) [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd]``, the active
-        torque of the plan with its noise [Nm].
+        The plan's active torque with its noise [Nm],
+        ``tau_ff = (1 + c n) [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd]``.
     activation : ndarray
-        Co-contraction level ``a = g (1 + c n)`` [-]: 1 at full co-contraction,
-        ``rest_cocontraction`` at rest, times the motor noise.
-    equilibrium : ndarray
-        The planned equilibrium (virtual trajectory) ``x`` at the tick [rad].
-    equilibrium_velocity : ndarray
-        Its velocity ``xd`` at the tick [rad/s], the damping's reference.
-    stiffness : ndarray
-        The subjects' co-contraction stiffness ``K_c`` at full level [Nm/rad].
-    damping : ndarray
-        The subjects' co-contraction damping ``B_c`` at full level [Nms/rad].
+        Co-contraction level ``a = g (1 + c n)`` [-] (``g`` = 1 or ``rest_cocontraction``).
+    equilibrium, equilibrium_velocity : ndarray
+        The planned equilibrium ``x`` [rad] and its velocity ``xd`` [rad/s] at the tick.
+    stiffness, damping : ndarray
+        The subjects' co-contraction ``K_c`` [Nm/rad] and ``B_c`` [Nms/rad] at full level.
     max_torque : ndarray
         The subjects' saturation ``tau_max`` [Nm].
     """
@@ -198,8 +189,7 @@ class MuscleCommand:
         """Net muscle torque on the hand at wrist angle ``q`` [rad] and velocity ``qd``
         [rad/s], eq. (H3): ``sat(tau_max, tau_ff + a [K_c (x - q) + B_c (xd - qd)])`` [Nm].
 
-        A plant evaluates it at each of its integration steps with the current ``q, qd``
-        (MuJoCo's actuators compute the same at each physics step).
+        A plant evaluates it at each integration step (MuJoCo's actuators do, each step).
         """
         tau = self.feedforward + self.activation * (
             self.stiffness * (self.equilibrium - q)
@@ -262,15 +252,11 @@ class HumanModel:
 
     Notes
     -----
-    Only the plan is sampled at the tick; the impedance acts on the current state (module
-    docstring), so the tick rate sets no stability limit on ``K_c`` and ``B_c``. Held over the
-    tick instead, the impedance would be a sampled-data loop of the hand's own, needing
-    ``K_c h^2 / J_hand`` below about 1 and ``B_c h / J_hand`` well below 2 at tick period ``h``:
-    the populations' bounds reach 1.0 and 0.75 at 100 Hz. What remains is the physics step's
-    integration: MuJoCo's semi-implicit Euler at ``sim.timestep`` ``dt``, the joint dampers
-    implicit and the co-contraction damping explicit (an actuator force), with ``B_c dt / J_hand
-    <= 0.075`` and ``K_c dt^2 / J_hand <= 0.01`` at the bounds and 1 ms
-    (``tests/test_human.py`` checks the hand's free response against the continuous one).
+    Only the plan is sampled (module docstring), so the tick period ``h`` limits no impedance;
+    held over the tick, it was a sampled loop needing ``K_c h^2 / J_hand`` below about 1, which
+    the populations' bounds reach at 100 Hz. MuJoCo's Euler step treats ``B_c`` explicitly:
+    ``B_c dt / J_hand <= 0.075`` at the bounds and 1 ms (``tests/test_human.py`` checks the
+    hand's free response against the continuous one).
     """
 
     def __init__(self, subjects: Subjects, rng: np.random.Generator | WorldNoise,
@@ -353,9 +339,8 @@ class HumanModel:
             Time [s], non-decreasing from call to call.
         q : ndarray
             Wrist angle [rad], hand relative to forearm, + = flexion: where the first call
-            holds, and the visual error of the corrections (4.). The command does not depend
-            on the wrist's velocity, nor otherwise on its angle: the impedance acts on the
-            state through :meth:`MuscleCommand.torque` (or MuJoCo's actuators).
+            holds, and the visual corrections' error (4.); the impedance acts on the state
+            through :meth:`MuscleCommand.torque` (or MuJoCo's actuators).
         target : float or ndarray
             Current target angle [rad]; NaN = no target shown. A change starts a movement.
         in_band : bool or ndarray
