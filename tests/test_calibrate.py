@@ -97,12 +97,19 @@ def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
 def test_measure_task_recovers_the_hold(tmp_path):
     """The extension hold measured from synthetic logs is the simulated task's hold.
 
-    With a band of half-width ``tol`` the hold timer starts when the hand comes within ``tol``
-    of the target and the measurement starts when it comes within :data:`SETTLE` of its
-    plateau; a hand that stops at the target is at most a few ticks apart between the two
-    (the last ``tol - SETTLE`` = 0.01 rad of a minimum-jerk approach of 0.45 rad over about
-    0.9 s takes ~0.03 s), so the measured hold lies in ``[H - 0.1 s, H + T]``, ``T`` the tick
-    (the log ends on the tick after the hold completes).
+    With a band of half-width ``tol`` the hold timer starts when the marker enters the band,
+    and the log ends within a tick of the hold's completion: ``t_end - t_in`` lies in
+    ``[H - T, H + T]``, ``t_in`` the first logged angle in the band, ``T`` the tick. The
+    measurement cannot see the band: it starts when the hand comes within :data:`SETTLE` of
+    its plateau, a distance ``D`` from where it entered the band (up to ``2 tol``: the plateau
+    may lie anywhere in the band). A hand that enters at its plateau (``D <= SETTLE``) is at
+    most a few ticks apart between the two (the last 0.01 rad of a minimum-jerk approach of
+    0.45 rad over about 0.9 s takes ~0.03 s): the measured hold lies in ``[H - 0.1 s, H + T]``.
+    A hand that settles farther in creeps the rest of the way as the admittance yields to the
+    subject's held equilibrium, no slower than the admittance's own relaxation (time constant
+    ``tau_Y = B_y / K_y``: the human's impedance in parallel only speeds it), so it comes within
+    ``SETTLE`` of its plateau at most ``tau_Y ln(D / SETTLE)`` later: the measured hold is at
+    least ``H - 0.1 s - tau_Y ln(D / SETTLE)``.
     """
     hold, tol = 1.35, 0.03
     cfg = load_config(PRESET, overrides={"task.hold_time": hold, "task.tolerance": tol,
@@ -114,7 +121,13 @@ def test_measure_task_recovers_the_hold(tmp_path):
     assert len(ok) >= 4
     m = measure_task([logs[i] for i in ok], [f"S{i}" for i in ok])
     T = cfg.control.period
-    assert np.all(m.hold_extension >= hold - 0.1), m.hold_extension
+    tau_y = cfg.optim.fixed_B / cfg.optim.fixed_K
+    for j, i in enumerate(ok):
+        t, q = logs[i].t, logs[i].q
+        k_in = np.flatnonzero((t > t[np.argmax(q)]) & (np.abs(q - TRUE_EXTENSION) <= tol))[0]
+        assert hold - T - 1e-9 <= t[-1] - t[k_in] <= hold + T + 1e-9
+        creep = tau_y * np.log(max(1.0, abs(q[k_in] - m.extension[j]) / SETTLE))
+        assert m.hold_extension[j] >= hold - 0.1 - creep, (i, m.hold_extension[j], creep)
     assert np.all(m.hold_extension <= hold + T + 1e-9), m.hold_extension
     # the flexion dwell adds the subject's reaction to the extension target
     assert SETTLE < tol
