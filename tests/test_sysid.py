@@ -143,7 +143,7 @@ def test_replay_refuses_a_log_without_current(tmp_path, capsys):
 @pytest.mark.parametrize("V", [0.3, 1.0, 4.0])
 def test_coulomb_equivalent_damping_dissipates_the_same_energy_per_cycle(V):
     """Eq. (F1): integrate both dissipations over one cycle of q = A sin(w t), V = A w."""
-    from wristsim.plots.boundary import coulomb_equivalent_damping
+    from wristsim.friction import coulomb_equivalent_damping
 
     Fc, w = 0.0325, 2 * np.pi * 3.0
     t = np.linspace(0.0, 2 * np.pi / w, 200_001)
