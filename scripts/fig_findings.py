@@ -1,4 +1,4 @@
-"""Figure of two findings that hold on the rig's own numbers: ``docs/findings.png``.
+"""Figure of three findings on the rig's own numbers: ``docs/findings.png``.
 
 Run: ``python scripts/fig_findings.py [--first models/params/presets/first-reading.toml]
 [--out docs/findings.png]``.
@@ -9,6 +9,11 @@ position loop's ``k_r P``, so a ``K_y`` above ``k_r P`` is not rendered.
 (b) The share of the optimizer's box (a 40 x 40 log grid) that the ``sampled`` criterion calls
 passive, against the physical damping behind the sensor ``rig.damping``: for the project's
 first defaults and for the rig as identified from the paper's logs.
+(c) For the identified rig, the share of the box (a 12 x 12 log grid) passive for every
+sinusoid of velocity amplitude ``v <= V`` within the stops, in the time domain with the Coulomb
+friction in the loop (behind the sensor), beside its describing-function equivalent and the
+former one-amplitude argument (:func:`wristsim.plots.boundary.velocity_share_curves`; about a
+minute).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from matplotlib.figure import Figure
 from wristsim.config import MODELS_DIR, Config, load_config
 from wristsim.continuous import impedance
 from wristsim.passivity import gain_grid, is_passive
+from wristsim.plots.boundary import draw_velocity_shares, velocity_share_curves
 
 
 def static_stiffness(cfg: Config, K: np.ndarray, B: float) -> np.ndarray:
@@ -44,8 +50,8 @@ def main() -> None:
     args = ap.parse_args()
     rigs = {"first reading (preset)": load_config(args.first),
             "identified (the defaults)": load_config()}
-    fig = Figure(figsize=(11, 4.2), layout="constrained")
-    a, b = fig.subplots(1, 2)
+    fig = Figure(figsize=(16, 4.4), layout="constrained")
+    a, b, c = fig.subplots(1, 3)
     K = np.logspace(-3, 1, 60)
     b_grid = np.logspace(-4, np.log10(0.1), 40)
     for (label, cfg), color in zip(rigs.items(), ("tab:blue", "tab:red"), strict=True):
@@ -69,6 +75,14 @@ def main() -> None:
     b.set_title("(b) the sampled boundary is decided by the physical damping", fontsize=10)
     b.legend(fontsize=7)
     b.grid(True, which="both", alpha=0.3)
+    identified = rigs["identified (the defaults)"]
+    curves = velocity_share_curves(identified)
+    draw_velocity_shares(c, curves, f"(c) identified rig: Coulomb friction "
+                         f"{identified.rig.coulomb_friction:g} Nm behind the sensor")
+    for key in ("coulomb", "equivalent", "former"):
+        print(f"identified, {key}: passive share of the box for every v <= V: " + ", ".join(
+            f"{v:g} rad/s {100 * sh:.1f} %" for v, sh in zip(curves["V"], curves[key],
+                                                               strict=True)))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
     print(f"wrote {args.out}")

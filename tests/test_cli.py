@@ -269,6 +269,45 @@ def test_probe_text(capsys):
     assert np.all(table[:, 1] >= 0)
 
 
+def test_probe_velocity_amplitude_json(capsys):
+    """``--velocity-amplitude``: the time-domain verdict is :func:`velocity_passivity`'s with
+    ideal sensors; the MuJoCo rows keep every motion within the stops and put the fast version,
+    run with MuJoCo's friction law (eq. P3), nearer the probe than the sign law where the law's
+    lead matters most (3 ticks per period: 63 degrees)."""
+    from wristsim.friction_passivity import velocity_passivity
+
+    code, out, err = run(capsys, "probe", "--json", "--gains", "0.5", "1", "--gains", "0.05",
+                         "0.01", "--velocity-amplitude", "1")
+    assert code == 0 and err == ""
+    rows = json.loads(out)
+    ideal = CFG.with_overrides({"sensor.noise_std": 0.0, "rig.encoder_counts_per_rev": 0})
+    ref = velocity_passivity(ideal, [0.5, 0.05], [1.0, 0.01], 1.0)
+    for r, passive, margin_nm in zip(rows, ref.passive, ref.margin_nm, strict=True):
+        assert r["friction"] == "coulomb" and r["velocity_amplitude"] == 1.0
+        assert r["passive"] is bool(passive) and r["margin"] == pytest.approx(margin_nm,
+                                                                             rel=1e-12)
+        assert r["worst"]["v"] <= 1.0 and r["n_sinusoids"] == ref.n_sinusoids
+        w = np.array([p["w"] for p in r["probe"]])
+        assert np.all(1.0 / w <= CFG.rig.range_of_motion)
+        top = r["probe"][int(np.argmax(w))]
+        assert abs(top["mean_power_mujoco"] - top["mean_power_fast_mujoco_law"]) < abs(
+            top["mean_power_mujoco"] - top["mean_power_fast_coulomb"])
+    # the benchmark passes at 1 rad/s; the box's lowest corner fails at small amplitude
+    assert [r["passive"] for r in rows] == [True, False]
+
+
+def test_probe_velocity_amplitude_text_and_modes(capsys):
+    code, out, _ = run(capsys, "probe", "--gains", "0.5", "1", "--velocity-amplitude", "2",
+                       "--friction", "equivalent")
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("B = 0.5 Nms/rad, K = 1 Nm/rad; every sinusoid of velocity "
+                               "amplitude <= 2 rad/s")
+    assert "describing-function equivalent" in lines[0]
+    assert "GENERATES energy" in lines[1]
+    assert lines[3].split()[:2] == ["w", "[rad/s]"]
+
+
 # -- trial ---------------------------------------------------------------------------------
 
 def test_trial_json_is_run_movements_with_the_same_seeds(capsys):

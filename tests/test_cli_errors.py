@@ -161,6 +161,20 @@ def test_replay_refuses_a_non_finite_number(capsys, workdir, option, value):
                                      f"{option}={value}"], option)
 
 
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "x", "0", "-1", "1e4"])
+def test_probe_refuses_a_velocity_amplitude_outside_its_range(capsys, workdir, value):
+    """``--velocity-amplitude V``: finite, > 0 and at most ``pi rate_hz q_max`` (440 rad/s: no
+    sinusoid of a larger velocity amplitude below the Nyquist frequency stays within the
+    stops); the check runs before any work."""
+    assert_refused(capsys, workdir, ["probe", "--gains", "0.5", "1",
+                                     f"--velocity-amplitude={value}"], "--velocity-amplitude")
+
+
+def test_probe_refuses_friction_without_a_velocity_amplitude(capsys, workdir):
+    assert_refused(capsys, workdir, ["probe", "--gains", "0.5", "1", "--friction", "off"],
+                   "--friction needs --velocity-amplitude")
+
+
 def _wristsim_actions():
     """(command path, action) of every option and positional of wristsim's own commands."""
     parser, handlers = _parser()

@@ -272,7 +272,7 @@ def test_the_equivalent_at_one_speed_is_the_sampled_criterion_with_more_damping(
     more = CFG.with_overrides({"rig.damping": CFG.rig.damping + beq})
     for B, K in PAIRS[:2]:
         r = velocity_passivity(CFG, B, K, V, "equivalent", amplitude_fractions=(1.0,),
-                               reversal_fractions=(0.5,))
+                               reversal_fractions=(0.5,), targeted=False)
         z = sampled_impedance(more, B, K, w).real
         assert r.margin_nm[0] == pytest.approx(0.5 * V * z.min(), abs=1e-4 * 0.5 * V
                                                * np.abs(sampled_impedance(more, B, K, w)).max())

@@ -101,8 +101,7 @@ def cmd_sysid(args: argparse.Namespace) -> int:
                 pts[f"{mode} (logged)"] = np.array(g)
         print(f"computing the boundary figure {fig} ...", file=sys.stderr)
         report["passive_share"] = plot_boundary_uncertainty(
-            ident, fig, damping_ci=tuple(report["damping_ci"]),
-            coulomb_friction=max(report["coulomb_friction"], 0.0), points=pts)
+            ident, fig, damping_ci=tuple(report["damping_ci"]), points=pts)
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
@@ -131,7 +130,7 @@ def cmd_sysid(args: argparse.Namespace) -> int:
               f"{r[key + '_ci'][0]:.4g}..{r[key + '_ci'][1]:.4g})")
     print(f"  torque bias {r['torque_bias']:.4f} Nm")
     for label, share in r.get("passive_share", {}).items():
-        print(f"  sampled boundary, {label}: passive share of the box {share:.0%}")
+        print(f"  passive share of the box, {label}: {share:.1%}")
     if len(r["by_session"]) > 1:
         print("by session: " + "; ".join(f"{k}: P {v['P_mA']:.0f} mA/rad, r2 {v['r2']:.3f}"
                                          for k, v in r["by_session"].items()))

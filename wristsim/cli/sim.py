@@ -15,6 +15,7 @@ from wristsim.cli.common import (
     add_subject_options,
     check_population,
     config_from_args,
+    finite_float,
     gain_pairs,
     json_number,
     population_help,
@@ -132,6 +133,10 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     pairs = gain_pairs(args.gains)
+    if args.velocity_amplitude is not None:
+        return _probe_velocity(args, cfg, pairs)
+    if args.friction is not None:
+        raise UsageError("--friction needs --velocity-amplitude V (rad/s)")
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
     res = probe(cfg, B, K, rng=np.random.default_rng(args.seed),
                 progress=None if args.json else _probe_progress)
@@ -156,6 +161,27 @@ def cmd_probe(args: argparse.Namespace) -> int:
         for w, zs, zp in zip(r["frequencies_rad_s"], r["re_z_measured"], r["re_z_predicted"],
                              strict=True):
             print(f"  {w:>10.3g} {zs:>10.4f} {zp:>10.4f}")
+    return 0
+
+
+def _probe_velocity(args: argparse.Namespace, cfg, pairs) -> int:
+    """``probe --velocity-amplitude V``: the time-domain check with friction in the loop
+    (:mod:`wristsim.friction_passivity`), and the MuJoCo probe at ``V`` beside the fast
+    version on the same motion (:mod:`wristsim.friction`)."""
+    from wristsim.cli.probe_velocity import velocity_rows, write_velocity_rows
+
+    V = args.velocity_amplitude
+    v_top = np.pi * cfg.control.rate_hz * cfg.rig.range_of_motion
+    if not 0 < V <= v_top:
+        raise UsageError(f"--velocity-amplitude {V:g}: must be > 0 and at most {v_top:.4g} rad/s "
+                         "(the fastest sinusoid below the controller's Nyquist frequency "
+                         f"within the stops, +-{cfg.rig.range_of_motion:g} rad)")
+    rows = velocity_rows(cfg, pairs, V, args.friction or "coulomb",
+                         progress=None if args.json else _probe_progress)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        write_velocity_rows(rows, cfg)
     return 0
 
 
@@ -208,3 +234,10 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
                    help="print a JSON list with keys B, K, min_mean_power, passive, ...")
     p.add_argument("--seed", type=seed_int, default=0,
                    help="seed of the sensor noise (integer >= 0)")
+    p.add_argument("--velocity-amplitude", type=finite_float, metavar="V",
+                   help="rad/s: passive for every sinusoid of velocity amplitude <= V within "
+                        "the stops, with the Coulomb friction in the loop (time-domain check, "
+                        "ideal sensors), and the MuJoCo probe at V beside it")
+    p.add_argument("--friction", choices=("coulomb", "equivalent", "off"),
+                   help="with --velocity-amplitude: the friction in the loop (default), its "
+                        "describing-function equivalent b + 4 F_c/(pi v), or none")
