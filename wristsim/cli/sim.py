@@ -40,13 +40,17 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     pairs = gain_pairs(args.gains)
     crit = args.criterion or cfg.passivity.criterion
     B, K = (np.array(v) for v in zip(*pairs, strict=True))
-    m = margin(cfg, B, K, crit)
-    rows = [{"B": float(b), "K": float(k), "criterion": crit, "passive": bool(mi >= 0),
-             "margin": json_number(mi)} for b, k, mi in zip(B, K, m, strict=True)]
+    worst = None
     if crit == "coupled":          # "passive" here is coupled-stable; which human is worst
         from wristsim.coupled import HUMAN_KEYS, coupled_verdict
 
-        worst = coupled_verdict(cfg, B, K).worst_human
+        verdict = coupled_verdict(cfg, B, K)      # one search gives margin and worst human
+        m, worst = verdict.margin, verdict.worst_human
+    else:
+        m = margin(cfg, B, K, crit)
+    rows = [{"B": float(b), "K": float(k), "criterion": crit, "passive": bool(mi >= 0),
+             "margin": json_number(mi)} for b, k, mi in zip(B, K, m, strict=True)]
+    if worst is not None:
         for r, h in zip(rows, worst, strict=True):
             r["worst_human"] = {name: float(v) for (name, _, _), v in
                                 zip(HUMAN_KEYS, h, strict=True)}
