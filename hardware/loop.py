@@ -319,7 +319,9 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                            f"{cfg.hardware.start_tolerance:g} rad of neutral to start")
     period = cfg.control.period
     n_ticks = movement_ticks(cfg)
-    controller = AdmittanceController(cfg, B, K)
+    # the loop's total lag is control.delay_samples: the rig's own share is not added again
+    controller = AdmittanceController(
+        cfg, B, K, delay_samples=max(0, cfg.control.delay_samples - rig.own_delay_samples))
     controller.reset(theta0)
     task = Task(cfg, 1)
     plant = RigPlant(cfg, rig, task, supervisor or Supervisor(cfg), Pacer(period, realtime),

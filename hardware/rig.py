@@ -78,6 +78,9 @@ class Rig(Protocol):
     """What the fixed-rate loop needs of a rig."""
 
     period: float            #: control period [s]
+    #: Periods of lag between a tick's sample and the torque it produces that the rig has by
+    #: itself (bus, drive); the loop adds only ``control.delay_samples`` less this
+    own_delay_samples: int
 
     def open(self) -> None: ...
     def close(self) -> None: ...
@@ -125,6 +128,8 @@ class SimRig:
         if len(subject) != 1:
             raise ValueError(f"a simulated rig holds one subject, got {len(subject)}")
         self.cfg, self.period = cfg, cfg.control.period
+        # an ideal drive: the configured lag is the controller's to add
+        self.own_delay_samples = 0
         self.k_t = cfg.rig.torque_constant
         self.plant = MovementPlant(cfg, subject, rng, record=True)
         self.n_ticks = self.plant.n_ticks
@@ -212,6 +217,10 @@ class CanRig:
 
     def __init__(self, cfg: Config, bias_samples: int = 32) -> None:
         self.cfg, self.period = cfg, cfg.control.period
+        # control.delay_samples is the lag identified on the rig itself, whose code sent each
+        # command at once: a real (or emulated) drive brings it, and adding it again in
+        # software would double the loop's lag past what the criterion was computed for
+        self.own_delay_samples = cfg.control.delay_samples
         self.bias_samples = bias_samples
         self.network: canopen.Network | None = None
         self.epos: EposDriver | None = None

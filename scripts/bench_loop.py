@@ -58,6 +58,7 @@ class StillRig:
 
     def __init__(self, period: float) -> None:
         self.period = period
+        self.own_delay_samples = 0
 
     def open(self) -> None: ...
     def close(self) -> None: ...

@@ -11,6 +11,7 @@ from hardware.loop import NonPassiveRefused, StartRefused, run_movement
 from hardware.rig import SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
+from wristsim.control import AdmittanceController
 from wristsim.sim.movements import run_movements
 from wristsim.sim.populations import sample_subjects
 from wristsim.sim.task import movement_ticks
@@ -111,6 +112,38 @@ def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     assert diff_rms <= 3 * d, (diff_rms, d_a, d_i, d_l)
     assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= diff_rms + 1e-12
     assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= 3 * d
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_the_loops_lag_is_the_configured_one_on_the_bus_too(tmp_path, delay):
+    """On a CAN rig the configured ``control.delay_samples`` is the rig's own lag (the
+    identified one), so the master must not add it again: it sends at once what the
+    controller with no software delay computes from the tick's sample (within the drive's
+    whole-mA rounding, 0.5 mA), and the drive brings the lag (the measured current, sampled
+    at the SYNC after the period it was applied in, is the command of d + 1 rows before; the
+    current loop's lag, e^(-T/tau_d) ~ e^-50, is below the mA rounding). Before this, the
+    master queued d periods itself on top of the rig's own."""
+    cfg = load_config(FIRST_READING, overrides={**HW, "control.delay_samples": delay,
+                                                "task.timeout": 2.0})
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "healthy#1",
+            "criterion": cfg.passivity.criterion}
+    with RigSession(cfg, realtime=False) as session:
+        assert session.rig.own_delay_samples == delay
+        run = session.movement(B, K, tmp_path / "m.csv", meta, subject=_subject(), rng=[SEED])
+    rows = run.result.rows
+    n = run.result.n_ticks - 1                       # the last row is the stop's
+    ctrl = AdmittanceController(cfg, B, K, delay_samples=0)
+    ctrl.reset(rows["q"][0])
+    sent = np.array([ctrl.step(q, tau)[0] for q, tau in zip(rows["q"][:n], rows["tau"][:n],
+                                                            strict=True)])
+    sent /= cfg.rig.torque_constant
+    assert np.abs(rows["current_cmd"][:n] - sent).max() <= 0.5e-3 + 1e-12
+    assert np.ptp(rows["current_cmd"][:n]) > 0.02     # the command moved
+    lag = delay + 1
+    np.testing.assert_allclose(rows["current"][lag:n], rows["current_cmd"][:n - lag],
+                               atol=0.5e-3 + 1e-12)
+    assert np.abs(rows["current"][lag - 1:n - 1] - rows["current_cmd"][:n - lag]).max() > 0.005
 
 
 def test_drive_lag_step_against_the_first_order_solution():

@@ -97,9 +97,15 @@ class AdmittanceController:
         Admittance damping [Nms/rad] and stiffness [Nm/rad] per world.
     n : int, optional
         Number of worlds, when B and K are scalars.
+    delay_samples : int, optional
+        Periods ``d`` of command delay the controller adds itself, eq. (C4); default
+        ``control.delay_samples``. A plant with a lag of its own (a real drive on a bus) takes
+        only the remainder, so that the loop's total lag is the configured one
+        (:func:`hardware.loop.run_movement`).
     """
 
-    def __init__(self, cfg: Config, B: ArrayLike, K: ArrayLike, n: int | None = None) -> None:
+    def __init__(self, cfg: Config, B: ArrayLike, K: ArrayLike, n: int | None = None,
+                 delay_samples: int | None = None) -> None:
         c, rig = cfg.control, cfg.rig
         B = np.atleast_1d(np.asarray(B, dtype=float))
         K = np.atleast_1d(np.asarray(K, dtype=float))
@@ -112,7 +118,9 @@ class AdmittanceController:
         self.T = c.period
         self.kp, self.kd = c.kp, c.kd
         self.on_error = c.derivative_on == "error"
-        self.delay = c.delay_samples
+        self.delay = c.delay_samples if delay_samples is None else int(delay_samples)
+        if self.delay < 0:
+            raise ValueError(f"delay_samples must be >= 0, got {self.delay}")
         self.k_t = rig.torque_constant
         self.i_max = rig.current_limit
         self.alpha = sensor_filter_alpha(cfg.sensor.cutoff_hz, self.T)

@@ -6,8 +6,11 @@ EMCY 0x8130 when the master's heartbeat, watched through 0x1016:01, is overdue a
 the real drive watches it on its own clock), runs the CiA 402
 state machine on every controlword (SDO or RPDO), and while OPERATIONAL:
 
-1. on the first RPDO after a SYNC (or at the next SYNC if none came) it holds the current
-   set value over the period through the drive's current loop (a first-order lag of time
+1. on the first RPDO after a SYNC (or at the next SYNC if none came) it holds a current
+   set value over the period: the one that came ``control.delay_samples`` periods before,
+   the lag identified on the real rig (whose code added none; the master does not add it
+   either, :attr:`hardware.rig.CanRig.own_delay_samples`), through the drive's current loop
+   (a first-order lag of time
    constant ``hardware.drive_lag``; the period mean of the lagged current is what the
    simulated motor receives, its end value the next "current actual"; no current unless
    OPERATION ENABLED), steps the simulated rig (:class:`hardware.rig.SimRig`) one period and
@@ -26,6 +29,7 @@ from __future__ import annotations
 import math
 import struct
 import time
+from collections import deque
 from typing import TYPE_CHECKING
 
 import canopen
@@ -105,6 +109,9 @@ class EposEmulator:
         self.states: list[tuple[int, str]] = []   # (session tick, state) on every change
         self.controlword = 0
         self.current_set_ma = 0
+        # the set values of the last d + 1 periods: the rig's identified lag, eq. (C4)
+        self._set_history: deque[int] = deque([0] * (cfg.control.delay_samples + 1),
+                                              maxlen=cfg.control.delay_samples + 1)
         self.current_a = 0.0                      # actual current at the last SYNC
         self.mode = 1
         self.position_offset_qc = 0
@@ -239,7 +246,8 @@ class EposEmulator:
         through the current loop, eq. (E1), and sample the next tick (once per period)."""
         bench = self.bench
         driving = self.state == OPERATION_ENABLED
-        i_set = self.units.amps(self.current_set_ma) if driving else 0.0
+        self._set_history.append(self.current_set_ma if driving else 0)
+        i_set = self.units.amps(self._set_history[0]) if driving else 0.0
         if self.state in (SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, FAULT):
             i_mean = i_end = 0.0                     # bridge off
         else:
