@@ -119,10 +119,14 @@ class SimRig:
         One subject.
     rng : Generator or sequence of one seed
         As for :func:`wristsim.sim.movements.run_movements` (same seed, same noise).
+    gains : (float, float), optional
+        The movement's ``(B_y, K_y)``, which the subject feels before it moves (needed with
+        ``human.vigor``, :meth:`wristsim.sim.human.HumanModel.feel`).
     """
 
     def __init__(self, cfg: Config, subject: Subjects,
-                 rng: np.random.Generator | Sequence[SeedLike]) -> None:
+                 rng: np.random.Generator | Sequence[SeedLike],
+                 gains: tuple[float, float] | None = None) -> None:
         from wristsim.sim.movements import MovementPlant  # MuJoCo only where a simulated rig runs
 
         if len(subject) != 1:
@@ -132,6 +136,8 @@ class SimRig:
         self.own_delay_samples = 0
         self.k_t = cfg.rig.torque_constant
         self.plant = MovementPlant(cfg, subject, rng, record=True)
+        if gains is not None:
+            self.plant.human.feel(cfg, np.array([gains[0]]), np.array([gains[1]]))
         self.n_ticks = self.plant.n_ticks
         self._k = -1
         self._theta = float(self.plant.theta0[0])

@@ -133,7 +133,7 @@ class RigSession:
         if self.bench is not None:
             if subject is None or rng is None:
                 raise ValueError("the emulated rig needs the simulated subject and its seed")
-            self.bench.attach(SimRig(cfg, subject, rng))
+            self.bench.attach(SimRig(cfg, subject, rng, gains=(B, K)))
             start_tick = self.bench.session_tick + 1
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,

@@ -193,6 +193,10 @@ class PassivityConfig:
                            "human grid (2: the corners)")
 
 
+#: How a target is completed (:mod:`wristsim.sim.task`).
+HOLD_RULES = ("continuous", "gauge")
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """The flexion/extension movement of the paper's protocol."""
@@ -201,6 +205,12 @@ class TaskConfig:
     target_extension: float = _p("rad", -3.0, 0.0, doc="extension target angle")
     tolerance: float = _p("rad", 0.0, 1.0, doc="half-width of the target band", lo_open=True)
     hold_time: float = _p("s", 0.0, 60.0, doc="dwell in the band to complete a target")
+    hold_rule: str = _p("-", doc="'continuous': hold_time in the band without a break (leaving "
+                        "resets it); 'gauge': the game's gauge, filled in the band and drained "
+                        "outside at 1/hold_time per s, complete when full", choices=HOLD_RULES)
+    target_spread: float = _p("rad", 0.0, 1.0, doc="half-width of the uniform draw of each "
+                              "movement's targets about target_flexion/target_extension "
+                              "(0: fixed targets)")
     timeout: float = _p("s", 0.0, 600.0, doc="longest movement before it is ended",
                         lo_open=True)
     velocity_limit: float = _p("rad/s", 0.0, 1000.0, doc="|qvel| above this is unstable",
@@ -297,6 +307,10 @@ class HumanConfig:
                                 "robot's stiffness, 0 = no adaptation")
     adaptation_retention: float = _p("-", 0.0, 1.0, doc="trial-by-trial retention a of the "
                                      "learned stiffness")
+    vigor: bool = _p("-", doc="primary durations weigh time against the effort expected "
+                     "through the felt impedance (wristsim.sim.vigor); off = eq. (H2)")
+    time_cost_exponent: float = _p("-", 0.1, 20.0, doc="nu of wristsim.sim.vigor's eq. (V1), "
+                                   "the curvature of the cost of time")
 
 
 _SECTIONS: dict[str, type] = {

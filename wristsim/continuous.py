@@ -66,7 +66,7 @@ from wristsim.config import Config
 if TYPE_CHECKING:  # python-control costs ~2 s to import; only impedance() needs it
     import control as ct
 
-__all__ = ["delta_abs2", "exact_dip", "exact_margin", "impedance", "paper_margin",
+__all__ = ["delta_abs2", "exact_dip", "exact_margin", "impedance", "impedance_at", "paper_margin",
            "plant_parameters", "realpart_numerator"]
 
 FloatArray = NDArray[np.float64]
@@ -108,6 +108,23 @@ def impedance(cfg: Config, B: float, K: float) -> tuple[ct.TransferFunction, np.
     num = np.polyadd(np.polymul([Jh, 0.0], den), num)
     Z = ct.tf(np.trim_zeros(num, "f"), np.trim_zeros(den, "f"))
     return Z, Z.poles()
+
+
+def impedance_at(cfg: Config, B: ArrayLike, K: ArrayLike, omega: ArrayLike) -> np.ndarray:
+    """Eq. (Z1) evaluated at ``s = j omega``: ``Z(j omega) = tau_h / qvel`` [Nms/rad], complex.
+
+    The vectorized counterpart of :func:`impedance` (the same polynomials, no
+    ``TransferFunction``); broadcasts over ``B`` [Nms/rad], ``K`` [Nm/rad] and ``omega``
+    [rad/s] (``omega != 0``: the pole at ``s = 0``).
+    """
+    J, Jh, b, kr, P, D = plant_parameters(cfg)
+    B, K, w = np.broadcast_arrays(np.asarray(B, dtype=float), np.asarray(K, dtype=float),
+                                  np.asarray(omega, dtype=float))
+    s = 1j * w
+    h = 1.0 if cfg.control.admittance_form == "spring_damper" else s
+    c_tau = kr * (D * s + P) if cfg.control.derivative_on == "error" else kr * P
+    delta = B * s + K + c_tau * h
+    return Jh * s + (J * s * s + (b + kr * D) * s + kr * P) * (B * s + K) / (s * delta)
 
 
 def realpart_numerator(cfg: Config, B: ArrayLike, K: ArrayLike

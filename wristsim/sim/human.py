@@ -30,7 +30,9 @@ Model
 2. **Planning.** A movement is a minimum-jerk trajectory [1]_ of the *virtual trajectory*
    ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (H1) below,
    lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. (H2); ``T_move`` is
-   the subject's ``movement_duration`` for ``A_ref`` = :data:`REFERENCE_AMPLITUDE`).
+   the subject's ``movement_duration`` for ``A_ref`` = :data:`REFERENCE_AMPLITUDE`). With
+   ``HumanOptions.vigor`` a primary movement's duration is instead the one that weighs time
+   against the effort expected through the felt impedance (:mod:`wristsim.sim.vigor`).
 3. **Tracking.** The muscle torque is feedforward through the subject's internal model of its
    own hand and passive wrist plus the muscles' impedance about the plan (eq. (H3)) [2]_, the
    plan's terms taken at the tick, ``q`` and ``qd`` the current ones:
@@ -87,8 +89,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wristsim.config import Config
 from wristsim.noise import WorldNoise
 from wristsim.sim.subjects import Subjects
+from wristsim.sim.trajectory import minimum_jerk
+from wristsim.sim.vigor import VigorPlanner
 
 __all__ = [
     "DURATION_EXPONENT",
@@ -136,6 +141,14 @@ class HumanOptions:
         subject who has not adapted to the robot.
     correction_gain : float
         Fraction of the visual error added to the endpoint by each correction [-].
+    vigor : bool
+        Primary movements take the duration that weighs time against the effort expected
+        through the felt impedance (:mod:`wristsim.sim.vigor`, eq. (V1)) instead of eq. (H2);
+        needs a :class:`~wristsim.sim.vigor.VigorPlanner` (:meth:`HumanModel.feel`). Off by
+        default: on the identified rig it makes the duration grow with ``B_y`` but not with
+        ``K_y``, where the logged subjects' grew with ``K_y`` (docs/simulator.md).
+    time_cost_exponent : float
+        ``nu`` of eq. (V1), the curvature of the cost of time [-].
     """
 
     duration_exponent: float = DURATION_EXPONENT
@@ -144,6 +157,8 @@ class HumanOptions:
     noise_time_constant: float = 0.04
     load_inertia: float = 0.0
     correction_gain: float = 1.0
+    vigor: bool = False
+    time_cost_exponent: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -197,44 +212,6 @@ class MuscleCommand:
         return np.clip(tau, -self.max_torque, self.max_torque)
 
 
-def minimum_jerk(t: np.ndarray, t0: np.ndarray, duration: np.ndarray, x0: np.ndarray,
-                 v0: np.ndarray, a0: np.ndarray, x_end: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position, velocity and acceleration of the minimum-jerk plan, eq. (H1) of the module.
-
-    Parameters
-    ----------
-    t, t0, duration : ndarray
-        Time, plan start and plan duration [s]; broadcast together. Before ``t0`` the plan is
-        evaluated at ``t0``; after ``t0 + duration`` it rests at ``x_end``.
-    x0, v0, a0 : ndarray
-        Start position [rad], velocity [rad/s] and acceleration [rad/s^2].
-    x_end : ndarray
-        End position [rad] (reached at rest: zero velocity and acceleration).
-
-    Returns
-    -------
-    x, xd, xdd : ndarray
-        [rad], [rad/s], [rad/s^2].
-    """
-    T = np.asarray(duration, dtype=float)
-    s = np.clip((np.asarray(t, dtype=float) - t0) / T, 0.0, 1.0)
-    D = x_end - x0
-    V = v0 * T
-    A = a0 * T * T
-    c3 = 10.0 * D - 6.0 * V - 1.5 * A
-    c4 = -15.0 * D + 8.0 * V + 1.5 * A
-    c5 = 6.0 * D - 3.0 * V - 0.5 * A
-    x = x0 + s * (V + s * (0.5 * A + s * (c3 + s * (c4 + s * c5))))
-    xd = (V + s * (A + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)))) / T
-    xdd = (A + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5))) / (T * T)
-    done = s >= 1.0
-    x = np.where(done, x_end, x)
-    xd = np.where(done, 0.0, xd)
-    xdd = np.where(done, 0.0, xdd)
-    return x, xd, xdd
-
-
 class HumanModel:
     """Muscle torque of N subjects, one per world; see the module docstring for the model.
 
@@ -273,7 +250,19 @@ class HumanModel:
         self._scatter = subjects.has_scatter()
         self.options = options or HumanOptions()
         self.n = len(subjects)
+        self.vigor: VigorPlanner | None = None
         self.reset()
+
+    def feel(self, cfg: Config, B: np.ndarray, K: np.ndarray) -> None:
+        """The subjects feel the robot at gains ``B`` [Nms/rad], ``K`` [Nm/rad] (one per world)
+        before they move: with ``options.vigor``, their primary durations follow eq. (V1) of
+        :mod:`wristsim.sim.vigor` through ``cfg``'s rig at these gains."""
+        if not self.options.vigor:
+            return
+        s = self.subjects
+        self.vigor = VigorPlanner(cfg, B, K, s.hand_inertia, s.wrist_damping, s.wrist_stiffness,
+                                  s.movement_duration, REFERENCE_AMPLITUDE,
+                                  self.options.time_cost_exponent)
 
     # -- state ---------------------------------------------------------------------------
     def reset(self, q0: np.ndarray | float | None = None, t0: float = 0.0) -> None:
@@ -308,21 +297,27 @@ class HumanModel:
         """The virtual trajectory ``x, xd, xdd`` at time ``t`` [rad, rad/s, rad/s^2]."""
         return minimum_jerk(t, self._t0, self._T, self._x0, self._v0, self._a0, self._xe)
 
-    def _duration(self, amplitude: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    def _duration(self, amplitude: np.ndarray, sel: np.ndarray,
+                  primary: bool = False) -> np.ndarray:
         o = self.options
+        if primary and o.vigor:
+            if self.vigor is None:
+                raise RuntimeError("HumanOptions.vigor needs HumanModel.feel(cfg, B, K) first")
+            return np.maximum(o.min_duration, self.vigor.duration(amplitude, sel))
         scaled = self.subjects.movement_duration[sel] * (
             np.abs(amplitude) / REFERENCE_AMPLITUDE) ** o.duration_exponent
         return np.maximum(o.min_duration, scaled)
 
     def _replan(self, sel: np.ndarray, t_start: np.ndarray, x_end: np.ndarray,
-                amplitude: np.ndarray, duration_factor: np.ndarray | float = 1.0) -> None:
+                amplitude: np.ndarray, duration_factor: np.ndarray | float = 1.0,
+                primary: bool = False) -> None:
         x, xd, xdd = minimum_jerk(t_start, self._t0[sel], self._T[sel], self._x0[sel],
                                   self._v0[sel], self._a0[sel], self._xe[sel])
         self._t0[sel] = t_start
         self._x0[sel], self._v0[sel], self._a0[sel] = x, xd, xdd
         self._xe[sel] = x_end
         self._T[sel] = np.maximum(self.options.min_duration,
-                                  self._duration(amplitude, sel) * duration_factor)
+                                  self._duration(amplitude, sel, primary) * duration_factor)
 
     def _draws(self, sel: np.ndarray) -> np.ndarray:
         """The scatter draws ``(3, len(sel))`` of each selected world's next primary."""
@@ -399,7 +394,7 @@ class HumanModel:
             z = self._draws(start)
             aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
             factor = np.exp(s.duration_scatter[start] * z[2])
-        self._replan(start, onset, aim, aim - x_on, factor)
+        self._replan(start, onset, aim, aim - x_on, factor, primary=True)
         self._onset[start] = np.inf
         self._moved[start] = True
         self.primaries[start] += 1

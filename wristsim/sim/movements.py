@@ -48,7 +48,7 @@ from wristsim.sim.engine import SceneBatch, closed_loop, substeps_per_tick
 from wristsim.sim.human import HumanModel, HumanOptions
 from wristsim.sim.sensor import SensorModel
 from wristsim.sim.subjects import Subjects
-from wristsim.sim.task import MovementMetrics, Task, movement_ticks
+from wristsim.sim.task import MovementMetrics, Task, draw_targets, movement_ticks
 
 __all__ = ["TRACE_SERIES", "MovementPlant", "Trace", "TrialResult", "run_movements",
            "substeps_per_tick"]
@@ -157,14 +157,18 @@ class MovementPlant:
         self.n, self.period, self.kr = n, cfg.control.period, cfg.rig.gear_ratio
         self.scene = SceneBatch(cfg, "scene", n, subjects, nthread)
         idx, qpos = self.scene.idx, self.scene.qpos
-        # a third stream for the movement-to-movement scatter: spawned children are indexed,
-        # so the sensor and motor noise are those of two streams
-        rng_sensor, rng_human, rng_scatter = world_streams(rng, n, 3)
+        # a third stream for the movement-to-movement scatter, a fourth for the targets:
+        # spawned children are indexed, so the sensor and motor noise are those of two streams
+        rng_sensor, rng_human, rng_scatter, rng_task = world_streams(rng, n, 4)
         if scatter_seeds is not None:
             rng_scatter = world_streams(scatter_seeds, n, 3)[2]
         self.sensors = SensorModel(cfg, rng_sensor)
+        if human_options is None:
+            human_options = HumanOptions(vigor=cfg.human.vigor,
+                                         time_cost_exponent=cfg.human.time_cost_exponent)
         self.human = HumanModel(subjects, rng_human, human_options, scatter_rng=rng_scatter)
-        self.task = Task(cfg, n)            # the game shows every subject the same targets
+        # the same targets for every subject, or (task.target_spread) each movement its own
+        self.task = Task(cfg, n, draw_targets(cfg, rng_task))
         self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
         self.human.reset(idx.wrist_angle(qpos))
         self.n_ticks = movement_ticks(cfg)
@@ -259,6 +263,7 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
         raise ValueError(f"{len(subjects)} subjects for {n} worlds")
     plant = MovementPlant(cfg, subjects, rng, record=record, nthread=nthread,
                           human_options=human_options, scatter_seeds=scatter_seeds)
+    plant.human.feel(cfg, B, K)     # the subjects feel the gains before they move
     controller = AdmittanceController(cfg, B, K)
     controller.reset(plant.theta0)
     closed_loop(plant, controller, plant.n_ticks)

@@ -4,7 +4,13 @@ One movement (one evaluation of one individual, paper Sec. IV-A): the flexion ta
 appears at ``t = 0``; the subject moves the handler into the band ``|q - target| <=
 task.tolerance`` and holds it there ``task.hold_time`` (the target is reached at the first
 tick at least ``hold_time`` after the first tick seen inside; leaving the band resets it);
-then the extension target appears, and the same again. Metrics:
+then the extension target appears, and the same again. With ``task.hold_rule = "gauge"`` the
+hold is the game's (the paper's slider game, see models/README.md): a gauge that fills by one
+tick per tick inside the band and drains by one per tick outside (never below empty), the
+target complete when it has filled for ``hold_time``. With ``task.target_spread > 0`` each
+movement's two targets are drawn uniformly within ``+-target_spread`` of
+``target_flexion``/``target_extension`` (:func:`draw_targets`), as the game drew them.
+Metrics:
 
 - ``tau_rms`` [Nm]: RMS of the measured interaction (flange) torque over the movement,
   each sample held for its period, eq. (T1): ``sqrt(sum_{k < k_end} tau_k^2 T / t_end)``
@@ -33,13 +39,31 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import ndtr
 
 from wristsim.config import Config
+from wristsim.noise import WorldNoise
 
-__all__ = ["REASONS", "MovementMetrics", "Task", "energy_bound_exceeded", "movement_ticks"]
+__all__ = ["REASONS", "MovementMetrics", "Task", "draw_targets", "energy_bound_exceeded",
+           "movement_ticks"]
 
 REASONS = ("", "range_of_motion", "velocity", "oscillation", "energy", "timeout")
 _UNSTABLE = np.array([False, True, True, True, True, False])
+
+
+def draw_targets(cfg: Config, noise: WorldNoise) -> NDArray[np.float64]:
+    """Each world's flexion and extension target [rad], shape ``(N, 2)``: the configured ones,
+    each moved by a uniform draw within ``+-task.target_spread`` (none when it is 0).
+
+    ``noise`` is the worlds' target stream (one standard normal per target, mapped to a
+    uniform through the normal CDF), so a world's targets do not depend on the batch.
+    """
+    t = cfg.task
+    centre = np.tile([t.target_flexion, t.target_extension], (noise.n, 1))
+    if t.target_spread == 0:
+        return centre
+    u = ndtr(np.stack([noise.standard_normal(noise.n) for _ in range(2)], axis=1))
+    return centre + t.target_spread * (2.0 * u - 1.0)
 
 
 def movement_ticks(cfg: Config) -> int:
@@ -143,6 +167,7 @@ class Task:
         self.phase = np.zeros(n, dtype=np.int64)        # 0: flexion, 1: extension, 2: done
         self.dwell_ticks = np.zeros(n, dtype=np.int64)    # ticks inside the band so far
         self.hold_ticks = round(t.hold_time / self.T)
+        self._gauge = t.hold_rule == "gauge"
         self._in_band = np.zeros(n, dtype=bool)
         self.active = np.ones(n, dtype=bool)
         self.reason_code = np.zeros(n, dtype=np.int64)
@@ -182,7 +207,9 @@ class Task:
         act = self.active
         self.energy += np.where(act, self.T * tau * qvel, 0.0)                    # (T2)
         self._in_band = np.abs(q - self.target) <= c.tolerance
-        self.dwell_ticks = np.where(self._in_band & act, self.dwell_ticks + 1, 0)
+        # outside the band the continuous hold starts again, the game's gauge drains
+        outside = 0 if not self._gauge else np.maximum(self.dwell_ticks - 1, 0)
+        self.dwell_ticks = np.where(self._in_band & act, self.dwell_ticks + 1, outside)
         # the band was first seen (dwell_ticks - 1) periods ago: held long enough?
         reached = act & (self.dwell_ticks - 1 >= self.hold_ticks)
         self.phase = np.where(reached, self.phase + 1, self.phase)
