@@ -117,9 +117,12 @@ def _print_text(report: dict) -> None:
             for s in sources:
                 line += f" | {_slope_text(pick[s]['slopes'].get(term)):<45}"
             print(line + f"  {c['unit']}")
-        print(f"{name:8} {'':>4} {'resid. sd':11}" + "".join(
+        print((f"{name:8} {'':>4} {'resid. sd':11}" + "".join(
             f" | {pick[s]['residual_sd']:8.3f} s (dof {pick[s]['dof']})".ljust(48)
-            for s in sources))
+            for s in sources)).rstrip())
+    if "simulated" in report:
+        print("T_total_sim is predict's mean over its simulated subjects at each gain pair: "
+              "compare its estimates with the logged CIs, not its SEs")
     for r in report.get("spearman", []):
         print(f"T_total Spearman rho, logged vs simulated: {r['subject']} {r['mode']:13} "
               f"n={r['n_movements']:3}: {num(r['spearman'], '.2f')}")
