@@ -13,4 +13,5 @@ from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parents[1]
 FIRST_READING = _ROOT / "models" / "params" / "presets" / "first-reading.toml"
+GAME_TASK = _ROOT / "models" / "params" / "presets" / "game-task.toml"
 HEALTHY_FIRST_READING = _ROOT / "tests" / "data" / "healthy-first-reading.toml"

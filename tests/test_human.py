@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from conftest import FIRST_READING, HEALTHY_FIRST_READING
+from conftest import FIRST_READING, GAME_TASK, HEALTHY_FIRST_READING
 from scipy import linalg, optimize
 
 from wristsim.config import load_config
@@ -423,3 +423,86 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
 
     np.testing.assert_allclose(theta[:, 0], continuous, rtol=0, atol=tolerance)
     assert np.abs(theta[:, 1] - continuous).max() > 4 * tolerance   # the hold is caught
+
+
+# -- impedance adaptation (3b.) ------------------------------------------------------------
+
+def _adapting(g_s=0.2, alarm=0.5, relax=0.4):
+    from dataclasses import replace
+
+    s = sample_subjects(np.random.default_rng(0), 1, "healthy")
+    one = np.ones(1)
+    s = replace(s, settled_cocontraction=g_s * one, alarm_speed=alarm * one,
+                relax_time=relax * one, noise_coefficient=0.0 * one, aim_gain=one,
+                aim_scatter=0.0 * one, reaction_scatter=0.0 * one, duration_scatter=0.0 * one)
+    return HumanModel(s, np.random.default_rng(1))
+
+
+def test_cocontraction_relaxes_once_settled_and_rises_when_the_handler_oscillates():
+    """Eq. (H4): full during the movement; at g_s once the plan is over and the wrist still;
+    back to full at the first tick the wrist moves faster than alarm_speed; then
+    g_s + (1 - g_s) exp(-t / T_relax) exactly (tick period 10 ms)."""
+    h, dt, target = _adapting(), 0.01, 0.3
+    levels, t = [], 0.0
+    q = 0.0
+    for k in range(400):                      # reach and settle at the target
+        t = k * dt
+        cmd = h(t, q, target, abs(q - target) < 0.01)
+        x, _, _ = h.plan(t)
+        q = float(x[0])                       # the wrist follows the plan exactly
+        levels.append(float(cmd.activation[0]))
+    onset, plan_end = h._t0[0], h._t0[0] + h._T[0]   # the primary (no correction was needed)
+    assert h.corrections[0] == 0
+    moving = [lv for k, lv in enumerate(levels) if onset + dt <= k * dt < plan_end - dt]
+    assert moving and np.allclose(moving, 1.0)
+    assert levels[-1] == pytest.approx(0.2)
+    # an oscillation: 0.02 rad in one tick is 2 rad/s > 0.5 rad/s
+    k0 = 400
+    cmd = h(k0 * dt, q + 0.02, target, True)
+    assert cmd.activation[0] == pytest.approx(1.0)
+    for j in range(1, 60):                    # still again: relaxes exponentially
+        cmd = h((k0 + j) * dt, q + 0.02, target, True)
+        expect = 0.2 + 0.8 * np.exp(-j * dt / 0.4)
+        assert cmd.activation[0] == pytest.approx(expect, rel=1e-9)
+
+
+def test_slow_drift_below_the_alarm_speed_does_not_stiffen():
+    """A settled wrist creeping at 0.3 rad/s (below alarm_speed 0.5) stays at g_s."""
+    h, dt, target = _adapting(), 0.01, 0.3
+    q = 0.0
+    for k in range(400):
+        h(k * dt, q, target, abs(q - target) < 0.01)
+        q = float(h.plan(k * dt)[0][0])
+    for j in range(50):
+        cmd = h((400 + j) * dt, q + 0.003 * j, target, True)
+    assert cmd.activation[0] == pytest.approx(0.2)
+
+
+def test_a_relaxed_hand_overshoots_on_a_lightly_damped_handler():
+    """3b. in MuJoCo, on the game's task (preset game-task: a band of +-0.0123 rad): with full
+    co-contraction throughout, a lightly damped handler (B_y 0.05 Nms/rad, K_y 0.5 Nm/rad)
+    stops at the flexion target (median overshoot under a tenth of the band); a hand that
+    relaxes to 15 % once settled lets it overshoot by more than half the band (median over the
+    same 20 subjects and seeds; the alarm at 0.3 rad/s restiffens it)."""
+    from dataclasses import replace
+
+    from wristsim.sim.movements import run_movements
+
+    cfg = load_config(GAME_TASK)
+    n = 20
+    base = sample_subjects(np.random.default_rng(0), n, "healthy")
+    one = np.ones(n)
+    base = replace(base, aim_gain=one, aim_scatter=0 * one)   # the targets carry the scatter
+    over = {}
+    for g in (1.0, 0.15):
+        s = replace(base, settled_cocontraction=g * one, alarm_speed=0.3 * one,
+                    relax_time=one)
+        r = run_movements(cfg, np.full(n, 0.05), np.full(n, 0.5), s,
+                          [(2, i) for i in range(n)])
+        tr = r.trace
+        first = tr.target == tr.target[:, :1]
+        over[g] = np.median([max(0.0, (tr.q[i][first[i] & tr.active[i]] - tr.target[i, 0]).max())
+                             for i in range(n)])
+    band = cfg.task.tolerance
+    assert over[1.0] < 0.1 * band
+    assert over[0.15] > 0.5 * band

@@ -118,6 +118,68 @@ def test_leaving_the_band_resets_the_dwell(cfg):
     assert done_at[2] - done_at[0] == hold
 
 
+def test_the_games_gauge_drains_outside_the_band_and_never_below_empty(cfg):
+    """``hold_rule = "gauge"``: outside the band the gauge drains one tick per tick (the game's
+    0.04 per 0.05 s both ways), so an exit of m ticks after d ticks inside delays completion
+    by 2 m ticks (m out, m to refill) when m <= d, and by m + d when the gauge runs empty
+    (it then restarts from empty); a continuous hold would restart from the re-entry."""
+    g = cfg.with_overrides({"task.hold_rule": "gauge"})
+    c, T = g.task, g.control.period
+    hold = _ticks(g, c.hold_time)
+    n = _ticks(g, 2 * c.hold_time + 3.0)
+    t = np.arange(n) * T
+    base, base_d = _ramp_hold(t, 0.303, 0.0, c.target_flexion, 1.6)
+    k_in = _first(np.abs(base - c.target_flexion) <= c.tolerance)
+    out = c.target_flexion + 1.1 * c.tolerance
+    q = np.tile(base, (3, 1))
+    # world 1: 20 ticks out after 50 in (delay 40); world 2: 80 out after 30 in (delay 110)
+    for w, start, m in ((1, k_in + 50, 20), (2, k_in + 30, 80)):
+        assert np.all(base[start:start + m] == c.target_flexion)
+        q[w, start:start + m] = out
+    qd = np.tile(base_d, (3, 1))
+    task = Task(g, 3)
+    done_at = np.full(3, -1)
+    for k in range(n):
+        task.update(k * T, q[:, k], qd[:, k], np.zeros(3))
+        done_at = np.where((done_at < 0) & (task.phase >= 1), k, done_at)
+    assert done_at[1] - done_at[0] == 2 * 20
+    assert done_at[2] - done_at[0] == 80 + 30
+    # a world that never leaves completes where the continuous hold does
+    cont, k_cont = Task(cfg, 1), -1
+    for k in range(n):
+        cont.update(k * T, q[:1, k], qd[:1, k], np.zeros(1))
+        if cont.phase[0] >= 1:
+            k_cont = k
+            break
+    assert k_cont == done_at[0] and k_cont - k_in == hold
+
+
+def test_drawn_targets_are_uniform_within_the_spread_and_seeded(cfg):
+    """``task.target_spread``: each world's two targets uniform within +-spread of the
+    configured ones (the game's draw), from the world's own stream: the same seeds give the
+    same targets whatever the batch; over 4000 worlds the mean and the sd are the uniform's
+    within 4 standard errors, and no draw leaves the interval."""
+    from wristsim.noise import world_streams
+    from wristsim.sim.task import draw_targets
+
+    spread = 0.0873
+    g = cfg.with_overrides({"task.target_spread": spread})
+    n = 4000
+    tg = draw_targets(g, world_streams(list(range(n)), n, 1)[0])
+    centre = np.array([g.task.target_flexion, g.task.target_extension])
+    d = tg - centre
+    assert np.all(np.abs(d) <= spread)
+    sd = spread / np.sqrt(3.0)
+    assert np.all(np.abs(d.mean(axis=0)) <= 4 * sd / np.sqrt(n))
+    # the sample variance of a uniform: var(s^2) = (mu4 - sd^4) / n, mu4 = spread^4 / 5
+    se_var = np.sqrt((spread**4 / 5 - sd**4) / n)
+    assert np.all(np.abs(d.var(axis=0) - sd**2) <= 4 * se_var)
+    again = draw_targets(g, world_streams(list(range(10, 20)), 10, 1)[0])
+    np.testing.assert_array_equal(again, tg[10:20])
+    fixed = draw_targets(cfg, world_streams(list(range(5)), 5, 1)[0])
+    np.testing.assert_array_equal(fixed, np.tile(centre, (5, 1)))
+
+
 def test_zero_hold_time_still_requires_reaching_the_target(cfg):
     # hold_time = 0 is allowed by the config schema ([0, 60] s): reaching the band completes
     # the target at once, but a marker that never reaches it must not complete anything.

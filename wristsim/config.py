@@ -23,14 +23,20 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from wristsim.schema import ConfigError, apply_overrides, check_value, merge_sections, read_toml
+from wristsim.schema import (
+    ConfigError,
+    apply_overrides,
+    check_value,
+    merge_sections,
+    parse_set_options,
+    read_toml,
+)
 from wristsim.schema import param as _p  # the field declarations below
 
 __all__ = [
@@ -70,7 +76,9 @@ ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
 #: did (``passivity.client_c`` acts only under the ``client`` criterion, the ``human_*`` keys
 #: only under ``coupled``, each added with its criterion).
 ADDED_KEYS: tuple[tuple[str, str], ...] = (
-    ("passivity", "client_c"),
+    ("passivity", "client_c"),   # then the game's rules and vigor, whose defaults are the old
+    ("task", "hold_rule"), ("task", "target_spread"), ("human", "vigor"),
+    ("human", "time_cost_exponent"),
     *(("passivity", k) for k in ("human_hand_inertia", "human_grip_stiffness",
                                  "human_grip_damping", "human_wrist_stiffness",
                                  "human_wrist_damping", "human_levels")),
@@ -193,8 +201,7 @@ class PassivityConfig:
                            "human grid (2: the corners)")
 
 
-#: How a target is completed (:mod:`wristsim.sim.task`).
-HOLD_RULES = ("continuous", "gauge")
+HOLD_RULES = ("continuous", "gauge")  #: how a target is completed (wristsim.sim.task)
 
 
 @dataclass(frozen=True)
@@ -205,11 +212,9 @@ class TaskConfig:
     target_extension: float = _p("rad", -3.0, 0.0, doc="extension target angle")
     tolerance: float = _p("rad", 0.0, 1.0, doc="half-width of the target band", lo_open=True)
     hold_time: float = _p("s", 0.0, 60.0, doc="dwell in the band to complete a target")
-    hold_rule: str = _p("-", doc="'continuous': hold_time in the band without a break (leaving "
-                        "resets it); 'gauge': the game's gauge, filled in the band and drained "
-                        "outside at 1/hold_time per s, complete when full", choices=HOLD_RULES)
-    target_spread: float = _p("rad", 0.0, 1.0, doc="half-width of the uniform draw of each "
-                              "movement's targets about target_flexion/target_extension "
+    hold_rule: str = _p("-", doc="'continuous' (an exit resets the hold) or 'gauge' (the "
+                        "game's: an exit drains it)", choices=HOLD_RULES)
+    target_spread: float = _p("rad", 0.0, 1.0, doc="half-width of each target's uniform draw "
                               "(0: fixed targets)")
     timeout: float = _p("s", 0.0, 600.0, doc="longest movement before it is ended",
                         lo_open=True)
@@ -307,10 +312,8 @@ class HumanConfig:
                                 "robot's stiffness, 0 = no adaptation")
     adaptation_retention: float = _p("-", 0.0, 1.0, doc="trial-by-trial retention a of the "
                                      "learned stiffness")
-    vigor: bool = _p("-", doc="primary durations weigh time against the effort expected "
-                     "through the felt impedance (wristsim.sim.vigor); off = eq. (H2)")
-    time_cost_exponent: float = _p("-", 0.1, 20.0, doc="nu of wristsim.sim.vigor's eq. (V1), "
-                                   "the curvature of the cost of time")
+    vigor: bool = _p("-", doc="durations from wristsim.sim.vigor's eq. (V1), else eq. (H2)")
+    time_cost_exponent: float = _p("-", 0.1, 20.0, doc="nu of eq. (V1) of wristsim.sim.vigor")
 
 
 _SECTIONS: dict[str, type] = {
@@ -445,18 +448,3 @@ def load_config(path: str | Path | None = None,
         apply_overrides(raw, overrides, _SECTIONS)
         source = "overrides"
     return _build(raw, source=source)
-
-
-def parse_set_options(items: list[str] | None) -> dict[str, Any]:
-    """Parse CLI ``--set KEY=VALUE`` items; VALUE is read as a TOML value, else a string."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. control.kp=0.02")
-        try:
-            value = tomllib.loads(f"v = {text.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text.strip()
-        out[key.strip()] = value
-    return out

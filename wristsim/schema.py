@@ -21,7 +21,7 @@ from typing import Any
 from wristsim.errors import InputError
 
 __all__ = ["ConfigError", "apply_overrides", "check_value", "merge_sections", "param",
-           "read_toml"]
+           "parse_set_options", "read_toml"]
 
 
 class ConfigError(InputError):
@@ -183,3 +183,18 @@ def read_toml(path: Path, what: str = "config file",
         return tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+def parse_set_options(items: list[str] | None) -> dict[str, Any]:
+    """Parse CLI ``--set KEY=VALUE`` items; VALUE is read as a TOML value, else a string."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. control.kp=0.02")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key.strip()] = value
+    return out

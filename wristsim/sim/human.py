@@ -46,11 +46,19 @@ Model
    is shown. ``J_load`` is the load inertia the subject expects from the robot (0 = naive),
    ``k_exp`` the robot stiffness it expects (the subject's ``expected_stiffness``, 0 = naive;
    learned across a session by :mod:`wristsim.sim.adaptation`).
+3b. **Impedance adaptation** (Burdet et al. 2001; Franklin et al. 2008: co-contraction is
+   raised where the task is unstable and relaxed where it is not). ``g = 1`` while a movement
+   or a correction runs; once settled, ``g = g_s + (1 - g_s) h`` (eq. (H4)) with the subject's
+   ``settled_cocontraction`` ``g_s``: ``h`` jumps to 1 when the wrist moves faster than
+   ``alarm_speed`` (the handler oscillates) and relaxes as ``exp(-t / relax_time)``. The
+   defaults (``g_s = 1``) keep full co-contraction throughout.
 4. **Visual corrections.** When the marker has been outside the target band for
    ``visual_delay`` and the last movement ended at least ``visual_delay`` ago, a corrective
    submovement is planned from the current virtual state; its endpoint moves by the error
    ``target - q`` (so repeated corrections integrate the visual error: this is how the
-   subject overcomes a resisting robot).
+   subject overcomes a resisting robot). A subject with a ``correction_speed`` waits until the
+   marker moves slower than it: the correction is planned on the error where the marker has
+   come to rest (Meyer et al. 1988), not on one a lagging handler is still closing.
 5. **Noise.** Signal-dependent [3]_: ``tau <- tau (1 + c n)``, ``n`` a unit-variance AR(1)
    process with correlation time ``noise_time_constant``, from the injected generator, drawn at
    the tick and held over it. It scales the whole torque, the co-contraction's impedance with
@@ -91,6 +99,7 @@ import numpy as np
 
 from wristsim.config import Config
 from wristsim.noise import WorldNoise
+from wristsim.sim.muscle import MuscleCommand
 from wristsim.sim.subjects import Subjects
 from wristsim.sim.trajectory import minimum_jerk
 from wristsim.sim.vigor import VigorPlanner
@@ -159,57 +168,6 @@ class HumanOptions:
     correction_gain: float = 1.0
     vigor: bool = False
     time_cost_exponent: float = 3.0
-
-
-@dataclass(frozen=True)
-class MuscleCommand:
-    """A tick's motor command of N subjects, held until the next tick (eq. (H3)).
-
-    Every attribute has shape ``(n,)``; the torque it makes depends on the current wrist
-    angle and velocity (:meth:`torque`).
-
-    Attributes
-    ----------
-    feedforward : ndarray
-        The plan's active torque with its noise [Nm],
-        ``tau_ff = (1 + c n) [(J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd]``.
-    activation : ndarray
-        Co-contraction level ``a = g (1 + c n)`` [-] (``g`` = 1 or ``rest_cocontraction``).
-    equilibrium, equilibrium_velocity : ndarray
-        The planned equilibrium ``x`` [rad] and its velocity ``xd`` [rad/s] at the tick.
-    stiffness, damping : ndarray
-        The subjects' co-contraction ``K_c`` [Nm/rad] and ``B_c`` [Nms/rad] at full level.
-    max_torque : ndarray
-        The subjects' saturation ``tau_max`` [Nm].
-    """
-
-    feedforward: np.ndarray
-    activation: np.ndarray
-    equilibrium: np.ndarray
-    equilibrium_velocity: np.ndarray
-    stiffness: np.ndarray
-    damping: np.ndarray
-    max_torque: np.ndarray
-
-    @property
-    def drive(self) -> np.ndarray:
-        """``tau_ff + a (K_c x + B_c xd)`` [Nm]: the torque at ``q = qd = 0`` before the
-        saturation, the part of eq. (H3) that does not depend on the state (MuJoCo's
-        ``muscle`` actuator control; the ``cocontraction`` actuator adds
-        ``-a (K_c q + B_c qd)``)."""
-        return self.feedforward + self.activation * (
-            self.stiffness * self.equilibrium + self.damping * self.equilibrium_velocity)
-
-    def torque(self, q: np.ndarray | float, qd: np.ndarray | float) -> np.ndarray:
-        """Net muscle torque on the hand at wrist angle ``q`` [rad] and velocity ``qd``
-        [rad/s], eq. (H3): ``sat(tau_max, tau_ff + a [K_c (x - q) + B_c (xd - qd)])`` [Nm].
-
-        A plant evaluates it at each integration step (MuJoCo's actuators do, each step).
-        """
-        tau = self.feedforward + self.activation * (
-            self.stiffness * (self.equilibrium - q)
-            + self.damping * (self.equilibrium_velocity - qd))
-        return np.clip(tau, -self.max_torque, self.max_torque)
 
 
 class HumanModel:
@@ -283,6 +241,9 @@ class HumanModel:
         self._out_since = np.full(n, np.nan)             # marker left the band at [s]
         self._noise = np.zeros(n)
         self._t_last = np.full(n, np.nan)
+        self._t_level = np.full(n, np.nan)               # 3b.: last tick's time and angle
+        self._q_level = np.zeros(n)
+        self._alarm = np.zeros(n)                        # 3b.: h of eq. (H4)
         #: Corrective submovements made so far, per world.
         self.corrections = np.zeros(n, dtype=int)
         #: Primary movements started so far, per world.
@@ -358,10 +319,16 @@ class HumanModel:
             self._x0[first] = q[first]
             self._xe[first] = q[first]
             self._t0[first] = t[first]
+        # the wrist's speed over the last tick [rad/s] (0 at the first), for 3b. and 4.
+        dt = t - self._t_level
+        ok = np.isfinite(dt) & (dt > 0)
+        self._dt = np.where(ok, dt, 0.0)
+        self._speed = np.where(ok, np.abs(q - self._q_level) / np.where(ok, dt, 1.0), 0.0)
+        self._t_level, self._q_level = t.copy(), q.copy()
         shown = self._react(t, target)                              # 1.
         self._start_primaries(t)                                    # 2.
         self._correct(t, q, shown, in_band)                         # 4.
-        return self._command(t, shown)                              # 3., 5.; 6. in torque()
+        return self._command(t, q, shown)                           # 3., 3b., 5.; 6. torque()
 
     def _react(self, t: np.ndarray, target: np.ndarray) -> np.ndarray:
         """1. A new target: the primary movement starts one reaction time later (1b. with the
@@ -410,19 +377,35 @@ class HumanModel:
         plan_end = self._t0 + self._T
         correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
                                  & (t - self._out_since >= s.visual_delay)
-                                 & (t >= plan_end + s.visual_delay))
+                                 & (t >= plan_end + s.visual_delay)
+                                 & (self._speed <= s.correction_speed))
         if correct.size:
             error = self._target[correct] - q[correct]
             self._replan(correct, t[correct], self._xe[correct] + o.correction_gain * error,
                          error)
             self.corrections[correct] += 1
 
-    def _command(self, t: np.ndarray, shown: np.ndarray) -> MuscleCommand:
+    def _adapted_level(self, t: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """3b. The co-contraction level while a target is shown: full during a movement or a
+        correction; once settled, ``g_s`` (``settled_cocontraction``) raised to full whenever
+        the wrist moves faster than ``alarm_speed`` (the handler oscillates: the tick's
+        finite difference of ``q``) and relaxing back with time constant ``relax_time``,
+        eq. (H4): ``g = g_s + (1 - g_s) h``, ``h = 1`` on an alarm, else
+        ``h <- h exp(-dt / T_relax)``."""
+        s = self.subjects
+        speed, dt = self._speed, self._dt
+        settled = t >= self._t0 + self._T            # no movement or correction under way
+        decay = np.exp(-dt / s.relax_time)
+        self._alarm = np.where(settled & (speed > s.alarm_speed), 1.0, self._alarm * decay)
+        g_s = s.settled_cocontraction
+        return np.where(settled, g_s + (1.0 - g_s) * self._alarm, 1.0)
+
+    def _command(self, t: np.ndarray, q: np.ndarray, shown: np.ndarray) -> MuscleCommand:
         """3. The plan's feedforward and the co-contraction level, eq. (H3), with the noise
         factor of 5. (the saturation applies to the torque, :meth:`MuscleCommand.torque`)."""
         s, o = self.subjects, self.options
         x, xd, xdd = self.plan(t)
-        g = np.where(self._moved & shown, 1.0, o.rest_cocontraction)
+        g = np.where(self._moved & shown, self._adapted_level(t, q), o.rest_cocontraction)
         noise = self._noise_factor(t)
         feedforward = ((s.hand_inertia + o.load_inertia) * xdd
                        + (s.wrist_stiffness + s.expected_stiffness) * x

@@ -98,6 +98,11 @@ class Subjects:
     variability (:mod:`wristsim.sim.human` draws them at each target); they default to 1, 0, 0, 0
     (no scatter), which is what a population file that does not name them gets.
 
+    ``settled_cocontraction``, ``alarm_speed`` and ``relax_time`` are the impedance adaptation
+    of :mod:`wristsim.sim.human` (3b.); they default to 1, 1e3 rad/s and 1 s (full
+    co-contraction throughout, as before they existed). ``correction_speed`` makes a visual
+    correction wait until the marker moves slower than it (4.; default 1e3 rad/s: no wait).
+
     The movement's targets are not a subject's: the rig's game shows the same targets to
     everyone (``task.target_flexion``, ``task.target_extension``).
     """
@@ -120,6 +125,12 @@ class Subjects:
     duration_scatter: np.ndarray | None = field(default=None, metadata=_m("-", 0.0, 1.5, 0.0))
     expected_stiffness: np.ndarray | None = field(default=None,
                                                   metadata=_m("Nm/rad", 0.0, 100.0, 0.0))
+    settled_cocontraction: np.ndarray | None = field(default=None,
+                                                     metadata=_m("-", 0.0, 1.0, 1.0))
+    alarm_speed: np.ndarray | None = field(default=None, metadata=_m("rad/s", 0.0, 1e3, 1e3))
+    relax_time: np.ndarray | None = field(default=None, metadata=_m("s", 1e-3, 60.0, 1.0))
+    correction_speed: np.ndarray | None = field(default=None,
+                                                metadata=_m("rad/s", 0.0, 1e3, 1e3))
 
     def __post_init__(self) -> None:
         n = None
@@ -208,6 +219,10 @@ _SHORT = {
     "reaction_scatter": ("sd_RT", 1.0, None),
     "duration_scatter": ("sd_lnT", 1.0, None),
     "expected_stiffness": ("k_exp", 1.0, None),
+    "settled_cocontraction": ("g_set", 1.0, None),
+    "alarm_speed": ("v_alarm", 1.0, None),
+    "relax_time": ("T_relax", 1.0, None),
+    "correction_speed": ("v_corr", 1.0, None),
 }
 
 
