@@ -11,9 +11,13 @@ from wristsim.continuous import impedance, impedance_at
 from wristsim.sim.human import REFERENCE_AMPLITUDE, HumanOptions
 from wristsim.sim.movements import run_movements
 from wristsim.sim.populations import sample_subjects
-from wristsim.sim.vigor import DURATION_GRID, VigorPlanner, effort_per_amplitude
-
-NU_MAX = 200.0     # minimum_jerk_spectrum's default upper limit
+from wristsim.sim.vigor import (
+    DURATION_GRID,
+    OMEGA_GRID,
+    VigorPlanner,
+    effort_per_amplitude,
+    minimum_jerk_spectrum,
+)
 
 
 def test_impedance_at_is_eq_z1():
@@ -30,15 +34,26 @@ def test_effort_against_the_closed_form(J, b, k):
     """For ``Z = J s + b + k/s`` the torque change of ``x = A s(t/T)`` is
     ``k^2 c1 / T + (b^2 - 2 J k) c2 / T^3 + J^2 c3 / T^5`` per A^2 with ``c1 = 10/7``,
     ``c2 = 120/7``, ``c3 = 720`` (integrals of the squared 1st-3rd derivatives of
-    ``10u^3 - 15u^4 + 6u^5``; the cross terms integrate by parts). Tolerance: the spectrum is
-    cut at nu_max; ``|S'(nu)| <= 120 / nu^3`` (the profile's second derivative is 60 at both
-    ends), so the inertia's cut tail is at most ``2 J^2 14400 / (nu_max T^2) / (2 pi T^3)``;
-    plus 1e-4 relative for the quadratures."""
+    ``10u^3 - 15u^4 + 6u^5``; the cross terms integrate by parts). Tolerance: the integral is
+    cut at omega_max, nu_max = omega_max T; ``|S'(nu)| <= 120 / nu^3`` (the profile's second
+    derivative is 60 at both ends), so the inertia's cut tail is at most
+    ``J^2 14400 / (nu_max T^2) / (pi T^3)``; plus 1e-4 relative for the quadrature."""
     T = np.array([0.3, 0.8, 2.0])
     e = effort_per_amplitude(T, lambda w: J * 1j * w + b + k / (1j * w))
     ref = k**2 * (10 / 7) / T + (b**2 - 2 * J * k) * (120 / 7) / T**3 + J**2 * 720 / T**5
-    tail = 2 * J**2 * 14400 / (NU_MAX * T**2) / (2 * np.pi * T**3)
+    tail = J**2 * 14400 / (OMEGA_GRID[-1] * T * T**2) / (np.pi * T**3)
     assert np.all(np.abs(e - ref) <= tail + 1e-4 * ref)
+
+
+def test_the_spectrum_against_a_quadrature():
+    """S'(nu): the closed form (nu >= 0.5) and the series (below) against a fine trapezoid
+    (20001 points: its error, ~ (nu du)^2 / 12 of the integrand's scale, is below 1e-8 up to
+    nu = 30), on both sides of the switch."""
+    u = np.linspace(0.0, 1.0, 20001)
+    p = 30 * u**2 * (1 - u) ** 2
+    for nu in (1e-6, 0.1, 0.4999, 0.5, 1.0, 5.0, 30.0):
+        ref = np.trapezoid(p * np.exp(-1j * nu * u), u)
+        assert abs(minimum_jerk_spectrum(np.array([nu]))[0] - ref) < 1e-8
 
 
 def _planner(cfg, B, K, nu=3.0, n=None):

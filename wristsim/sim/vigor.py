@@ -52,7 +52,8 @@ from numpy.typing import ArrayLike, NDArray
 from wristsim.config import Config
 from wristsim.continuous import impedance_at
 
-__all__ = ["DURATION_GRID", "VigorPlanner", "effort_per_amplitude", "minimum_jerk_spectrum"]
+__all__ = ["DURATION_GRID", "OMEGA_GRID", "VigorPlanner", "effort_per_amplitude",
+           "minimum_jerk_spectrum"]
 
 FloatArray = NDArray[np.float64]
 
@@ -60,38 +61,67 @@ FloatArray = NDArray[np.float64]
 DURATION_GRID: FloatArray = np.geomspace(0.1, 8.0, 160)
 
 
-@lru_cache(maxsize=1)
-def minimum_jerk_spectrum(n_nu: int = 2400, nu_max: float = 200.0
-                          ) -> tuple[FloatArray, FloatArray]:
-    """``(nu, |S'(nu)|^2)`` of the unit minimum-jerk velocity ``30 u^2 (1 - u)^2``, ``u`` in
-    [0, 1], at ``nu >= 0`` [rad per movement duration].
+#: Angular frequencies of the effort integral (V2) [rad/s], log-spaced: from far below the
+#: slowest movement's band (the integrand tends to ``(k_total)^2``, so the cut below adds
+#: < 1e-6 of it) to far above the fastest one's (``|S'|^2 ~ nu^-6``).
+OMEGA_GRID: FloatArray = np.geomspace(1e-6, 3e3, 4000)
 
-    ``S'(nu) = integral_0^1 30 u^2 (1 - u)^2 e^{-j nu u} du``; it decays as ``nu^-3`` (the
-    profile's third derivative jumps at the ends), so ``nu_max = 200`` leaves a tail of the
-    effort integrand (``~ nu^-2`` for an inertia) below 1 % of the total.
+
+def minimum_jerk_spectrum(nu: ArrayLike) -> np.ndarray:
+    """``S'(nu) = integral_0^1 30 u^2 (1 - u)^2 e^{-j nu u} du``, the Fourier transform of the
+    unit minimum-jerk velocity profile, complex, at ``nu >= 0`` [rad per movement duration].
+
+    Closed form by repeated integration by parts, ``[-e^{-j nu u} sum_k p^(k)(u) /
+    (j nu)^(k+1)]_0^1`` with ``p = 30 u^2 - 60 u^3 + 30 u^4``, for ``nu >= 0.5`` (it loses at
+    most ``log10(720 / nu^5)`` < 5 of 16 digits there); below, the Taylor series of the moments
+    ``m_k = integral u^k p du = 60 (k + 2)! / (k + 5)!`` to 16 terms (the next is below
+    ``0.5^16 / 16!``). It decays as ``nu^-3``: ``p''`` is 60 at both ends.
     """
-    # from 1e-6: below it the integrand, which tends to (k_total T)^2, adds < 1e-6 of e(T)
-    nu = np.geomspace(1e-6, nu_max, n_nu)
-    # trapezoid on 4001 points: nu_max du = 0.05 rad per step
-    u = np.linspace(0.0, 1.0, 4001)
-    profile = 30.0 * u**2 * (1.0 - u) ** 2
-    spec = np.trapezoid(profile * np.exp(-1j * np.outer(nu, u)), u, axis=1)
-    return nu, np.abs(spec) ** 2
+    nu = np.asarray(nu, dtype=float)
+    out = np.empty(nu.shape, dtype=complex)
+    big = nu >= 0.5
+    s = 1j * nu[big]
+    def antider(u: float) -> np.ndarray:
+        p = (30 * u**2 - 60 * u**3 + 30 * u**4, 60 * u - 180 * u**2 + 120 * u**3,
+             60 - 360 * u + 360 * u**2, -360 + 720 * u, 720.0)
+        return -np.exp(-s * u) * sum(pk / s ** (k + 1) for k, pk in enumerate(p))
+    out[big] = antider(1.0) - antider(0.0)
+    small = nu[~big]
+    term = np.ones_like(small, dtype=complex)
+    acc = np.zeros_like(small, dtype=complex)
+    fact = 1.0                                      # (k + 2)! / (k + 5)! as k grows
+    for k in range(16):
+        fact = 2.0 / 120.0 if k == 0 else fact * (k + 2) / (k + 5)
+        acc += term * 60.0 * fact
+        term = term * (-1j * small) / (k + 1)
+    out[~big] = acc
+    return out
+
+
+@lru_cache(maxsize=4)
+def _kernel(durations: tuple[float, ...]) -> FloatArray:
+    """``|S'(omega T)|^2 d omega / pi`` on :data:`OMEGA_GRID` (trapezoid weights) for each
+    duration ``T``, shape ``(n_T, n_omega)``: the world-independent half of eq. (V2)."""
+    T = np.asarray(durations)[:, None]
+    w = OMEGA_GRID
+    weights = np.gradient(w)              # the trapezoid's weights on a non-uniform grid
+    weights[0], weights[-1] = 0.5 * (w[1] - w[0]), 0.5 * (w[-1] - w[-2])
+    return np.abs(minimum_jerk_spectrum(w * T)) ** 2 * weights / np.pi
 
 
 def effort_per_amplitude(T: ArrayLike, felt: Callable[[FloatArray], np.ndarray]) -> FloatArray:
     """``e(T)`` of eq. (V2) [Nm^2 / (rad^2 s)]: the torque-change effort of a minimum-jerk
-    movement of unit amplitude [rad] lasting ``T`` [s] through the impedance ``felt(omega)``.
+    movement of unit amplitude [rad] lasting ``T`` [s] through the impedance ``felt(omega)``,
+    ``(1 / pi) integral_0^inf omega^2 |Z(j omega)|^2 |S'(omega T)|^2 d omega``.
 
-    ``felt`` maps angular frequencies [rad/s] of shape ``(..., n_T, n_nu)`` to the complex
-    impedance [Nms/rad]; the result has shape ``(..., n_T)``.
+    ``felt`` maps :data:`OMEGA_GRID` [rad/s], shape ``(n_omega,)``, to the complex impedance
+    [Nms/rad] of ``m`` worlds, shape ``(m, n_omega)`` (or ``(n_omega,)`` for one); the result
+    has shape ``(m, n_T)`` (or ``(n_T,)``).
     """
-    T = np.asarray(T, dtype=float)
-    nu, s2 = minimum_jerk_spectrum()
-    omega = nu / T[:, None]
-    z2 = np.abs(felt(omega)) ** 2
-    # both signs of nu: twice the integral over nu > 0
-    return 2.0 * np.trapezoid(nu**2 * z2 * s2, nu, axis=-1) / (2.0 * np.pi * T**3)
+    T = np.atleast_1d(np.asarray(T, dtype=float))
+    z = np.asarray(felt(OMEGA_GRID))
+    integrand = OMEGA_GRID**2 * np.abs(z) ** 2
+    return integrand @ _kernel(tuple(T)).T
 
 
 class VigorPlanner:
@@ -120,20 +150,21 @@ class VigorPlanner:
         if not time_cost_exponent > 0:
             raise ValueError(f"time_cost_exponent must be > 0, got {time_cost_exponent}")
         self.nu = float(time_cost_exponent)
-        Jw, bw, kw, B, K = (np.asarray(a, dtype=float)[:, None, None] for a in np.broadcast_arrays(
+        Jw, bw, kw, B, K = (np.asarray(a, dtype=float)[:, None] for a in np.broadcast_arrays(
             hand_inertia, wrist_damping, wrist_stiffness, B, K))
         T = DURATION_GRID
 
-        def felt(b_y: FloatArray, k_y: FloatArray) -> Callable[[FloatArray], np.ndarray]:
+        def felt(b_y: FloatArray, k_y: FloatArray, j_h: FloatArray, b_h: FloatArray,
+                 k_h: FloatArray) -> Callable[[FloatArray], np.ndarray]:
             def z(omega: FloatArray) -> np.ndarray:
                 s = 1j * omega
-                return Jw * s + bw + kw / s + impedance_at(cfg, b_y, k_y, omega)
+                return j_h * s + b_h + k_h / s + impedance_at(cfg, b_y, k_y, omega)
             return z
 
-        #: ``e(T)`` per world on :data:`DURATION_GRID`, at the world's gains, shape (N, n_T)
-        self.effort = effort_per_amplitude(T, felt(B, K))
+        #: ``e(T)`` per world on :data:`DURATION_GRID` at the world's gains, (N, n_T)
+        self.effort = effort_per_amplitude(T, felt(B, K, Jw, bw, kw))
         bench = effort_per_amplitude(T, felt(np.full_like(B, cfg.optim.fixed_B),
-                                             np.full_like(K, cfg.optim.fixed_K)))
+                                             np.full_like(K, cfg.optim.fixed_K), Jw, bw, kw))
         T_ref = np.asarray(movement_duration, dtype=float)
         # dJ/dT = 0 at T_ref for A_ref: lambda nu T^(nu-1) = -A_ref^2 e'(T_ref), e' on log T
         logT = np.log(T)

@@ -1,0 +1,117 @@
+"""Which human-model mechanism makes the simulated movement time respond to the gains as the
+logged subjects' did? One run prints, per mechanism setting, the fixed-effects slopes of
+``T_total`` on ``K_y`` and ``B_y`` (:mod:`wristsim.riglogs.timefit`, eq. (T1)) simulated at the
+logged optimization movements' gains, pooled and per subject, beside the logged ones.
+
+Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--json]`` (LOGDIR: the rig's
+movement logs, e.g. the paper's slider-game folder). A cheap evaluation: ``--subjects``
+simulated subjects per gain pair (the issue's fit allows it; confirm a choice with a full
+``wristsim predict``). The settings are explicit below; the game's task is the preset
+``models/params/presets/game-task.toml``; under it the populations' aim scatter is set to 0
+(the game's targets carry the scatter). Nothing here is fitted: it maps the mechanisms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wristsim.cli.logs_audit import audited_rows
+from wristsim.cli.logs_common import read_folder
+from wristsim.config import MODELS_DIR, load_config
+from wristsim.riglogs.predict import predict_gains
+from wristsim.riglogs.timefit import fit_by_subject, fit_rows, fit_time, gains_si
+
+GAME = MODELS_DIR / "params" / "presets" / "game-task.toml"
+#: (label, task preset or None, human.* overrides, population parameters set to constants)
+SETTINGS: list[tuple[str, Path | None, dict, dict]] = [
+    ("defaults", None, {}, {}),
+    ("vigor (nu = 3)", None, {"human.vigor": True}, {}),
+    ("game task", GAME, {}, {"aim_gain": 1.0, "aim_scatter": 0.0}),
+    ("game task, vigor", GAME, {"human.vigor": True}, {"aim_gain": 1.0, "aim_scatter": 0.0}),
+    ("game task, settled co-contraction 0.3", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": 0.3, "alarm_speed": 0.3}),
+    ("game task, settled co-contraction 0.15", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": 0.15, "alarm_speed": 0.3}),
+]
+
+
+def population_with(constants: dict, folder: Path) -> Path:
+    """The default population file with some parameters replaced by constants."""
+    text = (MODELS_DIR / "populations" / "healthy.toml").read_text()
+    keep, skip = [], False
+    for line in text.splitlines():
+        if line.startswith("[parameters."):
+            skip = line[len("[parameters."):-1] in constants
+        if not skip:
+            keep.append(line)
+    keep += [f'[parameters.{k}]\ndistribution = "constant"\nvalue = {v!r}\n'
+             for k, v in constants.items()]
+    path = folder / f"population-{abs(hash(tuple(sorted(constants.items()))))}.toml"
+    path.write_text("\n".join(keep) + "\n")
+    return path
+
+
+def slopes(fit) -> dict[str, float]:
+    return {k: fit.slopes[k].estimate for k in ("K_y", "B_y")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
+    ap.add_argument("--subjects", type=int, default=5, help="simulated subjects per gain pair")
+    ap.add_argument("--json", action="store_true", help="print JSON lines")
+    args = ap.parse_args(argv)
+    root, logs = read_folder(args.dir, True)
+    rows = fit_rows([{**r.as_dict(), "B_y": lg.B_y, "K_y": lg.K_y}
+                     for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)])
+    if not rows:
+        print(f"{args.dir}: no distinct optimization movement with known gains", file=sys.stderr)
+        return 2
+    pairs = sorted({gains_si(r) for r in rows})
+    logged = fit_time(rows)
+    logged_by = fit_by_subject(rows)
+    ci = {k: (c.ci_low, c.ci_high) for k, c in logged.slopes.items()}
+    print(f"{len(rows)} movements, {len(pairs)} gain pairs; logged pooled K_y "
+          f"{logged.slopes['K_y'].estimate:+.2f} [{ci['K_y'][0]:+.2f}, {ci['K_y'][1]:+.2f}], "
+          f"B_y {logged.slopes['B_y'].estimate:+.2f} [{ci['B_y'][0]:+.2f}, {ci['B_y'][1]:+.2f}]"
+          " s per Nm/rad, Nms/rad; by subject "
+          + ", ".join(f"{s} {slopes(f)['K_y']:+.2f}/{slopes(f)['B_y']:+.2f}"
+                      for s, f in logged_by.items()), file=sys.stderr)
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, preset, human, constants in SETTINGS:
+            t0 = time.perf_counter()
+            cfg = load_config(preset, overrides=human)
+            pop = population_with(constants, Path(tmp)) if constants else "healthy"
+            pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], pop,
+                                 n_subjects=args.subjects, seed=0)
+            at = {p: i for i, p in enumerate(pairs)}
+            sim = [{**r, "T_total_sim": float(pred.T_total[at[gains_si(r)]])} for r in rows]
+            pooled = slopes(fit_time(sim, "T_total_sim"))
+            by = {s: slopes(f) for s, f in fit_by_subject(sim, "T_total_sim").items()}
+            out = {"setting": label, "T_total_mean_s": float(np.mean(pred.T_total)),
+                   "tau_rms_mean_Nm": float(np.mean(pred.tau_rms)),
+                   "unstable_share": float(np.mean(pred.unstable_share)),
+                   "pooled": pooled, "by_subject": by,
+                   "pooled_inside_logged_ci": {k: bool(ci[k][0] <= v <= ci[k][1])
+                                               for k, v in pooled.items()},
+                   "seconds": round(time.perf_counter() - t0, 1)}
+            if args.json:
+                print(json.dumps(out), flush=True)
+            else:
+                print(f"{label:40} T {out['T_total_mean_s']:.2f} s, "
+                      f"tau {out['tau_rms_mean_Nm']:.3f}"
+                      f" Nm: K_y {pooled['K_y']:+.2f} B_y {pooled['B_y']:+.2f}; by subject "
+                      + ", ".join(f"{s} {v['K_y']:+.2f}/{v['B_y']:+.2f}" for s, v in by.items())
+                      + f" ({out['seconds']:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
