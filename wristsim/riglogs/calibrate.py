@@ -234,6 +234,14 @@ def _log_sd_between(x: FloatArray, who: NDArray) -> float:
     return float(np.std([np.log(x[who == s]).mean() for s in subs], ddof=1))
 
 
+#: The population fields calibrate sets from the logs; every other one comes from the base
+#: (the body, and the human model's optional mechanisms such as the impedance adaptation).
+#: (``reaction_time`` and ``movement_duration`` are overwritten in place: the file's order of
+#: parameters, which the subjects' draws follow, stays the base's.)
+FROM_THE_LOGS = frozenset({"aim_gain", "aim_scatter", "reaction_scatter", "duration_scatter",
+                           "expected_stiffness"})
+
+
 def _durations(m: TaskMeasurement) -> FloatArray:
     """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
     duration whose 10-90 % rise is the logged one, scaled by eq. (H2) of wristsim.sim.human."""
@@ -242,12 +250,11 @@ def _durations(m: TaskMeasurement) -> FloatArray:
 
 
 def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
-                       sc: dict[str, float]) -> dict:
+                       sc: dict[str, float], drawn_targets: bool = False) -> dict:
     pop = load_population(base)
     tables: dict[str, dict] = {}
-    optional = Subjects.optional_fields()
     for name, dist in pop.parameters.items():
-        if name in optional:          # set below from the logs
+        if name in FROM_THE_LOGS:     # set below from the logs
             continue
         if dist.kind == "constant":
             tables[name] = {"distribution": "constant", "value": dist.loc}
@@ -274,9 +281,10 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
     g_gsd = max(float(np.exp(sc["s_g"] * _log_sd_between(amp, m.subject))), 1.01)
     tables["aim_gain"] = {"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
                           "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]}
-    # within subjects, per movement: the same for every subject (pooled over the logged ones)
-    tables["aim_scatter"] = {"distribution": "constant",
-                             "value": min(0.5, sc["s_v"] * sc["s_a"] * within.aim_sd)}
+    # within subjects, per movement: the same for every subject (pooled over the logged ones);
+    # where the game's targets are drawn (task.target_spread), they carry the plateaus' scatter
+    aim_sd = 0.0 if drawn_targets else min(0.5, sc["s_v"] * sc["s_a"] * within.aim_sd)
+    tables["aim_scatter"] = {"distribution": "constant", "value": aim_sd}
     tables["reaction_scatter"] = {"distribution": "constant",
                                   "value": min(0.5, sc["s_w"] * within.reaction_sd)}
     tables["duration_scatter"] = {"distribution": "constant",
@@ -400,13 +408,21 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     within = _within(m)
     cis = logged_cis(m, rng if rng is not None else np.random.default_rng(seed), n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
+    drawn = cfg.task.target_spread > 0
     result = None
     who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
-            task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
-                    "target_extension": sc["s_a"] * float(m.extension.mean())}
-            result = CalibrationResult(parameters=_population_tables(base, m, within, sc),
+            if drawn:        # the game's geometry, scaled like the plateaus would be
+                t = cfg.task
+                task = {"target_flexion": sc["s_a"] * t.target_flexion,
+                        "target_extension": sc["s_a"] * t.target_extension,
+                        "target_spread": sc["s_a"] * t.target_spread}
+            else:
+                task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
+                        "target_extension": sc["s_a"] * float(m.extension.mean())}
+            tables = _population_tables(base, m, within, sc, drawn)
+            result = CalibrationResult(parameters=tables,
                                        task=task, within=within, scales=dict(sc),
                                        iterations=it, base=base)
             path = Path(tmp) / f"calibrating-{it}.toml"
