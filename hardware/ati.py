@@ -22,8 +22,10 @@ gauges at rest) and the force/torque is ``FT = M (sg - bias) / counts_per_unit``
 6x6 calibration matrix; rows 0-2 forces, 3-5 torques). Status bit 15 set means an error;
 it is checked on every reading, as is every reply's length.
 
-The driver shares the ``canopen.Network`` of the drive (one notifier per bus): its replies
-arrive through ``network.subscribe``.
+The driver shares the ``canopen.Network`` of the drive: the start-up replies arrive through
+``network.subscribe`` (canopen's receive thread); the cycle's strain-gauge replies are read by
+the control loop's own thread (:class:`hardware.cycle.CycleBus`, which hands each frame to
+:meth:`AtiDriver.take`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 
+import can
 import canopen
 import numpy as np
 from numpy.typing import NDArray
@@ -135,35 +138,21 @@ class AtiDriver:
         self.sign = cfg.hardware.torque_sign
         self.cond = threading.Condition()
         self._replies: dict[int, list[bytes]] = {}
-        self._first: tuple[int, int, int, int] | None = None
+        self._first: tuple[int, int, int, int] | None = None      # this cycle's replies
         self._second: tuple[int, int, int] | None = None
-        self._cycle = 0
-        self._got = [-1, -1]
-        self._corrupt_cycle = -1
+        self._corrupt = False
+        self._received = 0.0
         self.corrupt_frames = 0
         self.calibration: Calibration | None = None
         self.bias = np.zeros(6)
-        for op in (OP_READ_SG, OP_READ_SG2):
-            network.subscribe(frame_id(self.base, op), self._on_sg)
+        self.sg1_id = frame_id(self.base, OP_READ_SG)
+        self.sg2_id = frame_id(self.base, OP_READ_SG2)
+        #: the strain-gauge request, allocated once (sent every cycle)
+        self.request = can.Message(arbitration_id=self.sg1_id, data=b"", is_extended_id=False)
         for op in (OP_CALIBRATION, OP_SERIAL, OP_ACTIVE_CAL, OP_COUNTS, OP_UNITS, OP_FIRMWARE):
             network.subscribe(frame_id(self.base, op), self._on_reply)
 
-    # -- receive path (notifier thread) -------------------------------------------------
-    def _on_sg(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        op = can_id & 0xF
-        data = bytes(data)
-        with self.cond:
-            if op == OP_READ_SG and len(data) == SG_FIRST.size:
-                self._first, self._got[0] = SG_FIRST.unpack(data), self._cycle
-            elif op == OP_READ_SG2 and len(data) == SG_SECOND.size:
-                self._second, self._got[1] = SG_SECOND.unpack(data), self._cycle
-            elif op == OP_READ_SG and not data:
-                return                          # another master's request, not a reply
-            else:
-                self.corrupt_frames += 1
-                self._corrupt_cycle = self._cycle
-            self.cond.notify_all()
-
+    # -- start-up replies (notifier thread) -------------------------------------------
     def _on_reply(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self.cond:
             self._replies.setdefault(can_id & 0xF, []).append(bytes(data))
@@ -171,9 +160,8 @@ class AtiDriver:
 
     # -- requests -----------------------------------------------------------------------
     def _send(self, op: int, data: bytes = b"") -> None:
-        from can import Message
-
-        msg = Message(arbitration_id=frame_id(self.base, op), data=data, is_extended_id=False)
+        msg = can.Message(arbitration_id=frame_id(self.base, op), data=data,
+                          is_extended_id=False)
         with self.network.send_lock:
             self.network.bus.send(msg)
 
@@ -217,44 +205,80 @@ class AtiDriver:
                                        (major, minor, build))
         return self.calibration
 
+    # -- cycle (the loop's own thread, through hardware.cycle.CycleBus) -----------------
     def begin_cycle(self) -> None:
-        """Start a cycle and send the strain-gauge request (right after the SYNC)."""
-        with self.cond:
-            self._cycle += 1
-        self._send(OP_READ_SG)
+        """Start a cycle (just before its request): earlier replies no longer count."""
+        self._first = self._second = None
+        self._corrupt = False
 
-    def wait_reading(self, deadline: float) -> AtiReading | None:
-        """This cycle's two replies as a reading, or None if not in by ``deadline``."""
-        with self.cond:
-            while self._got[0] != self._cycle or self._got[1] != self._cycle:
-                if self._corrupt_cycle == self._cycle:
-                    break
-                left = deadline - time.monotonic()
-                if left <= 0 or not self.cond.wait(left):
-                    break
-            corrupt = self._corrupt_cycle == self._cycle
-            if self._got[0] != self._cycle or self._got[1] != self._cycle:
-                if not corrupt:
-                    return None
-                return AtiReading((), STATUS_ERROR, float("nan"), time.monotonic(), True)
-            status, s0, s2, s4 = self._first
-            s1, s3, s5 = self._second
+    def take(self, can_id: int, data: bytearray, received: float) -> bool:
+        """Keep one received frame if it is a strain-gauge reply of this sensor.
+
+        Parameters
+        ----------
+        can_id : int
+            The frame's identifier.
+        data : bytearray
+            Its data.
+        received : float
+            ``time.monotonic()`` when it was read [s].
+
+        Returns
+        -------
+        bool
+            Whether the frame was this sensor's (a reply, kept or counted corrupt if of the
+            wrong length; or another master's empty request, ignored).
+        """
+        if can_id == self.sg1_id:
+            if not data:
+                return True                     # another master's request, not a reply
+            if len(data) == SG_FIRST.size:
+                self._first = SG_FIRST.unpack(data)
+            else:
+                self.corrupt_frames += 1
+                self._corrupt = True
+        elif can_id == self.sg2_id:
+            if len(data) == SG_SECOND.size:
+                self._second = SG_SECOND.unpack(data)
+            else:
+                self.corrupt_frames += 1
+                self._corrupt = True
+        else:
+            return False
+        self._received = received
+        return True
+
+    def cycle_done(self) -> bool:
+        """Both replies are in, or one was corrupt (nothing more to wait for)."""
+        return self._corrupt or (self._first is not None and self._second is not None)
+
+    def reading(self) -> AtiReading | None:
+        """This cycle's two replies as a reading; None if one is missing (and none corrupt)."""
+        if self._corrupt:
+            return AtiReading((), STATUS_ERROR, float("nan"), self._received, True)
+        if self._first is None or self._second is None:
+            return None
+        status, s0, s2, s4 = self._first
+        s1, s3, s5 = self._second
         sg = (s0, s1, s2, s3, s4, s5)
-        return AtiReading(sg, status, self.torque(sg), time.monotonic(), corrupt)
+        return AtiReading(sg, status, self.torque(sg), self._received, False)
 
     def torque(self, sg: tuple[int, ...]) -> float:
         """Handler torque [Nm] of a strain-gauge reading (bias removed, ``torque_sign``)."""
         ft = self.calibration.wrench(np.asarray(sg, dtype=float), self.bias)
         return self.sign * float(ft[5])
 
-    def take_bias(self, n: int = 32, timeout: float = 0.5) -> NDArray[np.float64]:
-        """Mean strain gauges over ``n`` readings at rest: the software bias (start-up)."""
-        samples = []
-        for _ in range(n):
-            self.begin_cycle()
-            r = self.wait_reading(time.monotonic() + timeout)
-            if r is None or r.corrupt or r.status & STATUS_ERROR:
-                raise SensorError("no valid strain-gauge reading while taking the bias")
-            samples.append(r.sg)
-        self.bias = np.mean(np.array(samples, dtype=float), axis=0)
+    def set_bias(self, readings: list[AtiReading]) -> NDArray[np.float64]:
+        """The software bias: the mean strain gauges of ``readings`` taken at rest (start-up;
+        :meth:`hardware.cycle.CycleBus.sensor_readings` takes them).
+
+        Raises
+        ------
+        SensorError
+            A reading is missing, corrupt or has the error bit.
+        """
+        if not readings or any(r is None or r.corrupt or r.status & STATUS_ERROR
+                               for r in readings):
+            raise SensorError("no valid strain-gauge reading while taking the bias")
+        self.bias = np.mean(np.array([r.sg for r in readings], dtype=float), axis=0)
         return self.bias

@@ -8,14 +8,17 @@ quadrature counts and rpm at the motor to rad and rad/s at the handler (``rig.ge
 
 ``canopen`` traps handled here: ``BaseNode402.op_mode`` refuses Maxon's negative modes, so
 0x6060 is written directly; a ``LocalNode`` (the emulator) sends no PDOs by itself; one
-``can.Notifier`` per bus, so everything subscribes to the one ``canopen.Network``.
+``can.Notifier`` per bus, so everything subscribes to the one ``canopen.Network``. The
+cycle's TPDOs are not read through canopen's receive thread: the control loop reads them
+itself (:class:`hardware.cycle.CycleBus` hands each one to :meth:`EposDriver.take`).
 """
 
 from __future__ import annotations
 
 import math
-import threading
+import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -49,6 +52,10 @@ from hardware.epos_objects import (
 from wristsim.config import Config
 
 __all__ = ["DriveError", "DriveSample", "EposDriver", "EposUnits"]
+
+
+def _nothing() -> None:
+    pass
 
 
 class DriveError(RuntimeError):
@@ -154,7 +161,8 @@ class EposDriver:
     watches this controller's heartbeat, which starts now), PDO mapping; NMT start;
     CiA 402 through the controlword (fault reset if the drive reports a fault, shutdown
     0x06, switch on 0x07, enable operation 0x0F), each step confirmed on the statusword.
-    Cycle: TPDO 1 and 2 after each SYNC, RPDO 1 with the current set value. Stop
+    Cycle: TPDO 1 and 2 after each SYNC (:meth:`take`, :meth:`sample`), RPDO 1 with the
+    current set value (:meth:`command`, one preallocated frame packed in place). Stop
     (:meth:`safe_stop`): current set value 0 at once, then quick stop 0x02, then disable
     voltage 0x00.
     """
@@ -168,22 +176,26 @@ class EposDriver:
         network.add_node(self.node)
         self.rpdo_cob = 0x200 + self.node_id
         self.tpdo1_cob, self.tpdo2_cob = 0x180 + self.node_id, 0x280 + self.node_id
-        self.cond = threading.Condition()
-        self._t1: tuple[int, int, int] | None = None
-        self._t2: int | None = None
-        self._cycle = 0                 # SYNCs sent; TPDOs are matched to the latest
-        self._got = [-1, -1]            # cycle of the latest TPDO 1 and TPDO 2
+        self._t1: tuple[int, int, int] | None = None      # this cycle's TPDO 1
+        self._t2: int | None = None                       # this cycle's TPDO 2
+        self._received = 0.0
+        # the cycle's RPDO 1, allocated once and packed in place each period
+        self._rpdo = can.Message(arbitration_id=self.rpdo_cob, data=bytearray(RPDO1_FORMAT.size),
+                                 is_extended_id=False)
         self.last_heartbeat: float | None = None
         self.heartbeat_state: int | None = None
         self.emergencies: list[int] = []
         self.corrupt_frames = 0
         self.controlword = CW_DISABLE_VOLTAGE
         self.rx_error: BaseException | None = None
+        #: called before every SDO exchange of this driver: the owner of the bus's reading
+        #: (:class:`hardware.cycle.CycleBus`) hands it back to canopen's receive thread
+        self.before_sdo: Callable[[], None] = _nothing
         self._hb_task = None
         network.subscribe(0x700 + self.node_id, self._on_heartbeat)
         network.subscribe(0x80 + self.node_id, self._on_emcy)
 
-    # -- receive path (notifier thread) -------------------------------------------------
+    # -- heartbeat, EMCY (canopen's receive thread; in a cycle, the loop's) ------------
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.last_heartbeat = time.monotonic()
         self.heartbeat_state = data[0] & 0x7F if data else None
@@ -192,38 +204,18 @@ class EposDriver:
         if len(data) >= 2:
             self.emergencies.append(int.from_bytes(data[:2], "little"))
 
-    def _on_tpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        try:
-            pos, cur, sw = TPDO1_FORMAT.unpack(bytes(data))
-        except Exception as exc:
-            self._receive_failed(exc)
-            return
-        with self.cond:
-            self._t1, self._got[0] = (pos, cur, sw), self._cycle
-            self.cond.notify_all()
-
-    def _on_tpdo2(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        try:
-            (rpm,) = TPDO2_FORMAT.unpack(bytes(data))
-        except Exception as exc:
-            self._receive_failed(exc)
-            return
-        with self.cond:
-            self._t2, self._got[1] = rpm, self._cycle
-            self.cond.notify_all()
-
-    def _receive_failed(self, exc: BaseException) -> None:
-        # a TPDO this driver cannot decode means its receive path is broken: canopen's
-        # listener would log the exception and drop the frame; the supervisor must stop
-        with self.cond:
-            if self.rx_error is None:
-                self.rx_error = exc
-            self.cond.notify_all()
+    def receive_failed(self, exc: BaseException) -> None:
+        """Record a failure of the receive path (the first one is kept): a TPDO this driver
+        cannot decode, or the bus raising while the loop reads it. The supervisor stops on
+        it (``rx-exception``); canopen's listener would only have logged it."""
+        if self.rx_error is None:
+            self.rx_error = exc
 
     # -- start-up -----------------------------------------------------------------------
     def configure(self, boot_timeout: float = 2.0) -> None:
         """NMT reset, current mode, heartbeat and PDO mapping over SDO, then NMT start."""
         nmt = self.node.nmt
+        self.before_sdo()
         try:
             nmt.send_command(0x82)                      # reset communication
             nmt.wait_for_bootup(boot_timeout)
@@ -246,8 +238,6 @@ class EposDriver:
         except (canopen.SdoCommunicationError, canopen.SdoAbortedError,
                 canopen.nmt.NmtError) as exc:
             raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
-        self.network.subscribe(self.tpdo1_cob, self._on_tpdo1)
-        self.network.subscribe(self.tpdo2_cob, self._on_tpdo2)
         hw = self.cfg.hardware
         self.stop_heartbeat()
         self._hb_task = self.network.send_periodic(0x700 + hw.master_node_id, [0x05],
@@ -280,6 +270,7 @@ class EposDriver:
 
     def statusword(self) -> int:
         """The statusword read over SDO (start-up and checks; the cycle uses TPDO 1)."""
+        self.before_sdo()
         return int(self.node.sdo[0x6041].raw)
 
     def _controlword_sdo(self, cw: int, want: str, timeout: float = 0.5) -> None:
@@ -296,6 +287,7 @@ class EposDriver:
 
     def enable(self) -> None:
         """CiA 402 up to OPERATION ENABLED (fault reset first if the drive is in FAULT)."""
+        self.before_sdo()
         try:
             if statusword_state(self.statusword()) == FAULT:
                 self.node.sdo[0x6040].raw = CW_DISABLE_VOLTAGE
@@ -315,28 +307,69 @@ class EposDriver:
         with self.network.send_lock:
             self.network.bus.send(msg)
 
-    def begin_cycle(self) -> None:
-        """Mark the start of a cycle (just before its SYNC): older TPDOs no longer count."""
-        with self.cond:
-            self._cycle += 1
+    def send(self, msg: can.Message) -> None:
+        """Send a prepared frame (as :meth:`send_raw`, without building it)."""
+        with self.network.send_lock:
+            self.network.bus.send(msg)
 
-    def wait_sample(self, deadline: float) -> DriveSample | None:
-        """This cycle's TPDO 1 and 2, or None if they are not in by ``deadline`` (monotonic)."""
-        with self.cond:
-            while self._got[0] != self._cycle or self._got[1] != self._cycle:
-                left = deadline - time.monotonic()
-                if left <= 0 or not self.cond.wait(left):
-                    if self._got[0] != self._cycle or self._got[1] != self._cycle:
-                        return None
-            pos, cur, sw = self._t1
-            return DriveSample(pos, self._t2, cur, sw, time.monotonic())
+    def begin_cycle(self) -> None:
+        """Start a cycle (just before its SYNC): the TPDOs of earlier cycles no longer count."""
+        self._t1 = self._t2 = None
+
+    def take(self, can_id: int, data: bytearray, received: float) -> bool:
+        """Keep one received frame if it is one of this drive's TPDOs (the cycle's reader,
+        :class:`hardware.cycle.CycleBus`, calls this in the loop's own thread).
+
+        Parameters
+        ----------
+        can_id : int
+            The frame's identifier.
+        data : bytearray
+            Its data.
+        received : float
+            ``time.monotonic()`` when it was read [s].
+
+        Returns
+        -------
+        bool
+            Whether the frame was a TPDO 1 or 2 of this drive (kept, or counted as a
+            receive error if it cannot be decoded).
+        """
+        if can_id == self.tpdo1_cob:
+            try:
+                self._t1 = TPDO1_FORMAT.unpack(data)
+            except struct.error as exc:
+                self.receive_failed(exc)
+            self._received = received
+            return True
+        if can_id == self.tpdo2_cob:
+            try:
+                (self._t2,) = TPDO2_FORMAT.unpack(data)
+            except struct.error as exc:
+                self.receive_failed(exc)
+            self._received = received
+            return True
+        return False
+
+    def cycle_done(self) -> bool:
+        """Both TPDOs of the cycle are in, or the receive path failed (nothing more to wait
+        for)."""
+        return (self._t1 is not None and self._t2 is not None) or self.rx_error is not None
+
+    def sample(self) -> DriveSample | None:
+        """This cycle's TPDO 1 and 2, or None if they are not both in."""
+        if self._t1 is None or self._t2 is None:
+            return None
+        pos, cur, sw = self._t1
+        return DriveSample(pos, self._t2, cur, sw, self._received)
 
     def command(self, current_a: float, controlword: int | None = None) -> int:
         """Send RPDO 1: current set value [A -> mA] and controlword; returns the mA sent."""
         ma = self.units.milliamps(current_a)
         if controlword is not None:
             self.controlword = controlword
-        self.send_raw(self.rpdo_cob, RPDO1_FORMAT.pack(ma, self.controlword))
+        RPDO1_FORMAT.pack_into(self._rpdo.data, 0, ma, self.controlword)
+        self.send(self._rpdo)
         return ma
 
     def safe_stop(self) -> None:
@@ -361,6 +394,7 @@ class EposDriver:
 
     def identity(self) -> dict[str, int]:
         """Identity, firmware and current limits read over SDO (for ``rig check``)."""
+        self.before_sdo()
         sdo = self.node.sdo
         return {"device_type": int(sdo[0x1000].raw), "vendor_id": int(sdo[0x1018][1].raw),
                 "product_code": int(sdo[0x1018][2].raw),

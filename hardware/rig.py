@@ -33,7 +33,9 @@ from hardware.cia402 import (
     STATUSWORD,
     statusword_state,
 )
+from hardware.cycle import CycleBus
 from hardware.epos import DriveSample, EposDriver
+from hardware.localbus import INTERFACE as LOCAL_INTERFACE
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.sim.subjects import Subjects
@@ -213,9 +215,22 @@ class CanRig:
         ``hardware`` (interface, channel, bitrate, ids, heartbeat) and the unit conversion.
     bias_samples : int
         Strain-gauge readings averaged for the software bias at :meth:`open`.
+    bus : can.BusABC, optional
+        A bus already connected (the emulated rig in a child process,
+        :mod:`hardware.localbus`); default: python-can's ``hardware.interface`` and
+        ``hardware.channel``.
+
+    Notes
+    -----
+    The cycles (:meth:`read`, :meth:`command_current`) run on :class:`hardware.cycle.CycleBus`
+    in the caller's thread; every call that needs SDO (:meth:`enable`, :meth:`angle_now`,
+    :meth:`status`) hands the bus back to canopen's receive thread first, and :meth:`enable`
+    takes it over again once the drive is enabled, so that the first tick does not wait for
+    the receive thread to stop.
     """
 
-    def __init__(self, cfg: Config, bias_samples: int = 32) -> None:
+    def __init__(self, cfg: Config, bias_samples: int = 32, bus: can.BusABC | None = None
+                 ) -> None:
         self.cfg, self.period = cfg, cfg.control.period
         # control.delay_samples is the lag identified on the rig itself, whose code sent each
         # command at once: a real (or emulated) drive brings it, and adding it again in
@@ -223,6 +238,8 @@ class CanRig:
         self.own_delay_samples = cfg.control.delay_samples
         self.bias_samples = bias_samples
         self.network: canopen.Network | None = None
+        self._bus = bus
+        self.cycle: CycleBus | None = None
         self.epos: EposDriver | None = None
         self.ati: AtiDriver | None = None
         self.calibration: Calibration | None = None
@@ -237,9 +254,14 @@ class CanRig:
         The handler's angle at this moment is its zero (the operator holds it at neutral).
         """
         hw = self.cfg.hardware
-        net = canopen.Network()
-        net.NOTIFIER_CYCLE = 0.05     # the receive thread's idle wake-up: a prompt disconnect
+        net = canopen.Network(self._bus)
+        # the receive thread's idle wake-up: a prompt disconnect, and a prompt hand-over of the
+        # bus to the loop (CycleBus.own waits for the thread to see it is stopped)
+        net.NOTIFIER_CYCLE = 0.02
         try:
+            if self._bus is None and hw.interface == LOCAL_INTERFACE:
+                raise ValueError(f"the {LOCAL_INTERFACE!r} interface is the emulated rig in a "
+                                 "child process: a RigSession opens it")
             net.connect(interface=hw.interface, channel=hw.channel, bitrate=hw.bitrate)
         except (OSError, ValueError, ImportError, can.CanError) as exc:
             raise OSError(f"cannot open the CAN bus {hw.interface}:{hw.channel} at "
@@ -251,7 +273,9 @@ class CanRig:
             self.epos.configure()
             self.offset_qc = int(self.epos.node.sdo[0x6064].raw)
             self.calibration = self.ati.read_calibration()
-            self.ati.take_bias(self.bias_samples)
+            self.cycle = CycleBus(net, self.epos, self.ati)
+            self.ati.set_bias(self.cycle.sensor_readings(self.bias_samples))
+            self.cycle.release()
         except BaseException:
             self.close()
             raise
@@ -260,6 +284,8 @@ class CanRig:
     def close(self) -> None:
         if self.network is not None:
             try:
+                if self.cycle is not None:
+                    self.cycle.release()
                 if self.epos is not None:
                     self.epos.node.nmt.send_command(0x80)        # back to pre-operational
                     self.epos.stop_heartbeat()
@@ -274,30 +300,28 @@ class CanRig:
 
     def angle_now(self) -> float:
         """The handler angle [rad] now, read over SDO (no SYNC, no motion)."""
+        self.cycle.release()
         qc = int(self.epos.node.sdo[0x6064].raw)
         return self.epos.units.angle(qc - self.offset_qc)
 
     def enable(self) -> None:
-        """CiA 402 up to OPERATION ENABLED, current set value 0."""
+        """CiA 402 up to OPERATION ENABLED, current set value 0; then the cycles own the bus."""
         self.epos.enable()
         self.enabled = True
+        self.cycle.own()
 
     def read(self, k: int, deadline: float) -> RigReading:
         epos, ati = self.epos, self.ati
         flags = 0
+        self.cycle.exchange(deadline)                # SYNC, request, replies: this thread
+        d: DriveSample | None = epos.sample()
+        r = ati.reading()
         if epos.receive_error() is not None:
             flags |= FLAGS["rx-exception"]
-        epos.begin_cycle()
-        epos.send_raw(0x80, b"")                                 # SYNC
-        ati.begin_cycle()                                         # strain-gauge request
-        d: DriveSample | None = epos.wait_sample(deadline)
-        r = ati.wait_reading(deadline)
         now = time.monotonic()
         last_hb = epos.last_heartbeat if epos.last_heartbeat is not None else self._opened_at
         if now - last_hb > self._hb_timeout:
             flags |= FLAGS["heartbeat-timeout"]
-        if epos.receive_error() is not None:
-            flags |= FLAGS["rx-exception"]
         nan = float("nan")
         q = qvel = current = nan
         sw = 0
@@ -339,6 +363,7 @@ class CanRig:
     def status(self) -> dict:
         """Node state, identity, firmware, calibration and bias (SDO reads; no motion)."""
         epos, cal = self.epos, self.calibration
+        self.cycle.release()
         out = {"epos": {"node_id": epos.node_id,
                         "nmt_state": epos.node.nmt.state,
                         "cia402_state": statusword_state(epos.statusword()),

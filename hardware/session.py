@@ -1,9 +1,11 @@
 """A session on the rig: the bus opened once, then one movement after another.
 
-:class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
-that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
-(:func:`wristsim.riglogs.writer.write_movement_log`: the format the project's log reader reads) and
-measures how many periods a stop took on the bus. The rig evaluator
+:class:`RigSession` opens the CAN rig (and, on an emulated interface, the emulated rig that
+answers it: ``virtual``, in this process on python-can's virtual bus; ``unix``, in a child
+process on a bus between the two, :mod:`hardware.emulator.process`), runs movements
+(:func:`hardware.loop.run_movement`), writes each one's CSV
+(:func:`wristsim.riglogs.writer.write_movement_log`: the format the project's log reader
+reads) and measures how many periods a stop took on the bus. The rig evaluator
 (:mod:`hardware.evaluator`) and ``wristsim rig optimize`` (:mod:`hardware.optimize`) run
 their movements through it.
 """
@@ -18,15 +20,26 @@ from typing import Any
 import numpy as np
 
 from hardware.emulator.faults import Fault
+from hardware.localbus import INTERFACE as LOCAL_INTERFACE
 from hardware.loop import MovementResult, benchmark_note, check_gains, is_benchmark, run_movement
-from hardware.rig import FLAGS, CanRig, SimRig
+from hardware.rig import FLAGS, CanRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.riglogs.format import MovementLog
 from wristsim.riglogs.writer import write_movement_log
 from wristsim.sim.subjects import Subjects
 
-__all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
+__all__ = ["EMULATED_INTERFACES", "MovementRun", "RigSession", "is_emulated",
+           "stop_latency_periods"]
+
+#: the interfaces on which the emulated rig answers: in this process, or in a child process
+EMULATED_INTERFACES = ("virtual", LOCAL_INTERFACE)
+
+
+def is_emulated(cfg: Config) -> bool:
+    """Whether ``hardware.interface`` is one of the emulated rig's
+    (:data:`EMULATED_INTERFACES`)."""
+    return cfg.hardware.interface in EMULATED_INTERFACES
 
 
 def _meta_text(v: object) -> str:
@@ -71,7 +84,7 @@ class RigSession:
     ----------
     cfg : Config
     faults : sequence of Fault
-        Injected by the emulated rig (``hardware.interface = "virtual"`` only).
+        Injected by the emulated rig (:data:`EMULATED_INTERFACES` only).
     realtime : bool
         Pace the loop to ``control.rate_hz`` (always on a real rig); False lets the emulated
         rig run as fast as it can (every tick still waits for all of its replies).
@@ -80,17 +93,24 @@ class RigSession:
     def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True
                  ) -> None:
         self.cfg, self.realtime = cfg, realtime
-        self.emulated = cfg.hardware.interface == "virtual"
+        self.emulated = is_emulated(cfg)
         if faults and not self.emulated:
-            raise ValueError("--fault is injected by the emulated rig: use --interface virtual")
+            raise ValueError("--fault is injected by the emulated rig: use --interface virtual "
+                             f"or {LOCAL_INTERFACE}")
         if not self.emulated and not realtime:
             raise ValueError("a real rig always runs paced to real time")
         self.bench = None
-        if self.emulated:
+        bus = None
+        if cfg.hardware.interface == LOCAL_INTERFACE:
+            from hardware.emulator.process import EmulatorProcess
+
+            self.bench = EmulatorProcess(cfg, list(faults))
+            bus = self.bench.bus
+        elif self.emulated:
             from hardware.emulator import EmulatedRig
 
             self.bench = EmulatedRig(cfg, list(faults))
-        self.rig = CanRig(cfg)
+        self.rig = CanRig(cfg, bus=bus)
         try:
             self.rig.open()
         except BaseException:
@@ -133,8 +153,7 @@ class RigSession:
         if self.bench is not None:
             if subject is None or rng is None:
                 raise ValueError("the emulated rig needs the simulated subject and its seed")
-            self.bench.attach(SimRig(cfg, subject, rng))
-            start_tick = self.bench.session_tick + 1
+            start_tick = self.bench.start_movement(subject, rng)
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
                            allow_non_passive=allow_non_passive, passivity_margin=m)
@@ -144,7 +163,7 @@ class RigSession:
         if res.stopped_by:
             if self.bench is not None:
                 onset = start_tick + (res.stop_tick or 0)
-                for kind, tick in self.bench.faults.started.items():
+                for kind, tick in self.bench.fault_onsets().items():
                     if kind != "heartbeat-loss" and tick >= start_tick:
                         onset = min(onset, tick)
                 cmds = self.bench.recorder.current_commands(cfg.hardware.epos_node_id)

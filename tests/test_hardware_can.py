@@ -221,7 +221,7 @@ def test_a_cycle_reads_drive_units_and_reports_si(tmp_path):
             bench.epos.current_a = 1.2341                    # the current actual value
             bench.epos.position_offset_qc = 250              # the handler turned 250 qc
             r = rig.read(0, time.monotonic() + 1.0)           # one SYNC cycle
-            d = rig.epos.wait_sample(time.monotonic())        # that cycle's TPDOs, as sent
+            d = rig.epos.sample()                             # that cycle's TPDOs, as sent
             assert (d.position_qc - rig.offset_qc, d.velocity_rpm, d.current_ma) == \
                 (250, 0, 1234)
             assert r.q == u.angle(250) == pytest.approx(250 * cfg.rig.encoder_step)
@@ -261,10 +261,13 @@ def test_ati_driver_flags_a_short_reply_as_corrupt():
         rig.open()
         try:
             ati: AtiDriver = rig.ati
-            # a reply of the wrong length straight from the sensor's identifier
+            # a reply of the wrong length straight from the sensor's identifier, read by the
+            # loop's own thread (no request: only the emulator's frame is on the bus)
+            rig.cycle.own()
             ati.begin_cycle()
             bench.network.send_message(0x7F0, b"\x00\x01\x02")
-            r = ati.wait_reading(time.monotonic() + 0.5)
+            rig.cycle.receive(time.monotonic() + 0.5, sync=False)
+            r = ati.reading()
             assert r is not None and r.corrupt
         finally:
             rig.close()

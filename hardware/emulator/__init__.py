@@ -11,10 +11,12 @@ ever sent, how many periods a stop took.
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import can
 import canopen
+import numpy as np
 
 from hardware.emulator.ati import AtiEmulator
 from hardware.emulator.epos import EposEmulator
@@ -22,8 +24,11 @@ from hardware.emulator.faults import FAULT_KINDS, Fault, FaultSchedule, parse_fa
 from hardware.epos_objects import RPDO1_FORMAT
 from hardware.rig import SimRig
 from wristsim.config import Config
+from wristsim.noise import SeedLike
+from wristsim.sim.subjects import Subjects
 
-__all__ = ["FAULT_KINDS", "EmulatedRig", "Fault", "Frame", "FrameRecorder", "parse_fault"]
+__all__ = ["FAULT_KINDS", "EmulatedRig", "Fault", "Frame", "FrameRecorder", "current_commands",
+           "parse_fault"]
 
 
 @dataclass(frozen=True)
@@ -55,12 +60,18 @@ class FrameRecorder(can.Listener):
 
     def current_commands(self, node_id: int) -> list[tuple[int, int, int]]:
         """``(tick, current set value [mA], controlword)`` of every RPDO 1 frame."""
-        out = []
-        for f in self.snapshot():
-            if f.can_id == 0x200 + node_id and len(f.data) == RPDO1_FORMAT.size:
-                ma, cw = RPDO1_FORMAT.unpack(f.data)
-                out.append((f.tick, ma, cw))
-        return out
+        return current_commands(self.snapshot(), node_id)
+
+
+def current_commands(frames: list[Frame], node_id: int) -> list[tuple[int, int, int]]:
+    """``(tick, current set value [mA], controlword)`` of every RPDO 1 frame of ``frames``
+    (the frames the master sent, :class:`FrameRecorder`)."""
+    out = []
+    for f in frames:
+        if f.can_id == 0x200 + node_id and len(f.data) == RPDO1_FORMAT.size:
+            ma, cw = RPDO1_FORMAT.unpack(f.data)
+            out.append((f.tick, ma, cw))
+    return out
 
 
 class EmulatedRig:
@@ -73,6 +84,10 @@ class EmulatedRig:
         master (:class:`hardware.rig.CanRig`).
     faults : list of Fault
         Faults to inject (see :mod:`hardware.emulator.faults`).
+    bus : can.BusABC, optional
+        A bus already connected to the master (the emulated rig in a child process,
+        :mod:`hardware.emulator.process`); default: python-can's ``virtual`` bus on
+        ``hardware.channel``, in the master's process.
 
     Attributes
     ----------
@@ -84,9 +99,10 @@ class EmulatedRig:
         The two devices.
     """
 
-    def __init__(self, cfg: Config, faults: list[Fault] | tuple[Fault, ...] = ()) -> None:
+    def __init__(self, cfg: Config, faults: list[Fault] | tuple[Fault, ...] = (),
+                 bus: can.BusABC | None = None) -> None:
         hw = cfg.hardware
-        if hw.interface != "virtual":
+        if bus is None and hw.interface != "virtual":
             raise ValueError(f"the emulated rig runs on the virtual interface, not "
                              f"{hw.interface!r}")
         self.cfg = cfg
@@ -95,14 +111,19 @@ class EmulatedRig:
         self.sim: SimRig | None = None
         self.stepped = True               # the running period's physics is done
         self.faults = FaultSchedule(list(faults), cfg.control.period)
-        self.network = canopen.Network()
+        self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.05
         self.recorder = FrameRecorder(self)
         self.network.listeners.append(self.recorder)
-        self.network.connect(interface="virtual", channel=hw.channel, bitrate=hw.bitrate,
-                             receive_own_messages=False)
+        # the devices subscribe before the bus is read: no frame of the master is missed
         self.epos = EposEmulator(self.network, cfg, self)
         self.ati = AtiEmulator(self.network, cfg, self)
+        if bus is None:
+            self.network.connect(interface="virtual", channel=hw.channel, bitrate=hw.bitrate,
+                                 receive_own_messages=False)
+        else:
+            self.network.connect()
+        self.epos.power_on()
 
     def attach(self, sim: SimRig | None) -> None:
         """Drive the devices from ``sim`` from the next SYNC on (one simulated movement)."""
@@ -112,6 +133,23 @@ class EmulatedRig:
         if sim is not None:                # the first tick's sample, ready for its SYNC
             sim.sample(0)
             self.movement_tick = 0
+
+    def start_movement(self, subject: Subjects, rng: np.random.Generator | Sequence[SeedLike]
+                       ) -> int:
+        """Drive the devices from a new simulated movement of ``subject`` (seeded by ``rng``,
+        as for :class:`hardware.rig.SimRig`) from the next SYNC on.
+
+        Returns
+        -------
+        int
+            The session tick of the movement's first SYNC.
+        """
+        self.attach(SimRig(self.cfg, subject, rng))
+        return self.session_tick + 1
+
+    def fault_onsets(self) -> dict[str, int]:
+        """The session tick each injected fault began (those begun so far)."""
+        return dict(self.faults.started)
 
     def close(self) -> None:
         self.epos.node.nmt.stop_heartbeat()

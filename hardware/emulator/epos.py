@@ -119,8 +119,11 @@ class EposEmulator:
         self._rpdos: dict[int, tuple[struct.Struct, tuple[int, ...]]] = {}
         self.master_id, self.master_timeout = 0, 0.0
         self.master_heartbeat: float | None = None
-        self.node.nmt.send_command(0x81)          # power-on: boot-up message
-        self.node.nmt.send_command(0x80)          # then pre-operational
+
+    def power_on(self) -> None:
+        """Power-on, once the bus is connected: boot-up message, then pre-operational."""
+        self.node.nmt.send_command(0x81)
+        self.node.nmt.send_command(0x80)
 
     # -- CiA 402 ------------------------------------------------------------------------
     def _set_state(self, state: str) -> None:
