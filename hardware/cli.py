@@ -3,10 +3,12 @@ point (``wristsim`` never imports ``hardware``).
 
 ``--interface socketcan --channel can0`` talks to the rig; ``--interface virtual`` runs the
 same CAN stack against the emulated rig (an EPOS and an ATI Net CAN emulator backed by the
-simulator) on python-can's virtual bus, where ``--fault KIND[@SECONDS]`` injects faults.
-On the virtual bus the loop is free-running by default (each tick as soon as all of its
-replies are in: the emulated devices share this process, and their physics cannot promise an
-answer within a real-time deadline); ``--realtime`` paces it.
+simulator) on python-can's virtual bus in this process, ``--interface unix`` against the same
+emulated rig in a child process, over a CAN bus on a Unix-domain socket
+(:mod:`hardware.emulator.process`); on both ``--fault KIND[@SECONDS]`` injects faults.
+On the emulated rig the loop is free-running by default (each tick as soon as all of its
+replies are in: the emulated devices' physics cannot promise an answer within a real-time
+deadline); ``--realtime`` paces it.
 
 Refused as bad input before the bus opens: a ``--log`` that cannot be written (a folder, a
 path under a file, a folder not writable), a ``--fault`` whose onset lies beyond the
@@ -62,6 +64,23 @@ def _config(args: argparse.Namespace, extra: dict | None = None) -> Config:
     return cfg.with_overrides(changes) if changes else cfg
 
 
+def _rt_priority(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1-99, got {value}")
+    return value
+
+
+def _emulated(cfg: Config) -> bool:
+    """Whether the session's interface is one of the emulated rig's (virtual, unix)."""
+    from hardware.session import is_emulated
+
+    return is_emulated(cfg)
+
+
 def _faults(args: argparse.Namespace, cfg: Config) -> list:
     from hardware.emulator.faults import parse_fault
 
@@ -69,8 +88,9 @@ def _faults(args: argparse.Namespace, cfg: Config) -> list:
         faults = [parse_fault(text) for text in args.fault or []]
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if faults and cfg.hardware.interface != "virtual":
-        raise UsageError("--fault is injected by the emulated rig: use --interface virtual")
+    if faults and not _emulated(cfg):
+        raise UsageError("--fault is injected by the emulated rig: use --interface virtual "
+                         "or unix")
     return faults
 
 
@@ -105,7 +125,7 @@ def _trial_log(text: str | None) -> Path:
 
 def _realtime(args: argparse.Namespace, cfg: Config) -> bool:
     """A real rig always runs in real time; the emulated rig only with ``--realtime``."""
-    return cfg.hardware.interface != "virtual" or args.realtime
+    return not _emulated(cfg) or args.realtime
 
 
 def _prompt(args: argparse.Namespace):
@@ -152,7 +172,8 @@ def cmd_trial(args: argparse.Namespace) -> int:
     log = _trial_log(args.log)
     prompt = _prompt(args)
     try:
-        with RigSession(cfg, faults, realtime=_realtime(args, cfg)) as session:
+        with RigSession(cfg, faults, realtime=_realtime(args, cfg),
+                        rt_priority=args.rt_priority) as session:
             if prompt is not None and prompt("Handler at neutral? Enter starts the movement, "
                                              "q cancels: ").strip().lower().startswith("q"):
                 return _fail("cancelled by the operator before the movement")
@@ -247,7 +268,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
                               patient=args.patient or "", faults=faults,
                               allow_non_passive=args.allow_non_passive,
                               realtime=_realtime(args, session_cfg), prompt=_prompt(args),
-                              progress=sys.stderr)
+                              progress=sys.stderr, rt_priority=args.rt_priority)
     except (NonPassiveRefused, NoPassivePoint, ConfigMismatch, ResumeError, LedgerError,
             ConfigError) as exc:
         raise UsageError(str(exc)) from None
@@ -294,6 +315,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     import time
 
     from hardware.busload import bus_load, cycle_bits, max_rate_hz, overload
+    from hardware.realtime import probe
     from hardware.session import RigSession
 
     cfg = _config(args)
@@ -307,7 +329,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             status = rig.status()
             # a few SYNC cycles with the drive disabled: do the PDOs and replies come back?
             # (the emulated devices are not held to the real-time deadline: see the notes)
-            wait = (hw.reply_deadline * cfg.control.period if hw.interface != "virtual"
+            wait = (hw.reply_deadline * cfg.control.period if not _emulated(cfg)
                     else 1.0)
             t_reply = []
             missing = 0
@@ -329,6 +351,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                      "cycles_tried": 20, "cycles_incomplete": missing,
                      "reply_ms_p50": 1e3 * float(np.median(t_reply)),
                      "reply_ms_max": 1e3 * float(np.max(t_reply))}
+    rt = probe()
+    status["realtime"] = rt.as_dict()
     if args.json:
         print(json.dumps(status, indent=2))
         return 0 if missing == 0 else 1
@@ -351,13 +375,17 @@ def cmd_check(args: argparse.Namespace) -> int:
           f"{b['rate_hz']:g} Hz (full at {b['max_rate_hz']:.0f} Hz); {20 - missing}/20 test "
           f"cycles complete, replies in {b['reply_ms_p50']:.2f} ms (max "
           f"{b['reply_ms_max']:.2f} ms)")
+    print(f"real-time scheduling this process may use: {rt.describe(possible=True)}"
+          + ("; rig trial and rig optimize take it with --rt-priority N"
+             if rt.sched_fifo else ""))
     return 0 if missing == 0 else 1
 
 
 def _bus_options(p: argparse.ArgumentParser) -> None:
     add_common_options(p)
     p.add_argument("--interface", help="python-can interface (socketcan on the rig; virtual: "
-                   "the emulated rig); default hardware.interface")
+                   "the emulated rig in this process; unix: the emulated rig in a child "
+                   "process, over a local socket); default hardware.interface")
     p.add_argument("--channel", help="CAN channel, e.g. can0; default hardware.channel")
     p.add_argument("--bitrate", type=int, help="bit/s; default hardware.bitrate")
 
@@ -372,6 +400,10 @@ def _movement_options(p: argparse.ArgumentParser) -> None:
                    help="emulated rig: hold the ticks to real time (default there: free-running, "
                    "each tick as soon as its replies are in; a real rig always runs in real "
                    "time)")
+    p.add_argument("--rt-priority", type=_rt_priority, metavar="N",
+                   help="run each movement's loop under SCHED_FIFO at priority N (1-99) with "
+                   "the memory locked, when the process may (rig check says); the log's "
+                   "scheduling line says what it got; default: normal scheduling")
     p.add_argument("--allow-non-passive", action="store_true",
                    help="let controllers the criterion calls non-passive move the rig")
     p.add_argument("--criterion", choices=CRITERIA,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import struct
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -192,6 +193,7 @@ class EposDriver:
         #: (:class:`hardware.cycle.CycleBus`) hands it back to canopen's receive thread
         self.before_sdo: Callable[[], None] = _nothing
         self._hb_task = None
+        self._booted = threading.Event()           # a boot-up message came
         network.subscribe(0x700 + self.node_id, self._on_heartbeat)
         network.subscribe(0x80 + self.node_id, self._on_emcy)
 
@@ -199,6 +201,8 @@ class EposDriver:
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.last_heartbeat = time.monotonic()
         self.heartbeat_state = data[0] & 0x7F if data else None
+        if self.heartbeat_state == 0:
+            self._booted.set()
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) >= 2:
@@ -217,8 +221,13 @@ class EposDriver:
         nmt = self.node.nmt
         self.before_sdo()
         try:
+            # canopen's NmtMaster.wait_for_bootup misses a boot-up that comes before it starts
+            # waiting (a drive that answers at once): the event is armed before the reset
+            self._booted.clear()
             nmt.send_command(0x82)                      # reset communication
-            nmt.wait_for_bootup(boot_timeout)
+            if not self._booted.wait(boot_timeout):
+                raise DriveError(f"EPOS node {self.node_id}: no boot-up message within "
+                                 f"{boot_timeout:g} s of the NMT reset")
             sdo = self.node.sdo
             sdo[0x6060].raw = MODE_CURRENT              # written directly (see module notes)
             hw = self.cfg.hardware

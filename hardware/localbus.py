@@ -12,6 +12,11 @@ identifier with the extended, remote and error flags in its top bits, the data l
 bytes of padding, eight data bytes. The receiver stamps each frame when it reads it
 (``time.time()``, as a CAN interface stamps its frames).
 
+When one side closes (or its process dies), the other sees a silent bus, as a node on a wire
+whose peer is unplugged does: reads time out, frames sent are lost (:attr:`UnixSocketBus.
+peer_closed` says so). The master then misses its replies and the drive its heartbeat, and
+each stops on that, as on the rig.
+
 Both sides may send from several threads (the heartbeat producers send from their own): one
 ``send`` is one datagram, which the kernel delivers whole. Reading is done by one thread at a
 time (canopen's notifier thread, or the control loop's own thread while it runs cycles).
@@ -22,6 +27,7 @@ from __future__ import annotations
 import select
 import socket
 import struct
+import threading
 import time
 
 import can
@@ -92,8 +98,11 @@ class UnixSocketBus(can.BusABC):
                     time.sleep(0.01)
         self._sock = sock
         self._rx = bytearray(FRAME.size)
-        self._tx = bytearray(FRAME.size)
         self._closed = False
+        self._quiet = threading.Event()        # set by shutdown: ends a silent bus's wait
+        #: the other node has closed its end: the bus is silent from now on
+        self.peer_closed = False
+        self.channel = channel
         self.channel_info = f"unix-socket CAN bus {channel!r}"
         super().__init__(channel=channel, **kwargs)
 
@@ -113,12 +122,23 @@ class UnixSocketBus(can.BusABC):
             can_id |= _ERR
         data = bytes(msg.data[:8]) if msg.data else b""
         frame = FRAME.pack(can_id, len(data) if not msg.is_remote_frame else msg.dlc, data)
+        if self.peer_closed:
+            return
         try:
             self._sock.send(frame)
+        except (BrokenPipeError, ConnectionResetError):
+            self.peer_closed = True          # nobody on the bus: the frame is lost
         except OSError as exc:
             raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
 
+    def _silence(self, timeout: float | None) -> tuple[None, bool]:
+        if timeout is None or timeout > 0:
+            self._quiet.wait(timeout)
+        return None, False
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self.peer_closed:
+            return self._silence(timeout)
         sock, buf = self._sock, self._rx
         try:
             n = sock.recv_into(buf, FRAME.size, socket.MSG_DONTWAIT)
@@ -140,7 +160,8 @@ class UnixSocketBus(can.BusABC):
         except OSError as exc:
             raise can.CanOperationError(f"{self.channel_info}: {exc}") from None
         if n == 0:
-            raise can.CanOperationError(f"{self.channel_info}: the other node closed the bus")
+            self.peer_closed = True
+            return self._silence(timeout)
         can_id, dlc, data = FRAME.unpack(buf)
         extended = bool(can_id & _EFF)
         remote = bool(can_id & _RTR)
@@ -154,6 +175,7 @@ class UnixSocketBus(can.BusABC):
     def shutdown(self) -> None:
         if not self._closed:
             self._closed = True
+            self._quiet.set()
             try:
                 self._sock.shutdown(socket.SHUT_RDWR)
             except OSError:

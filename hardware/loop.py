@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hardware.realtime import RealtimeScheduling, RealtimeStatus
 from hardware.rig import FLAGS, Rig
 from hardware.supervisor import OPERATOR_ABORT, Supervisor
 from wristsim.config import Config
@@ -111,6 +112,8 @@ class MovementResult:
     rows: dict[str, NDArray]
     timing: TimingStats
     period: float
+    #: what the loop's thread ran under (:class:`hardware.realtime.RealtimeScheduling`)
+    scheduling: RealtimeStatus
 
     @property
     def n_ticks(self) -> int:
@@ -285,7 +288,8 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                  realtime: bool, criterion: str | None = None,
                  allow_non_passive: bool = False,
                  supervisor: Supervisor | None = None,
-                 passivity_margin: float | None = None) -> MovementResult:
+                 passivity_margin: float | None = None,
+                 rt_priority: int | None = None) -> MovementResult:
     """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
 
     The gains are checked against the passivity criterion (:func:`check_gains`) and the
@@ -303,6 +307,10 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
         The gains' margin under ``criterion`` if the caller has computed it already with
         :func:`check_gains` (it is then not computed again; a negative one is still refused
         unless ``allow_non_passive``).
+    rt_priority : int, optional
+        Run the ticks under ``SCHED_FIFO`` at this priority with the memory locked, when the
+        process may (:class:`hardware.realtime.RealtimeScheduling`); the result's
+        ``scheduling`` says what it got. None: normal scheduling.
 
     Raises
     ------
@@ -327,8 +335,10 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     plant = RigPlant(cfg, rig, task, supervisor or Supervisor(cfg), Pacer(period, realtime),
                      n_ticks)
     rig.enable()
+    rt = RealtimeScheduling(rt_priority)
     try:
-        closed_loop(plant, controller, n_ticks)
+        with rt:
+            closed_loop(plant, controller, n_ticks)
     except KeyboardInterrupt:
         plant.abort(OPERATOR_ABORT)
     except BaseException:
@@ -338,4 +348,4 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     starts = np.cumsum(rows["dt"])
     timing = TimingStats.from_starts(starts, rows["busy"], period)
     return MovementResult(float(B), float(K), task.metrics(), plant.stopped_by,
-                          plant.stop_tick, rows, timing, period)
+                          plant.stop_tick, rows, timing, period, rt.status)

@@ -57,7 +57,7 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
                  subject_seed: int = 1, patient: str = "", faults: Sequence[Fault] = (),
                  allow_non_passive: bool = False, realtime: bool = True,
                  prompt: Callable[[str], str] | None = None,
-                 progress: TextIO | None = None) -> int:
+                 progress: TextIO | None = None, rt_priority: int | None = None) -> int:
     """Run (or resume) an optimization on the rig; return the run id.
 
     Parameters
@@ -72,7 +72,7 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
         On resume: ``hardware.interface``/``channel`` of this session (recorded).
     population, subject_seed : the emulated rig's simulated subject (and the ledger's
         subject record; on a real rig ``patient`` labels the person).
-    faults, realtime : see :class:`hardware.session.RigSession`.
+    faults, realtime, rt_priority : see :class:`hardware.session.RigSession`.
     allow_non_passive : bool
         Unconstrained search on the rig (recorded in the ledger).
     prompt, progress : see :class:`hardware.evaluator.RigEvaluator`.
@@ -103,7 +103,7 @@ def rig_optimize(out: Path, cfg: Config | None = None, *, resume: int | None = N
             ledger.event(run.run_id, f"{BENCHMARK_EVENT}: {note}")
             if progress is not None:
                 print(note, file=progress, flush=True)
-        with RigSession(run.cfg, faults, realtime) as session:
+        with RigSession(run.cfg, faults, realtime, rt_priority=rt_priority) as session:
             evaluator = RigEvaluator(session, out / "logs", run.mode, run.criterion,
                                      allow_non_passive=allow_non_passive, prompt=prompt,
                                      progress=progress, subject_label=label)

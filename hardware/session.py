@@ -88,11 +88,15 @@ class RigSession:
     realtime : bool
         Pace the loop to ``control.rate_hz`` (always on a real rig); False lets the emulated
         rig run as fast as it can (every tick still waits for all of its replies).
+    rt_priority : int, optional
+        Run each movement's loop under ``SCHED_FIFO`` at this priority, memory locked, when
+        the process may (:class:`hardware.realtime.RealtimeScheduling`; what it got goes into
+        the log's ``scheduling``); None: normal scheduling.
     """
 
-    def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True
-                 ) -> None:
-        self.cfg, self.realtime = cfg, realtime
+    def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True, *,
+                 rt_priority: int | None = None) -> None:
+        self.cfg, self.realtime, self.rt_priority = cfg, realtime, rt_priority
         self.emulated = is_emulated(cfg)
         if faults and not self.emulated:
             raise ValueError("--fault is injected by the emulated rig: use --interface virtual "
@@ -156,7 +160,8 @@ class RigSession:
             start_tick = self.bench.start_movement(subject, rng)
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
-                           allow_non_passive=allow_non_passive, passivity_margin=m)
+                           allow_non_passive=allow_non_passive, passivity_margin=m,
+                           rt_priority=self.rt_priority)
         latency = None
         if self.bench is not None:
             self.rig.angle_now()     # an SDO round trip: the emulator has seen every frame
@@ -179,6 +184,7 @@ class RigSession:
                 "paced": "realtime" if self.realtime else "free-running",
                 "margin": m, "stop_latency_periods": latency,
                 "jitter_p99 [ms]": 1000.0 * res.timing.jitter_p99,
+                "scheduling": res.scheduling.describe(),
                 "overruns": res.timing.overruns,
                 "flag bits": " ".join(f"{name}={bit}" for name, bit in FLAGS.items())}
         write_movement_log(log, MovementLog(

@@ -1,53 +1,64 @@
-"""The rig loop's timing on python-can's virtual bus, and the CAN bus budget of one cycle.
+"""The rig loop's timing against the emulated rig, in this process and in another one.
 
-Run: ``python scripts/bench_loop.py [--seconds 2] [--rates 100 500 1000]``.
+Run: ``python scripts/bench_loop.py [--seconds 2] [--rates 100 500 1000] [--rt-priority N]``.
 
-0. The pacing alone: the same loop on a rig that answers at once (no bus): what the sleep and
-   spin of :class:`hardware.loop.Pacer` reach with this interpreter and machine load.
-1. The CAN stack alone: the fixed-rate loop (:func:`hardware.loop.run_movement`, paced to
-   real time) against the emulated drive and sensor with no physics behind them (they answer
-   from fixed values), for ``--seconds`` at each rate. Printed: period jitter ``|period - T|``
-   p50 / p99 / max [ms] and as a fraction of T, cycles that overran (work longer than T),
-   the 99th percentile of the work per cycle, incomplete cycles (a reply missed the
-   ``hardware.reply_deadline``). The supervisor only counts here (nothing moves), so that a
-   late reply is measured instead of ending the run.
-2. The whole emulated rig at 100 Hz: the same, with the simulated movement (MuJoCo, human
-   model, task) stepped by the emulated drive in the same process (supervisor counting).
-3. The bus load of one cycle (7 frames, worst-case bit stuffing) at 250 kbit/s (the rig's
-   drive configuration) and 1 Mbit/s, and the rate at which the bus is full.
+For each rate, the fixed-rate loop (:func:`hardware.loop.run_movement`, paced to real time)
+runs one movement of ``--seconds`` (``task.timeout``; the default subject's movement is longer,
+so every run times out) on:
 
-On the virtual bus every frame is a hand-over between Python threads (master, its receive
-thread, the emulator's receive thread), so the numbers measure Python scheduling and the
-GIL, not a CAN controller; on the rig the emulator's share goes away and the bus adds the
-frame times of part 3.
+- ``pacing``: a rig that answers at once (no bus): what the sleep and spin of
+  :class:`hardware.loop.Pacer` reach on this machine at this load;
+- ``in-process``: the CAN stack (:class:`hardware.rig.CanRig`) against the emulated EPOS and
+  Net CAN on python-can's virtual bus in this process, with the simulated movement behind
+  them (MuJoCo, the human model): the emulators' Python and physics share the loop's
+  interpreter and GIL;
+- ``out-of-process``: the same emulated rig in a child process on a CAN bus over a
+  Unix-domain socket (``--interface unix``, :mod:`hardware.emulator.process`), as the devices
+  are on the rig's wire;
+- ``out-of-process, SCHED_FIFO``: the same with the loop's thread under ``SCHED_FIFO`` at
+  ``--rt-priority`` and the memory locked (only with ``--rt-priority``, and only when the
+  process may; :mod:`hardware.realtime`).
+
+Printed per run: period jitter ``|period - T|`` p50 / p99 / max [ms], cycles whose work took
+longer than T (overruns), the 99th percentile of the work per cycle [ms] (slot wait excluded),
+incomplete cycles (a reply missed ``hardware.reply_deadline``), cycles. The supervisor only
+counts what would stop the motor (so that a late reply is measured, not the end of the run).
+Then, per loop on the bus, where the cycle's work goes (p50 / p99 [ms]): the bus exchange
+(SYNC and request out, the four replies in: the devices' answer time is in it), the
+controller, task and supervisor (the rest of ``sense`` and the controller's step), and the
+command (RPDO 1 out). Last, the CAN bus budget of one cycle (worst-case bit stuffing) at the
+rig's 250 kbit/s and at 1 Mbit/s, and the load average before and after (``os.getloadavg``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max_rate_hz
 from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
-from hardware.emulator import EmulatedRig
 from hardware.loop import run_movement
-from hardware.rig import FLAGS, CanRig, RigReading, SimRig
+from hardware.realtime import probe
+from hardware.rig import FLAGS, RigReading
+from hardware.session import RigSession
 from hardware.supervisor import FLAG_REASONS, Supervisor
 from wristsim.config import load_config
 from wristsim.sim.populations import sample_subjects
+from wristsim.sim.task import movement_ticks
 
 
 class CountingSupervisor(Supervisor):
-    """Measurement only (no physics behind the devices): counts what would stop the motor."""
+    """Measurement only: counts what would stop the motor, stops nothing."""
 
     def __init__(self, cfg) -> None:
         super().__init__(cfg)
         self.counts: dict[str, int] = {}
 
     def check(self, r, task=None) -> str:
-        reason = super().check(r, None)
+        reason = super().check(r, task)
         if reason:
             self.counts[reason] = self.counts.get(reason, 0) + 1
         return ""
@@ -79,83 +90,124 @@ class StillRig:
         return {}
 
 
+class TimedRig:
+    """Measurement only: a rig whose ``read`` and ``command_current`` are timed."""
+
+    def __init__(self, rig, n: int) -> None:
+        self.rig = rig
+        self.period, self.own_delay_samples = rig.period, rig.own_delay_samples
+        self.t_read = np.full(n, np.nan)
+        self.t_command = np.full(n, np.nan)
+
+    def __getattr__(self, name: str):
+        return getattr(self.rig, name)
+
+    def read(self, k: int, deadline: float) -> RigReading:
+        t0 = time.perf_counter()
+        r = self.rig.read(k, deadline)
+        if k < len(self.t_read):
+            self.t_read[k] = time.perf_counter() - t0
+        return r
+
+    def command_current(self, k: int, current_a: float) -> float:
+        t0 = time.perf_counter()
+        out = self.rig.command_current(k, current_a)
+        if k < len(self.t_command):
+            self.t_command[k] = time.perf_counter() - t0
+        return out
+
+
 #: the flag bits of a cycle the CAN layer did not complete (each would stop a real movement)
 _INCOMPLETE = sum(FLAGS[name] for name in FLAG_REASONS)
+HEADER = (f"{'loop':<34} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'overruns':>9} "
+          f"{'work99 ms':>9} {'incomp':>6} {'cycles':>7}")
 
 
-def _row(label: str, res, period: float) -> str:
+def _row(label: str, res) -> str:
     t = res.timing
     incomplete = int(np.count_nonzero(res.rows["flags"] & _INCOMPLETE))
-    return (f"{label:<28} {1e3 * t.jitter_p50:8.3f} {1e3 * t.jitter_p99:8.3f} "
-            f"{1e3 * t.jitter_max:8.3f} {t.jitter_p99 / period:8.3f} {t.overruns:9d} "
-            f"{1e3 * t.busy_p99:9.3f} {incomplete:6d} {t.n:7d}")
+    return (f"{label:<34} {1e3 * t.jitter_p50:7.3f} {1e3 * t.jitter_p99:7.3f} "
+            f"{1e3 * t.jitter_max:7.3f} {t.overruns:9d} {1e3 * t.busy_p99:9.3f} "
+            f"{incomplete:6d} {t.n:7d}")
+
+
+def _ms(x: np.ndarray) -> str:
+    x = x[np.isfinite(x)]
+    return f"{1e3 * np.percentile(x, 50):.3f} / {1e3 * np.percentile(x, 99):.3f}"
+
+
+def _on_bus(cfg, interface: str, rt_priority: int | None, subject):
+    """One movement on the emulated rig over ``interface``; the result, the timed rig and
+    what the supervisor would have stopped on."""
+    cfg = cfg.with_overrides({"hardware.interface": interface})
+    with RigSession(cfg, realtime=True) as session:
+        session.bench.start_movement(subject, [(1, 1, 0)])
+        n = movement_ticks(cfg) + 1
+        timed = TimedRig(session.rig, n)
+        sup = CountingSupervisor(cfg)
+        res = run_movement(cfg, timed, cfg.optim.fixed_B, cfg.optim.fixed_K,
+                           theta0=session.rig.angle_now(), realtime=True,
+                           allow_non_passive=True, supervisor=sup, rt_priority=rt_priority)
+    return res, timed, sup.counts
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=2.0, help="duration at each rate [s]")
+    ap.add_argument("--seconds", type=float, default=2.0, help="movement at each rate [s]")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0, 1000.0])
+    ap.add_argument("--rt-priority", type=int, default=None,
+                    help="also run out of process under SCHED_FIFO at this priority")
     args = ap.parse_args()
-    header = (f"{'loop':<28} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'p99/T':>8} "
-              f"{'overruns':>9} {'busy99 ms':>9} {'incomp':>6} {'cycles':>7}")
-    print("0. The pacing alone (a rig that answers at once, no bus), paced to real time")
-    print(header)
+    load0 = os.getloadavg()
+    print(f"load average at start: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
+          f"({os.cpu_count()} CPUs)")
+    rt = probe()
+    print(f"real-time scheduling this process may use: {rt.describe(possible=True)}")
+    subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
+    profiles = []
     for rate in args.rates:
-        cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds})
+        cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds,
+                                     "hardware.heartbeat_consumer_ms": 500,
+                                     "hardware.bitrate": 1_000_000})
+        print(f"\n{rate:g} Hz (T = {1e3 * cfg.control.period:g} ms), one movement of "
+              f"{args.seconds:g} s each")
+        print(HEADER)
         res = run_movement(cfg, StillRig(cfg.control.period), cfg.optim.fixed_B,
                            cfg.optim.fixed_K, theta0=0.0, realtime=True,
                            allow_non_passive=True, supervisor=CountingSupervisor(cfg))
-        print(_row(f"{rate:g} Hz", res, cfg.control.period), flush=True)
+        print(_row("pacing alone (no bus)", res), flush=True)
+        runs = [("in-process emulators", "virtual", None),
+                ("out-of-process emulators", "unix", None)]
+        if args.rt_priority is not None:
+            runs.append((f"out-of-process, SCHED_FIFO {args.rt_priority}", "unix",
+                         args.rt_priority))
+        for label, interface, prio in runs:
+            res, timed, counts = _on_bus(cfg, interface, prio, subject)
+            extra = f"  would stop: {counts}" if counts else ""
+            if prio is not None:
+                extra += f"  [{res.scheduling.describe()}]"
+            print(_row(label, res) + extra, flush=True)
+            n = res.n_ticks
+            busy = res.rows["busy"][:n]
+            rest = busy - timed.t_read[:n] - timed.t_command[:n]
+            profiles.append((f"{rate:g} Hz, {label}", timed.t_read[:n], rest,
+                             timed.t_command[:n]))
+    print("\nWhere the cycle's work goes, p50 / p99 [ms]: bus exchange (SYNC out .. four "
+          "replies in) | controller, task, supervisor | command (RPDO 1 out)")
+    for label, t_read, rest, t_cmd in profiles:
+        print(f"   {label:<44} {_ms(t_read):>15} | {_ms(rest):>15} | {_ms(t_cmd):>15}")
 
-    print("\n1. CAN stack alone (emulated devices, no physics), paced to real time")
-    print(header)
-    for rate in args.rates:
-        cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds,
-                                     "hardware.heartbeat_consumer_ms": 500})
-        with EmulatedRig(cfg) as bench:
-            bench.attach(None)
-            rig = CanRig(cfg)
-            rig.open()
-            sup = CountingSupervisor(cfg)
-            try:
-                res = run_movement(cfg, rig, cfg.optim.fixed_B, cfg.optim.fixed_K,
-                                   theta0=0.0, realtime=True, allow_non_passive=True,
-                                   supervisor=sup)
-            finally:
-                rig.close()
-        print(_row(f"{rate:g} Hz", res, cfg.control.period)
-              + (f"  would stop: {sup.counts}" if sup.counts else ""), flush=True)
-
-    print("\n2. The whole emulated rig (simulated movement behind the devices), 100 Hz")
-    print(header)
-    cfg = load_config(overrides={"task.timeout": max(args.seconds, 3.0),
-                                 "hardware.heartbeat_consumer_ms": 500})
-    subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
-    with EmulatedRig(cfg) as bench:
-        rig = CanRig(cfg)
-        rig.open()
-        sup = CountingSupervisor(cfg)
-        try:
-            bench.attach(SimRig(cfg, subject, [(1,)]))
-            t0 = time.perf_counter()
-            res = run_movement(cfg, rig, cfg.optim.fixed_B, cfg.optim.fixed_K,
-                               theta0=rig.angle_now(), realtime=True, supervisor=sup)
-            wall = time.perf_counter() - t0
-        finally:
-            rig.close()
-    print(_row("100 Hz, emulated rig", res, cfg.control.period)
-          + (f"  would stop: {sup.counts}" if sup.counts else ""))
-    print(f"   {res.n_ticks} ticks in {wall:.2f} s wall "
-          f"({res.n_ticks * cfg.control.period / wall:.2f} x real time)")
-
-    print("\n3. CAN bus budget of one cycle (worst-case bit stuffing; bits without stuffing)")
-    for name, n in CYCLE_FRAMES:
-        print(f"   {name:<12} {n} bytes  {frame_bits(n):4d} bits ({frame_bits(n, False)})")
+    print("\nCAN bus budget of one cycle (worst-case bit stuffing; bits without stuffing)")
+    for name, nbytes in CYCLE_FRAMES:
+        print(f"   {name:<12} {nbytes} bytes  {frame_bits(nbytes):4d} bits "
+              f"({frame_bits(nbytes, False)})")
     print(f"   cycle: {cycle_bits()} bits ({cycle_bits(False)} without stuffing)")
     for bitrate in (250_000, 1_000_000):
         loads = "  ".join(f"{r:g} Hz: {100 * bus_load(r, bitrate):5.1f} %" for r in args.rates)
         print(f"   {bitrate / 1e3:6.0f} kbit/s: {1e6 * cycle_bits() / bitrate:6.1f} us per "
               f"cycle; {loads}; full at {max_rate_hz(bitrate):.0f} Hz")
+    load1 = os.getloadavg()
+    print(f"\nload average at end: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
 
 if __name__ == "__main__":

@@ -13,12 +13,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from wristsim.cli.main import main
 
 #: short movements (the end-to-end tolerance test in test_hardware_loop runs a full one) and
 #: the heartbeat allowance of the other hardware tests (one process, two busy cores)
 FAST = ["--set", "task.timeout=0.4", "--set", "hardware.heartbeat_consumer_ms=500"]
+#: the emulated rig in this process (python-can's virtual bus) and in a child process
+#: (a bus over a Unix-domain socket, hardware.emulator.process)
+INTERFACES = ("virtual", "unix")
 
 
 def _wristsim(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -33,9 +37,10 @@ def _main(capsys, *args: str) -> tuple[int, str, str]:
     return code, out, err
 
 
-def test_rig_trial_json_and_fault(tmp_path, capsys):
+@pytest.mark.parametrize("interface", INTERFACES)
+def test_rig_trial_json_and_fault(tmp_path, capsys, interface):
     log = tmp_path / "trial.csv"
-    p = _wristsim("rig", "trial", "--gains", "0.5", "1.0", "--interface", "virtual", "--auto",
+    p = _wristsim("rig", "trial", "--gains", "0.5", "1.0", "--interface", interface, "--auto",
                   "--json", "--log", str(log), *FAST)
     assert p.returncode == 0, p.stderr
     row = json.loads(p.stdout)
@@ -50,7 +55,7 @@ def test_rig_trial_json_and_fault(tmp_path, capsys):
     assert header.split(",")[:5] == ["q [rad]", "qvel [rad/s]", "tau [Nm]", "i [mA]", "dt [ms]"]
 
     code, out, err = _main(capsys, "rig", "trial", "--gains", "0.5", "1.0", "--interface",
-                           "virtual", "--auto", "--json", "--log", str(log), "--fault",
+                           interface, "--auto", "--json", "--log", str(log), "--fault",
                            "drive-fault@0.1", *FAST)
     assert code == 3, err                         # the supervisor's stop has its own status
     row = json.loads(out)
@@ -82,8 +87,9 @@ def test_rig_commands_refuse_bad_input_with_one_error_line(tmp_path, capsys):
     assert not (tmp_path / "u" / "ledger.sqlite").exists()
 
 
-def test_rig_check_reports_both_devices_without_motion(capsys):
-    code, out, err = _main(capsys, "rig", "check", "--interface", "virtual", "--json",
+@pytest.mark.parametrize("interface", INTERFACES)
+def test_rig_check_reports_both_devices_without_motion(capsys, interface):
+    code, out, err = _main(capsys, "rig", "check", "--interface", interface, "--json",
                            "--set", "hardware.heartbeat_consumer_ms=500")
     assert code == 0, err
     s = json.loads(out)
@@ -95,9 +101,11 @@ def test_rig_check_reports_both_devices_without_motion(capsys):
     assert 0.2 < s["bus"]["load"] < 0.3                                 # 100 Hz, 250 kbit/s
 
 
-def test_a_stopped_rig_optimization_prints_the_resume_hint_with_its_run_id(tmp_path, capsys):
+@pytest.mark.parametrize("interface", INTERFACES)
+def test_a_stopped_rig_optimization_prints_the_resume_hint_with_its_run_id(tmp_path, capsys,
+                                                                           interface):
     out = tmp_path / "run"
-    args = ["rig", "optimize", "--interface", "virtual", "--auto", "--generations", "1",
+    args = ["rig", "optimize", "--interface", interface, "--auto", "--generations", "1",
             "--pop", "2", "--out", str(out), *FAST]
     code, _, err = _main(capsys, *args)                      # run 1, finished
     assert code == 0, err
@@ -106,7 +114,7 @@ def test_a_stopped_rig_optimization_prints_the_resume_hint_with_its_run_id(tmp_p
     err = err.strip().splitlines()[-1]
     assert err.startswith("error:") and "stopped by drive-fault" in err
     assert err.endswith(f"Continue with: wristsim rig optimize --out {out} --resume 2"), err
-    code, _, err = _main(capsys, "rig", "optimize", "--interface", "virtual", "--auto",
+    code, _, err = _main(capsys, "rig", "optimize", "--interface", interface, "--auto",
                          "--out", str(out), "--resume", "2")
     assert code == 0, err
     with sqlite3.connect(out / "ledger.sqlite") as db:
@@ -147,12 +155,14 @@ def _rows(path: Path) -> list[tuple]:
                           "created FROM evaluations ORDER BY generation, individual").fetchall()
 
 
+@pytest.mark.parametrize("interface", INTERFACES)
 def test_rig_optimization_killed_mid_run_resumes_without_repeating_a_movement(tmp_path,
-                                                                             capsys):
-    args = ["rig", "optimize", "--interface", "virtual", "--auto", "--generations", "2",
+                                                                             capsys,
+                                                                             interface):
+    args = ["rig", "optimize", "--interface", interface, "--auto", "--generations", "2",
             "--pop", "2", "--seed", "5", *FAST]
     # a resumed session takes the run's own config from the ledger (its snapshot)
-    resume = ["rig", "optimize", "--interface", "virtual", "--auto", "--resume", "1"]
+    resume = ["rig", "optimize", "--interface", interface, "--auto", "--resume", "1"]
     code, _, err = _main(capsys, *args, "--out", str(tmp_path / "ref"))   # uninterrupted
     assert code == 0, err
     expected = [r[:7] for r in _rows(tmp_path / "ref" / "ledger.sqlite")]
@@ -204,6 +214,8 @@ def test_a_rig_host_needs_neither_mujoco_nor_rerun():
         "import hardware.loop, hardware.rig, hardware.epos, hardware.ati, hardware.supervisor\n"
         "import hardware.evaluator, hardware.session, hardware.optimize, hardware.cli\n"
         "import hardware.emulator, optim.protocol, optim.runner, optim.ledger\n"
+        "import hardware.cycle, hardware.localbus, hardware.realtime\n"
+        "import hardware.emulator.process\n"
         "from wristsim.tick import closed_loop\n"
         "print('ok')\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -1,5 +1,7 @@
 """Every fault kind on the emulated rig: a zero current set value on the bus within two
-periods, the reason on the movement, the ledger intact and the run able to continue."""
+periods, the reason on the movement, the ledger intact and the run able to continue; with the
+emulated devices in this process (``virtual``) and in a child process on a bus between the
+two (``unix``)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ from wristsim.config import load_config
 from wristsim.sim.populations import sample_subjects
 
 HW = {"hardware.heartbeat_consumer_ms": 500}      # see tests/test_hardware_loop.py
+#: the emulated rig in this process, and in a child process (hardware.emulator.process)
+INTERFACES = ("virtual", "unix")
 REASON = {"sensor-silence": "sensor-timeout", "heartbeat-loss": "heartbeat-timeout",
           "drive-fault": "drive-fault", "corrupt-frame": "sensor-corrupt",
           "absurd-torque": "absurd-torque", "encoder-jump": "encoder-jump",
@@ -35,8 +39,10 @@ def _meta(path):
     return meta
 
 
+@pytest.mark.parametrize("interface", INTERFACES)
 @pytest.mark.parametrize("kind", FAULT_KINDS)
-def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path, kind):
+def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path, kind,
+                                                                        interface):
     assert set(REASON) == set(FAULT_KINDS)
     # The heartbeat watch needs the consumer time (500 ms here) of wall time to see the loss,
     # and the loop runs free (faster than real time, by how much depends on the machine): a
@@ -44,7 +50,8 @@ def test_fault_stops_the_motor_within_two_periods_and_the_run_continues(tmp_path
     # (20 s of movement take about 2.5 s here, 4x the 0.7 s the detection needs).
     heartbeat = kind == "heartbeat-loss"
     timeout = 20.0 if heartbeat else 0.5
-    cfg = load_config(FIRST_READING, overrides={**HW, "task.timeout": timeout, "optim.pop_size": 2,
+    cfg = load_config(FIRST_READING, overrides={**HW, "hardware.interface": interface,
+                                 "task.timeout": timeout, "optim.pop_size": 2,
                                  "optim.generations": 1,
                                  **({"task.hold_time": 2 * timeout} if heartbeat else {})})
     T = cfg.control.period

@@ -21,6 +21,9 @@ SEED = (7, 1, 0)
 #: starved for longer than the rig's 150 ms would trip either side's heartbeat watch, so the
 #: tests allow 500 ms (the heartbeat-loss test still checks the detection against it).
 HW = {"hardware.heartbeat_consumer_ms": 500}
+#: the emulated rig in this process (python-can's virtual bus) and in a child process (a bus
+#: over a Unix-domain socket, hardware.emulator.process): real CANopen frames on both
+INTERFACES = ("virtual", "unix")
 
 
 def _subject(seed: int = 1):
@@ -66,7 +69,8 @@ def test_pacing_to_real_time_does_not_change_the_movement():
     assert paced.timing.n == 31
 
 
-def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
+@pytest.mark.parametrize("interface", INTERFACES)
+def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path, interface):
     """A full movement over CANopen against the emulated devices vs the direct simulator.
 
     The two differ only at the bus: the sensor reports whole strain-gauge counts (each
@@ -82,7 +86,7 @@ def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     angle from the bus, the simulator's on the true angle, within half an encoder step):
     equal within one period per target, 2 T.
     """
-    cfg = load_config(FIRST_READING, overrides=HW)
+    cfg = load_config(FIRST_READING, overrides={**HW, "hardware.interface": interface})
     subject = _subject()
     B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
     ref = run_movements(cfg, B, K, subject, [SEED])
@@ -114,8 +118,9 @@ def test_movement_through_the_emulated_rig_matches_the_simulator(tmp_path):
     assert abs(f["tau_rms"] - ref.metrics.tau_rms[0]) <= 3 * d
 
 
+@pytest.mark.parametrize("interface", INTERFACES)
 @pytest.mark.parametrize("delay", [1, 3])
-def test_the_loops_lag_is_the_configured_one_on_the_bus_too(tmp_path, delay):
+def test_the_loops_lag_is_the_configured_one_on_the_bus_too(tmp_path, delay, interface):
     """On a CAN rig the configured ``control.delay_samples`` is the rig's own lag (the
     identified one), so the master must not add it again: it sends at once what the
     controller with no software delay computes from the tick's sample (within the drive's
@@ -124,7 +129,8 @@ def test_the_loops_lag_is_the_configured_one_on_the_bus_too(tmp_path, delay):
     current loop's lag, e^(-T/tau_d) ~ e^-50, is below the mA rounding). Before this, the
     master queued d periods itself on top of the rig's own."""
     cfg = load_config(FIRST_READING, overrides={**HW, "control.delay_samples": delay,
-                                                "task.timeout": 2.0})
+                                                "task.timeout": 2.0,
+                                                "hardware.interface": interface})
     B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
     meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "healthy#1",
             "criterion": cfg.passivity.criterion}
@@ -157,9 +163,10 @@ def test_drive_lag_step_against_the_first_order_solution():
     assert drive_lag_step(i0, i_s, T, 0.0) == (i_s, i_s)
 
 
-def test_non_passive_gains_are_refused_before_any_frame(tmp_path):
+@pytest.mark.parametrize("interface", INTERFACES)
+def test_non_passive_gains_are_refused_before_any_frame(tmp_path, interface):
     """No current set value, not even a start-up frame, for a non-passive controller."""
-    cfg = load_config(FIRST_READING, overrides=HW)
+    cfg = load_config(FIRST_READING, overrides={**HW, "hardware.interface": interface})
     B, K = 1e-4, 1e-3                   # outside the sampled boundary
     from wristsim.passivity import margin
 
