@@ -91,7 +91,8 @@ class RigSession:
     rt_priority : int, optional
         Run each movement's loop under ``SCHED_FIFO`` at this priority, memory locked, when
         the process may (:class:`hardware.realtime.RealtimeScheduling`; what it got goes into
-        the log's ``scheduling``); None: normal scheduling.
+        the log's ``scheduling``); on ``unix`` the emulated rig's process too. None: normal
+        scheduling.
     """
 
     def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True, *,
@@ -108,7 +109,7 @@ class RigSession:
         if cfg.hardware.interface == LOCAL_INTERFACE:
             from hardware.emulator.process import EmulatorProcess
 
-            self.bench = EmulatorProcess(cfg, list(faults))
+            self.bench = EmulatorProcess(cfg, list(faults), rt_priority=rt_priority)
             bus = self.bench.bus
         elif self.emulated:
             from hardware.emulator import EmulatedRig

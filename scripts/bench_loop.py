@@ -15,9 +15,9 @@ so every run times out) on:
 - ``out-of-process``: the same emulated rig in a child process on a CAN bus over a
   Unix-domain socket (``--interface unix``, :mod:`hardware.emulator.process`), as the devices
   are on the rig's wire;
-- ``out-of-process, SCHED_FIFO``: the same with the loop's thread under ``SCHED_FIFO`` at
-  ``--rt-priority`` and the memory locked (only with ``--rt-priority``, and only when the
-  process may; :mod:`hardware.realtime`).
+- ``out-of-process, SCHED_FIFO``: the same with the loop's thread and the emulators' process
+  under ``SCHED_FIFO`` at ``--rt-priority`` and their memory locked (only with
+  ``--rt-priority``, and only when the processes may; :mod:`hardware.realtime`).
 
 Printed per run: period jitter ``|period - T|`` p50 / p99 / max [ms], cycles whose work took
 longer than T (overruns), the 99th percentile of the work per cycle [ms] (slot wait excluded),
@@ -140,7 +140,7 @@ def _on_bus(cfg, interface: str, rt_priority: int | None, subject):
     """One movement on the emulated rig over ``interface``; the result, the timed rig and
     what the supervisor would have stopped on."""
     cfg = cfg.with_overrides({"hardware.interface": interface})
-    with RigSession(cfg, realtime=True) as session:
+    with RigSession(cfg, realtime=True, rt_priority=rt_priority) as session:
         session.bench.start_movement(subject, [(1, 1, 0)])
         n = movement_ticks(cfg) + 1
         timed = TimedRig(session.rig, n)

@@ -98,6 +98,10 @@ class EmulatorProcess:
         As for :class:`hardware.emulator.EmulatedRig` (``hardware.interface`` is ``unix``).
     faults : sequence of Fault
         Faults the child injects.
+    rt_priority : int, optional
+        Run the child (its bus's receive thread: the devices' answers) under ``SCHED_FIFO``
+        at this priority with its memory locked, when it may: devices on a wire answer in
+        their own time, not when the host's scheduler lets them. None: normal scheduling.
 
     Attributes
     ----------
@@ -108,7 +112,8 @@ class EmulatorProcess:
         schedule (``started``) and drive (``state``), asked over the control connection.
     """
 
-    def __init__(self, cfg: Config, faults: Sequence[Fault] = ()) -> None:
+    def __init__(self, cfg: Config, faults: Sequence[Fault] = (),
+                 rt_priority: int | None = None) -> None:
         channel = f"{cfg.hardware.channel}-{os.getpid()}-{next(_channels)}"
         server = listen(channel)
         parent_end, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -123,7 +128,7 @@ class EmulatorProcess:
                 pass_fds=(fd,), stdin=subprocess.DEVNULL,
                 preexec_fn=functools.partial(set_parent_death_signal, os.getpid()))
             child_end.close()
-            self._control.send((cfg, list(faults), channel))
+            self._control.send((cfg, list(faults), channel, rt_priority))
             server.settimeout(_START_TIMEOUT_S)
             try:
                 conn, _ = server.accept()
@@ -132,7 +137,8 @@ class EmulatorProcess:
                                            f"the bus within {_START_TIMEOUT_S:g} s") from None
             conn.settimeout(None)
             self.bus = UnixSocketBus(channel=channel, sock=conn)
-            self._wait("ready", _START_TIMEOUT_S)
+            #: what the child's scheduling is (:class:`hardware.realtime.RealtimeStatus`)
+            self.scheduling = self._wait("ready", _START_TIMEOUT_S)
         except BaseException:
             child_end.close()
             self.close()
@@ -210,8 +216,11 @@ class EmulatorProcess:
 def _serve(control: Connection) -> int:
     """The child: the emulated rig on the bus, answering the parent until it closes."""
     from hardware.emulator import EmulatedRig
+    from hardware.realtime import RealtimeScheduling
 
-    cfg, faults, channel = control.recv()
+    cfg, faults, channel, rt_priority = control.recv()
+    # before any thread starts: the bus's receive thread inherits the policy
+    rt = RealtimeScheduling(rt_priority).__enter__()
     try:
         bench = EmulatedRig(cfg, faults, bus=UnixSocketBus(channel=channel))
     except Exception as exc:
@@ -226,7 +235,7 @@ def _serve(control: Connection) -> int:
         "start_movement": lambda subject, rng: bench.start_movement(subject, rng),
         "attach_none": lambda: bench.attach(None),
     }
-    control.send(("ok", "ready"))
+    control.send(("ok", rt.status))
     try:
         while True:
             try:
