@@ -103,12 +103,16 @@ class Calibration:
         return float(0.5 * np.abs(self.matrix[5]).sum() / self.counts_per_torque
                      * TORQUE_UNITS_NM[self.torque_unit])
 
+    @property
+    def per_count(self) -> NDArray[np.float64]:
+        """``M / counts_per_unit`` in N and N m per gauge count (rows Fx .. Tz)."""
+        scale = np.repeat([FORCE_UNITS_N[self.force_unit] / self.counts_per_force,
+                           TORQUE_UNITS_NM[self.torque_unit] / self.counts_per_torque], 3)
+        return self.matrix * scale[:, None]
+
     def wrench(self, sg: NDArray[np.float64], bias: NDArray[np.float64]) -> NDArray[np.float64]:
         """``FT = M (sg - bias) / counts_per_unit`` in N and N m."""
-        ft = self.matrix @ (sg - bias)
-        ft[:3] *= FORCE_UNITS_N[self.force_unit] / self.counts_per_force
-        ft[3:] *= TORQUE_UNITS_NM[self.torque_unit] / self.counts_per_torque
-        return ft
+        return self.per_count @ (sg - bias)
 
 
 @dataclass(frozen=True)
@@ -144,7 +148,9 @@ class AtiDriver:
         self._received = 0.0
         self.corrupt_frames = 0
         self.calibration: Calibration | None = None
-        self.bias = np.zeros(6)
+        self._bias = np.zeros(6)
+        self._tz_row: tuple[float, ...] = (0.0,) * 6     # torque_sign x Tz row of per_count
+        self._tz_bias = 0.0                              # its product with the bias
         self.sg1_id = frame_id(self.base, OP_READ_SG)
         self.sg2_id = frame_id(self.base, OP_READ_SG2)
         #: the strain-gauge request, allocated once (sent every cycle)
@@ -203,6 +209,7 @@ class AtiDriver:
         self.calibration = Calibration(np.array(rows, dtype=float), cpf, cpt, units[0], units[1],
                                        serial.decode("ascii", "replace").strip("\x00 "),
                                        (major, minor, build))
+        self._prepare_torque()
         return self.calibration
 
     # -- cycle (the loop's own thread, through hardware.cycle.CycleBus) -----------------
@@ -263,10 +270,30 @@ class AtiDriver:
         sg = (s0, s1, s2, s3, s4, s5)
         return AtiReading(sg, status, self.torque(sg), self._received, False)
 
+    @property
+    def bias(self) -> NDArray[np.float64]:
+        """The software bias [counts] (:meth:`set_bias`)."""
+        return self._bias
+
+    @bias.setter
+    def bias(self, value: NDArray[np.float64]) -> None:
+        self._bias = np.asarray(value, dtype=float)
+        self._prepare_torque()
+
+    def _prepare_torque(self) -> None:
+        # the cycle needs Tz only: the Tz row of the calibration's per-count matrix, once
+        if self.calibration is not None:
+            row = self.sign * self.calibration.per_count[5]
+            self._tz_row = tuple(float(v) for v in row)
+            self._tz_bias = float(row @ self._bias)
+
     def torque(self, sg: tuple[int, ...]) -> float:
-        """Handler torque [Nm] of a strain-gauge reading (bias removed, ``torque_sign``)."""
-        ft = self.calibration.wrench(np.asarray(sg, dtype=float), self.bias)
-        return self.sign * float(ft[5])
+        """Handler torque [Nm] of a strain-gauge reading (bias removed, ``torque_sign``): the
+        Tz of :meth:`Calibration.wrench` (its row alone, in plain Python: no array per cycle).
+        """
+        r = self._tz_row
+        return (r[0] * sg[0] + r[1] * sg[1] + r[2] * sg[2] + r[3] * sg[3] + r[4] * sg[4]
+                + r[5] * sg[5]) - self._tz_bias
 
     def set_bias(self, readings: list[AtiReading]) -> NDArray[np.float64]:
         """The software bias: the mean strain gauges of ``readings`` taken at rest (start-up;

@@ -19,11 +19,16 @@ measured period, flags) for the movement's CSV. Ctrl-C stops the motor the same 
 (``operator-abort``); any other exception too, and is raised again.
 
 Timing: the slot of tick ``k`` is fixed (no drift); ``jitter`` is the measured period less
-``T``; a cycle ``overruns`` when its work (slot wait excluded) takes longer than ``T``.
+``T``; a cycle ``overruns`` when its work (slot wait excluded) takes longer than ``T``. On a
+CAN rig the cycle's frames are sent and read in the loop's own thread
+(:class:`hardware.cycle.CycleBus`); the garbage collector is paused while the ticks run, and
+``rt_priority`` puts the loop's thread under ``SCHED_FIFO`` with the memory locked
+(:mod:`hardware.realtime`).
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass
@@ -336,9 +341,15 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                      n_ticks)
     rig.enable()
     rt = RealtimeScheduling(rt_priority)
+    collecting = gc.isenabled()
     try:
         with rt:
-            closed_loop(plant, controller, n_ticks)
+            gc.disable()           # no collector pause in a cycle; the ticks' objects are
+            try:               # freed by reference counting
+                closed_loop(plant, controller, n_ticks)
+            finally:
+                if collecting:
+                    gc.enable()
     except KeyboardInterrupt:
         plant.abort(OPERATOR_ABORT)
     except BaseException:

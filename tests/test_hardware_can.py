@@ -160,6 +160,10 @@ def test_sensor_calibration_bias_and_torque_through_the_protocol():
                 sg, status = bench.ati.gauges(tau)
                 assert status == 0
                 assert abs(rig.ati.torque(sg) - tau) <= bound + 1e-12
+                # the cycle's Tz is the calibration's wrench, Tz row (the torque sign aside)
+                tz = cal.wrench(np.asarray(sg, float), rig.ati.bias)[5]
+                assert rig.ati.torque(sg) == pytest.approx(cfg.hardware.torque_sign * tz,
+                                                           rel=1e-12, abs=1e-15)
             sg, _ = bench.ati.gauges(0.0)
             raw = cal.wrench(np.asarray(sg, float), np.zeros(6))[5]
             assert abs(raw) > 100 * bound             # the offsets matter

@@ -69,6 +69,7 @@ class AtiEmulator:
         self.inverse = np.linalg.inv(self.matrix)
         self.active_calibration = 0
         self.requests = 0
+        self._memo: tuple[float, tuple[int, ...], int] | None = None   # the last gauges
         for op in (OP_READ_SG, OP_CALIBRATION, OP_SERIAL, OP_ACTIVE_CAL, OP_COUNTS, OP_UNITS,
                    OP_FIRMWARE):
             network.subscribe(frame_id(self.base, op), self._on_request)
@@ -80,6 +81,16 @@ class AtiEmulator:
         raw = np.rint(self.inverse @ ft + GAUGE_OFFSETS)
         status = STATUS_ERROR if np.any(np.abs(raw) > 32767) else 0
         return tuple(int(v) for v in np.clip(raw, -32768, 32767)), status
+
+    def gauges_of(self, tau: float) -> tuple[tuple[int, ...], int]:
+        """:meth:`gauges` of ``tau``, kept for the next request (the emulated drive calls this
+        right after each sample, while the master waits for its next slot, so that the
+        request is answered without the arithmetic)."""
+        memo = self._memo
+        if memo is None or memo[0] != tau:
+            sg, status = self.gauges(tau)
+            self._memo = memo = (tau, sg, status)
+        return memo[1], memo[2]
 
     def _reply(self, op: int, data: bytes) -> None:
         self.network.send_message(frame_id(self.base, op), data)
@@ -116,7 +127,7 @@ class AtiEmulator:
         tau = sim.sample_value[2] if sim is not None and bench.movement_tick >= 0 else 0.0
         if faults.active("absurd-torque", tick):
             tau = 1.25 * self.cfg.hardware.torque_limit
-        sg, status = self.gauges(tau)
+        sg, status = self.gauges_of(tau)
         if faults.onset("corrupt-frame", tick):
             self._reply(OP_READ_SG, SG_FIRST.pack(status, sg[0], sg[2], sg[4])[:5])
             return

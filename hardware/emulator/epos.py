@@ -262,6 +262,7 @@ class EposEmulator:
             sim.apply(bench.movement_tick, i_mean)
             bench.movement_tick += 1
             sim.sample(bench.movement_tick)
+            bench.ati.gauges_of(sim.sample_value[2])     # the sensor's next reply, ready
         self.current_a = i_end
         bench.stepped = True
 
