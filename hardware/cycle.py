@@ -9,7 +9,9 @@ loop thread itself
 
 1. reads what came in since the last cycle without waiting (a late reply of the previous
    cycle is dropped; heartbeats and EMCY go to their canopen subscribers, in this thread);
-2. sends the SYNC and the strain-gauge request (frames allocated once);
+2. sends the SYNC and the strain-gauge request (frames allocated once), and this
+   controller's heartbeat when it is due (the periodic task that sends it between movements
+   is stopped: no other thread of this process wakes during the cycles);
 3. reads the bus until the drive's two TPDOs (:meth:`hardware.epos.EposDriver.take`) and the
    sensor's two replies (:meth:`hardware.ati.AtiDriver.take`) are in, or the deadline passes.
 
@@ -63,6 +65,7 @@ class CycleBus:
             notifier.stop(net.NOTIFIER_SHUTDOWN_TIMEOUT)
             if notifier.exception is not None and self.epos.rx_error is None:
                 self.epos.rx_error = notifier.exception
+        self.epos.pause_heartbeat_task()       # the cycles send the heartbeat themselves
         self.owned = True
 
     def release(self) -> None:
@@ -72,6 +75,7 @@ class CycleBus:
         net = self.network
         self._drain()
         net.notifier = can.Notifier(net.bus, net.listeners, net.NOTIFIER_CYCLE)
+        self.epos.resume_heartbeat_task()
         self.owned = False
 
     # -- the cycle --------------------------------------------------------------------------
@@ -124,6 +128,8 @@ class CycleBus:
                 if sync:
                     bus.send(self.sync)
                 bus.send(ati.request)
+                if epos.heartbeat_due(time.monotonic()):
+                    bus.send(epos.heartbeat)
         except Exception as exc:
             epos.receive_failed(exc)
             return

@@ -193,6 +193,12 @@ class EposDriver:
         #: (:class:`hardware.cycle.CycleBus`) hands it back to canopen's receive thread
         self.before_sdo: Callable[[], None] = _nothing
         self._hb_task = None
+        self.heartbeat_on = False                  # this controller produces its heartbeat
+        self._hb_period = hw.heartbeat_producer_ms / 1000.0
+        self._hb_next = 0.0
+        #: this controller's heartbeat frame (NMT state operational), allocated once
+        self.heartbeat = can.Message(arbitration_id=0x700 + hw.master_node_id, data=b"\x05",
+                                     is_extended_id=False)
         self._booted = threading.Event()           # a boot-up message came
         network.subscribe(0x700 + self.node_id, self._on_heartbeat)
         network.subscribe(0x80 + self.node_id, self._on_emcy)
@@ -247,18 +253,40 @@ class EposDriver:
         except (canopen.SdoCommunicationError, canopen.SdoAbortedError,
                 canopen.nmt.NmtError) as exc:
             raise DriveError(f"EPOS node {self.node_id}: {exc}") from None
-        hw = self.cfg.hardware
         self.stop_heartbeat()
-        self._hb_task = self.network.send_periodic(0x700 + hw.master_node_id, [0x05],
-                                                   hw.heartbeat_producer_ms / 1000.0)
+        self.heartbeat_on = True
+        self.resume_heartbeat_task()
         self.last_heartbeat = time.monotonic()
         nmt.send_command(0x01)                          # start remote node
 
     def stop_heartbeat(self) -> None:
         """Stop this controller's heartbeat (the drive then faults after its consumer time)."""
+        self.heartbeat_on = False
+        self.pause_heartbeat_task()
+
+    def pause_heartbeat_task(self) -> None:
+        """Stop the periodic task that sends this controller's heartbeat (the cycles send it
+        from the loop's thread instead: :meth:`heartbeat_due`)."""
         if self._hb_task is not None:
             self._hb_task.stop()
             self._hb_task = None
+            self._hb_next = time.monotonic()         # the loop sends the next one at once
+
+    def resume_heartbeat_task(self) -> None:
+        """Send this controller's heartbeat from a periodic task again (between movements)."""
+        if self.heartbeat_on and self._hb_task is None:
+            self._hb_task = self.network.send_periodic(self.heartbeat.arbitration_id, [0x05],
+                                                       self._hb_period)
+            self._hb_next = time.monotonic() + self._hb_period
+
+    def heartbeat_due(self, now: float) -> bool:
+        """Whether the loop should send :attr:`heartbeat` now (``time.monotonic()`` [s]):
+        it is on, no periodic task sends it, and a heartbeat period has passed since the
+        last one; the next one is then due a period later."""
+        if not self.heartbeat_on or self._hb_task is not None or now < self._hb_next:
+            return False
+        self._hb_next = max(self._hb_next + self._hb_period, now)
+        return True
 
     @staticmethod
     def _map(pdo: canopen.pdo.PdoMap, entries: tuple[tuple[int, int], ...],

@@ -351,13 +351,18 @@ class CanRig:
         return self.epos.units.amps(self.epos.command(current_a))
 
     def safe_stop(self) -> None:
+        """Stop frames first; then the bus goes back to canopen's receive thread and the
+        heartbeat to its periodic task (the movement is over: the operator may take long)."""
         if self.epos is not None and self.network is not None:
             self.epos.safe_stop()
+            self.cycle.release()
         self.enabled = False
 
     def shut_down(self) -> None:
+        """As :meth:`safe_stop`, with the orderly CiA 402 shut-down."""
         if self.epos is not None and self.network is not None:
             self.epos.shut_down()
+            self.cycle.release()
         self.enabled = False
 
     def status(self) -> dict:

@@ -15,9 +15,12 @@ so every run times out) on:
 - ``out-of-process``: the same emulated rig in a child process on a CAN bus over a
   Unix-domain socket (``--interface unix``, :mod:`hardware.emulator.process`), as the devices
   are on the rig's wire;
-- ``out-of-process, SCHED_FIFO``: the same with the loop's thread and the emulators' process
-  under ``SCHED_FIFO`` at ``--rt-priority`` and their memory locked (only with
-  ``--rt-priority``, and only when the processes may; :mod:`hardware.realtime`).
+- ``out-of-process, at rest``: the same child with no movement behind the devices (they
+  answer from rest): the loop, the bus and the devices' protocol without the emulator's
+  physics;
+- the last two again with the loop's thread and the emulators' process under ``SCHED_FIFO``
+  at ``--rt-priority`` and their memory locked (only with ``--rt-priority``, and only when
+  the processes may; :mod:`hardware.realtime`).
 
 Printed per run: period jitter ``|period - T|`` p50 / p99 / max [ms], cycles whose work took
 longer than T (overruns), the 99th percentile of the work per cycle [ms] (slot wait excluded),
@@ -26,8 +29,11 @@ counts what would stop the motor (so that a late reply is measured, not the end 
 Then, per loop on the bus, where the cycle's work goes (p50 / p99 [ms]): the bus exchange
 (SYNC and request out, the four replies in: the devices' answer time is in it), the
 controller, task and supervisor (the rest of ``sense`` and the controller's step), and the
-command (RPDO 1 out). Last, the CAN bus budget of one cycle (worst-case bit stuffing) at the
-rig's 250 kbit/s and at 1 Mbit/s, and the load average before and after (``os.getloadavg``).
+command (RPDO 1 out). Then the emulated drive's physics per period (the simulated movement's
+``apply`` and ``sample``, timed in this process): the emulator must finish it between a
+period's command and the next SYNC. Last, the CAN bus budget of one cycle (worst-case bit
+stuffing) at the rig's 250 kbit/s and at 1 Mbit/s (1 kHz needs 1 Mbit/s: 66 % of it), and the
+load average before and after (``os.getloadavg``).
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max
 from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
 from hardware.loop import run_movement
 from hardware.realtime import probe
-from hardware.rig import FLAGS, RigReading
+from hardware.rig import FLAGS, RigReading, SimRig
 from hardware.session import RigSession
 from hardware.supervisor import FLAG_REASONS, Supervisor
 from wristsim.config import load_config
@@ -137,11 +143,14 @@ def _ms(x: np.ndarray) -> str:
 
 
 def _on_bus(cfg, interface: str, rt_priority: int | None, subject):
-    """One movement on the emulated rig over ``interface``; the result, the timed rig and
-    what the supervisor would have stopped on."""
+    """One movement on the emulated rig over ``interface`` (``subject`` None: the devices at
+    rest); the result, the timed rig and what the supervisor would have stopped on."""
     cfg = cfg.with_overrides({"hardware.interface": interface})
     with RigSession(cfg, realtime=True, rt_priority=rt_priority) as session:
-        session.bench.start_movement(subject, [(1, 1, 0)])
+        if subject is None:
+            session.bench.attach(None)
+        else:
+            session.bench.start_movement(subject, [(1, 1, 0)])
         n = movement_ticks(cfg) + 1
         timed = TimedRig(session.rig, n)
         sup = CountingSupervisor(cfg)
@@ -176,13 +185,15 @@ def main() -> None:
                            cfg.optim.fixed_K, theta0=0.0, realtime=True,
                            allow_non_passive=True, supervisor=CountingSupervisor(cfg))
         print(_row("pacing alone (no bus)", res), flush=True)
-        runs = [("in-process emulators", "virtual", None),
-                ("out-of-process emulators", "unix", None)]
+        runs = [("in-process emulators", "virtual", None, subject),
+                ("out-of-process emulators", "unix", None, subject),
+                ("out-of-process, at rest", "unix", None, None)]
         if args.rt_priority is not None:
-            runs.append((f"out-of-process, SCHED_FIFO {args.rt_priority}", "unix",
-                         args.rt_priority))
-        for label, interface, prio in runs:
-            res, timed, counts = _on_bus(cfg, interface, prio, subject)
+            p = args.rt_priority
+            runs += [(f"out-of-process, SCHED_FIFO {p}", "unix", p, subject),
+                     (f"out-of-process, at rest, FIFO {p}", "unix", p, None)]
+        for label, interface, prio, who in runs:
+            res, timed, counts = _on_bus(cfg, interface, prio, who)
             extra = f"  would stop: {counts}" if counts else ""
             if prio is not None:
                 extra += f"  [{res.scheduling.describe()}]"
@@ -196,6 +207,20 @@ def main() -> None:
           "replies in) | controller, task, supervisor | command (RPDO 1 out)")
     for label, t_read, rest, t_cmd in profiles:
         print(f"   {label:<44} {_ms(t_read):>15} | {_ms(rest):>15} | {_ms(t_cmd):>15}")
+
+    print("\nThe emulated drive's physics per period (SimRig.apply + sample), p50 / p99 [ms]")
+    for rate in args.rates:
+        cfg = load_config(overrides={"control.rate_hz": rate, "task.timeout": args.seconds})
+        sim = SimRig(cfg, subject, [(1, 1, 0)])
+        sim.sample(0)
+        t = []
+        for k in range(sim.n_ticks - 1):
+            t0 = time.perf_counter()
+            if not sim.apply(k, 0.0):
+                break
+            sim.sample(k + 1)
+            t.append(time.perf_counter() - t0)
+        print(f"   {rate:g} Hz: {_ms(np.array(t))}")
 
     print("\nCAN bus budget of one cycle (worst-case bit stuffing; bits without stuffing)")
     for name, nbytes in CYCLE_FRAMES:

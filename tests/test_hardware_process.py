@@ -15,7 +15,9 @@ import can
 import numpy as np
 import pytest
 
+from hardware.cia402 import statusword_state
 from hardware.localbus import UnixSocketBus, listen
+from hardware.loop import run_movement
 from hardware.realtime import RealtimeScheduling, probe
 from hardware.session import RigSession
 from wristsim.config import load_config
@@ -97,6 +99,26 @@ def test_the_cycles_are_read_in_the_loops_thread_and_sdo_gets_the_receive_thread
         frames = session.bench.recorder.snapshot() if interface == "virtual" else None
     if frames is not None:                                # in-process: the SYNCs on the bus
         assert sum(1 for f in frames if f.can_id == 0x80) >= 6
+
+
+@pytest.mark.parametrize("interface", ("virtual", "unix"))
+def test_the_heartbeat_goes_on_between_movements(tmp_path, interface):
+    """During the cycles the loop sends this controller's heartbeat itself; once a movement
+    is over its periodic task sends it again, so that a pause between movements (the
+    operator's) longer than the drive's consumer time does not fault the drive."""
+    cfg = load_config(overrides={"hardware.heartbeat_consumer_ms": 200, "task.timeout": 0.2,
+                                 "hardware.interface": interface})
+    subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
+    with RigSession(cfg, realtime=False) as session:
+        rig = session.rig
+        session.bench.start_movement(subject, [(1, 1, 0)])
+        res = run_movement(cfg, rig, 0.3, 0.039, theta0=rig.angle_now(), realtime=False)
+        assert res.stopped_by == "" and res.n_ticks > 2
+        time.sleep(0.6)                       # 3 x the consumer time, no SDO, no cycle
+        r = rig.read(0, time.monotonic() + 1.0)     # the drive checks at this SYNC
+        assert statusword_state(r.statusword) != "FAULT"
+        assert session.bench.epos.state != "FAULT"
+        assert 0x8130 not in rig.epos.emergencies
 
 
 def test_the_emulated_rig_runs_in_another_process(tmp_path):
