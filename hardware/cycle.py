@@ -14,6 +14,9 @@ loop thread itself
    is stopped: no other thread of this process wakes during the cycles);
 3. reads the bus until the drive's two TPDOs (:meth:`hardware.epos.EposDriver.take`) and the
    sensor's two replies (:meth:`hardware.ati.AtiDriver.take`) are in, or the deadline passes.
+   A thread under ``SCHED_FIFO`` (``--rt-priority``: the operator gave the loop a core) polls
+   the bus for them instead of sleeping until one comes, which saves the wake-up; a normal
+   thread sleeps.
 
 SDO and NMT (start-up, ``angle_now``, the CiA 402 hand-shake) keep canopen's receive thread:
 :meth:`CycleBus.release` starts a new one. An exception from the bus while the loop reads it
@@ -23,6 +26,7 @@ is the receive path failing, as the death of the receive thread was: the drive's
 
 from __future__ import annotations
 
+import os
 import time
 
 import can
@@ -32,6 +36,11 @@ from hardware.ati import AtiDriver, AtiReading
 from hardware.epos import EposDriver
 
 __all__ = ["CycleBus"]
+
+
+def _real_time() -> bool:
+    """Whether the calling thread runs under SCHED_FIFO (:mod:`hardware.realtime`)."""
+    return hasattr(os, "SCHED_FIFO") and os.sched_getscheduler(0) == os.SCHED_FIFO
 
 
 class CycleBus:
@@ -141,12 +150,15 @@ class CycleBus:
         """
         epos, ati, bus = self.epos, self.ati, self.network.bus
         monotonic = time.monotonic
+        spin = _real_time()
         while not ((not sync or epos.cycle_done()) and ati.cycle_done()):
             left = deadline - monotonic()
             if left <= 0.0:
                 return
             try:
-                msg = bus.recv(left)
+                msg = bus.recv(0.0 if spin else left)
+                if msg is None and spin:
+                    continue
             except Exception as exc:
                 epos.receive_failed(exc)
                 return

@@ -203,3 +203,28 @@ def test_realtime_scheduling_is_taken_when_permitted_and_given_back():
         assert not rt.status.sched_fifo and os.sched_getscheduler(0) == seen["before"]
     with pytest.raises(ValueError):
         RealtimeScheduling(100)
+
+
+def test_a_movement_takes_the_real_time_scheduling_the_process_may_use(tmp_path):
+    """``rt_priority``: the loop's thread, and on ``unix`` the emulator's process, run under
+    SCHED_FIFO when permitted (here the loop then polls for the replies); the log says what
+    the loop got, and the movement is the same movement."""
+    may = probe()
+    cfg = load_config(overrides={**HW, "hardware.interface": "unix", "task.timeout": 0.3})
+    meta = {"mode": "trial", "generation": 0, "individual": 0, "subject": "s",
+            "criterion": cfg.passivity.criterion}
+    subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
+    runs = []
+    for prio in (None, 10):
+        with RigSession(cfg, realtime=True, rt_priority=prio) as session:
+            runs.append(session.movement(0.3, 0.039, tmp_path / f"{prio}.csv", meta,
+                                         subject=subject, rng=[(1, 1, 0)]))
+            child = session.bench.scheduling
+        got = runs[-1].result.scheduling
+        assert got.sched_fifo == (prio is not None and may.sched_fifo)
+        assert child.sched_fifo == got.sched_fifo
+        assert f"# scheduling: {got.describe()}" in (tmp_path / f"{prio}.csv").read_text()
+    normal, fifo = (r.result for r in runs)
+    assert normal.stopped_by == fifo.stopped_by == ""
+    assert normal.n_ticks == fifo.n_ticks
+    np.testing.assert_array_equal(normal.rows["current_cmd"], fifo.rows["current_cmd"])
