@@ -22,6 +22,9 @@ so every run times out) on:
   at ``--rt-priority`` and their memory locked (only with ``--rt-priority``, and only when
   the processes may; :mod:`hardware.realtime`).
 
+First, the floor any bus between two processes of this host has: the round trip of one
+16-byte datagram over a Unix-domain socket to an echoing child process (p50 / p99 [us]).
+
 Printed per run: period jitter ``|period - T|`` p50 / p99 / max [ms], cycles whose work took
 longer than T (overruns), the 99th percentile of the work per cycle [ms] (slot wait excluded),
 incomplete cycles (a reply missed ``hardware.reply_deadline``), cycles. The supervisor only
@@ -40,6 +43,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import socket
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -47,7 +53,7 @@ import numpy as np
 from hardware.busload import CYCLE_FRAMES, bus_load, cycle_bits, frame_bits, max_rate_hz
 from hardware.cia402 import OPERATION_ENABLED, STATUSWORD
 from hardware.loop import run_movement
-from hardware.realtime import probe
+from hardware.realtime import RealtimeScheduling, probe
 from hardware.rig import FLAGS, RigReading, SimRig
 from hardware.session import RigSession
 from hardware.supervisor import FLAG_REASONS, Supervisor
@@ -160,6 +166,33 @@ def _on_bus(cfg, interface: str, rt_priority: int | None, subject):
     return res, timed, sup.counts
 
 
+_ECHO = ("import os, socket, sys\n"
+         "s = socket.socket(fileno=int(sys.argv[1]))\n"
+         "while (d := s.recv(16)):\n"
+         "    s.send(d)\n")
+
+
+def _round_trip_us(n: int = 2000, rt_priority: int | None = None) -> np.ndarray:
+    """Round trips [us] of a 16-byte datagram to an echoing child over a Unix socket pair."""
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    cmd = [sys.executable, "-c", _ECHO, str(b.fileno())]
+    if rt_priority is not None:
+        cmd = ["chrt", "-f", str(rt_priority), *cmd]
+    child = subprocess.Popen(cmd, pass_fds=(b.fileno(),))
+    b.close()
+    out = np.empty(n)
+    with RealtimeScheduling(rt_priority):
+        for i in range(n):
+            t0 = time.perf_counter()
+            a.send(b"x" * 16)
+            a.recv(16)
+            out[i] = time.perf_counter() - t0
+            time.sleep(0.0005)
+    a.close()
+    child.wait(10)
+    return 1e6 * out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="movement at each rate [s]")
@@ -172,6 +205,10 @@ def main() -> None:
           f"({os.cpu_count()} CPUs)")
     rt = probe()
     print(f"real-time scheduling this process may use: {rt.describe(possible=True)}")
+    for prio in (None, args.rt_priority) if args.rt_priority is not None else (None,):
+        rtt = _round_trip_us(rt_priority=prio if rt.sched_fifo else None)
+        print(f"Unix-socket round trip to another process{'' if prio is None else ', FIFO'}: "
+              f"p50 {np.percentile(rtt, 50):.0f} us, p99 {np.percentile(rtt, 99):.0f} us")
     subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
     profiles = []
     for rate in args.rates:
