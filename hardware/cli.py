@@ -3,12 +3,10 @@ point (``wristsim`` never imports ``hardware``).
 
 ``--interface socketcan --channel can0`` talks to the rig; ``--interface virtual`` runs the
 same CAN stack against the emulated rig (an EPOS and an ATI Net CAN emulator backed by the
-simulator) on python-can's virtual bus in this process, ``--interface unix`` against the same
-emulated rig in a child process, over a CAN bus on a Unix-domain socket
-(:mod:`hardware.emulator.process`); on both ``--fault KIND[@SECONDS]`` injects faults.
-On the emulated rig the loop is free-running by default (each tick as soon as all of its
-replies are in: the emulated devices' physics cannot promise an answer within a real-time
-deadline); ``--realtime`` paces it.
+simulator) on python-can's virtual bus in this process, ``--interface unix`` in a child
+process (:mod:`hardware.emulator.process`); there ``--fault KIND[@SECONDS]`` injects faults and
+the loop is free-running by default (each tick as soon as all of its replies are in: the
+emulated physics cannot promise a real-time answer); ``--realtime`` paces it.
 
 Refused as bad input before the bus opens: a ``--log`` that cannot be written (a folder, a
 path under a file, a folder not writable), a ``--fault`` whose onset lies beyond the
@@ -35,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hardware.interfaces import is_emulated
+from hardware.realtime import parse_priority
 from wristsim.cli.common import (
     UsageError,
     add_common_options,
@@ -64,23 +64,6 @@ def _config(args: argparse.Namespace, extra: dict | None = None) -> Config:
     return cfg.with_overrides(changes) if changes else cfg
 
 
-def _rt_priority(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 1 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1-99, got {value}")
-    return value
-
-
-def _emulated(cfg: Config) -> bool:
-    """Whether the session's interface is one of the emulated rig's (virtual, unix)."""
-    from hardware.session import is_emulated
-
-    return is_emulated(cfg)
-
-
 def _faults(args: argparse.Namespace, cfg: Config) -> list:
     from hardware.emulator.faults import parse_fault
 
@@ -88,9 +71,8 @@ def _faults(args: argparse.Namespace, cfg: Config) -> list:
         faults = [parse_fault(text) for text in args.fault or []]
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if faults and not _emulated(cfg):
-        raise UsageError("--fault is injected by the emulated rig: use --interface virtual "
-                         "or unix")
+    if faults and not is_emulated(cfg):
+        raise UsageError("--fault is injected by the emulated rig: use --interface virtual or unix")
     return faults
 
 
@@ -125,7 +107,7 @@ def _trial_log(text: str | None) -> Path:
 
 def _realtime(args: argparse.Namespace, cfg: Config) -> bool:
     """A real rig always runs in real time; the emulated rig only with ``--realtime``."""
-    return not _emulated(cfg) or args.realtime
+    return not is_emulated(cfg) or args.realtime
 
 
 def _prompt(args: argparse.Namespace):
@@ -329,8 +311,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             status = rig.status()
             # a few SYNC cycles with the drive disabled: do the PDOs and replies come back?
             # (the emulated devices are not held to the real-time deadline: see the notes)
-            wait = (hw.reply_deadline * cfg.control.period if not _emulated(cfg)
-                    else 1.0)
+            wait = hw.reply_deadline * cfg.control.period if not is_emulated(cfg) else 1.0
             t_reply = []
             missing = 0
             for k in range(20):
@@ -351,8 +332,7 @@ def cmd_check(args: argparse.Namespace) -> int:
                      "cycles_tried": 20, "cycles_incomplete": missing,
                      "reply_ms_p50": 1e3 * float(np.median(t_reply)),
                      "reply_ms_max": 1e3 * float(np.max(t_reply))}
-    rt = probe()
-    status["realtime"] = rt.as_dict()
+    status["realtime"] = (rt := probe()).as_dict()
     if args.json:
         print(json.dumps(status, indent=2))
         return 0 if missing == 0 else 1
@@ -375,9 +355,7 @@ def cmd_check(args: argparse.Namespace) -> int:
           f"{b['rate_hz']:g} Hz (full at {b['max_rate_hz']:.0f} Hz); {20 - missing}/20 test "
           f"cycles complete, replies in {b['reply_ms_p50']:.2f} ms (max "
           f"{b['reply_ms_max']:.2f} ms)")
-    print(f"real-time scheduling this process may use: {rt.describe(possible=True)}"
-          + ("; rig trial and rig optimize take it with --rt-priority N"
-             if rt.sched_fifo else ""))
+    print(f"real-time scheduling this process may use (--rt-priority): {rt.describe(True)}")
     return 0 if missing == 0 else 1
 
 
@@ -400,10 +378,9 @@ def _movement_options(p: argparse.ArgumentParser) -> None:
                    help="emulated rig: hold the ticks to real time (default there: free-running, "
                    "each tick as soon as its replies are in; a real rig always runs in real "
                    "time)")
-    p.add_argument("--rt-priority", type=_rt_priority, metavar="N",
-                   help="run each movement's loop under SCHED_FIFO at priority N (1-99) with "
-                   "the memory locked, when the process may (rig check says); the log's "
-                   "scheduling line says what it got; default: normal scheduling")
+    p.add_argument("--rt-priority", type=parse_priority, metavar="N",
+                   help="each movement's loop under SCHED_FIFO at priority N (1-99), memory "
+                   "locked, if the process may (rig check says; the log says what it got)")
     p.add_argument("--allow-non-passive", action="store_true",
                    help="let controllers the criterion calls non-passive move the rig")
     p.add_argument("--criterion", choices=CRITERIA,

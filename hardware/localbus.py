@@ -32,10 +32,8 @@ import time
 
 import can
 
-__all__ = ["FRAME", "INTERFACE", "UnixSocketBus", "listen"]
+__all__ = ["FRAME", "UnixSocketBus", "listen"]
 
-#: the interface name of this bus (``hardware.interface``; the emulated rig in a child process)
-INTERFACE = "unix"
 #: SocketCAN's ``struct can_frame``: can_id (with flags), len, 3 bytes padding, data[8]
 FRAME = struct.Struct("=IB3x8s")
 _EFF, _RTR, _ERR = 0x80000000, 0x40000000, 0x20000000

@@ -20,7 +20,7 @@ import resource
 import threading
 from dataclasses import dataclass
 
-__all__ = ["RealtimeScheduling", "RealtimeStatus", "probe"]
+__all__ = ["RealtimeScheduling", "RealtimeStatus", "parse_priority", "probe"]
 
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 
@@ -139,6 +139,19 @@ def probe() -> RealtimeStatus:
     lock_why = _may_lock_memory()
     detail = "; ".join(w for w in (fifo_why, lock_why) if w)
     return RealtimeStatus(not fifo_why, top if not fifo_why else 0, not lock_why, detail)
+
+
+def parse_priority(text: str) -> int:
+    """A SCHED_FIFO priority (1-99) from the command line (an ``argparse`` type)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1-99, got {value}")
+    return value
 
 
 class RealtimeScheduling:

@@ -35,7 +35,7 @@ from hardware.cia402 import (
 )
 from hardware.cycle import CycleBus
 from hardware.epos import DriveSample, EposDriver
-from hardware.localbus import INTERFACE as LOCAL_INTERFACE
+from hardware.interfaces import UNIX
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.sim.subjects import Subjects
@@ -259,8 +259,8 @@ class CanRig:
         # bus to the loop (CycleBus.own waits for the thread to see it is stopped)
         net.NOTIFIER_CYCLE = 0.02
         try:
-            if self._bus is None and hw.interface == LOCAL_INTERFACE:
-                raise ValueError(f"the {LOCAL_INTERFACE!r} interface is the emulated rig in a "
+            if self._bus is None and hw.interface == UNIX:
+                raise ValueError(f"the {UNIX!r} interface is the emulated rig in a "
                                  "child process: a RigSession opens it")
             net.connect(interface=hw.interface, channel=hw.channel, bitrate=hw.bitrate)
         except (OSError, ValueError, ImportError, can.CanError) as exc:

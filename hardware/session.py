@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from hardware.emulator.faults import Fault
-from hardware.localbus import INTERFACE as LOCAL_INTERFACE
+from hardware.interfaces import UNIX, is_emulated
 from hardware.loop import MovementResult, benchmark_note, check_gains, is_benchmark, run_movement
 from hardware.rig import FLAGS, CanRig
 from wristsim.config import Config
@@ -29,17 +29,7 @@ from wristsim.riglogs.format import MovementLog
 from wristsim.riglogs.writer import write_movement_log
 from wristsim.sim.subjects import Subjects
 
-__all__ = ["EMULATED_INTERFACES", "MovementRun", "RigSession", "is_emulated",
-           "stop_latency_periods"]
-
-#: the interfaces on which the emulated rig answers: in this process, or in a child process
-EMULATED_INTERFACES = ("virtual", LOCAL_INTERFACE)
-
-
-def is_emulated(cfg: Config) -> bool:
-    """Whether ``hardware.interface`` is one of the emulated rig's
-    (:data:`EMULATED_INTERFACES`)."""
-    return cfg.hardware.interface in EMULATED_INTERFACES
+__all__ = ["MovementRun", "RigSession", "stop_latency_periods"]
 
 
 def _meta_text(v: object) -> str:
@@ -84,7 +74,7 @@ class RigSession:
     ----------
     cfg : Config
     faults : sequence of Fault
-        Injected by the emulated rig (:data:`EMULATED_INTERFACES` only).
+        Injected by the emulated rig (:data:`hardware.interfaces.EMULATED_INTERFACES`).
     realtime : bool
         Pace the loop to ``control.rate_hz`` (always on a real rig); False lets the emulated
         rig run as fast as it can (every tick still waits for all of its replies).
@@ -101,12 +91,12 @@ class RigSession:
         self.emulated = is_emulated(cfg)
         if faults and not self.emulated:
             raise ValueError("--fault is injected by the emulated rig: use --interface virtual "
-                             f"or {LOCAL_INTERFACE}")
+                             f"or {UNIX}")
         if not self.emulated and not realtime:
             raise ValueError("a real rig always runs paced to real time")
         self.bench = None
         bus = None
-        if cfg.hardware.interface == LOCAL_INTERFACE:
+        if cfg.hardware.interface == UNIX:
             from hardware.emulator.process import EmulatorProcess
 
             self.bench = EmulatorProcess(cfg, list(faults), rt_priority=rt_priority)

@@ -214,7 +214,7 @@ def test_a_rig_host_needs_neither_mujoco_nor_rerun():
         "import hardware.loop, hardware.rig, hardware.epos, hardware.ati, hardware.supervisor\n"
         "import hardware.evaluator, hardware.session, hardware.optimize, hardware.cli\n"
         "import hardware.emulator, optim.protocol, optim.runner, optim.ledger\n"
-        "import hardware.cycle, hardware.localbus, hardware.realtime\n"
+        "import hardware.cycle, hardware.localbus, hardware.realtime, hardware.interfaces\n"
         "import hardware.emulator.process\n"
         "from wristsim.tick import closed_loop\n"
         "print('ok')\n")
