@@ -70,6 +70,7 @@ class RealtimeStatus:
         return ", ".join(parts) + (f" ({self.detail})" if self.detail else "")
 
     def as_dict(self) -> dict:
+        """The attributes as a dict (``rig check --json``)."""
         return {"sched_fifo": self.sched_fifo, "priority": self.priority,
                 "memory_locked": self.memory_locked, "detail": self.detail}
 

@@ -99,6 +99,9 @@ def test_rig_check_reports_both_devices_without_motion(capsys, interface):
     assert s["sensor"]["counts_per_torque"] == 8000 and len(s["sensor"]["bias_counts"]) == 6
     assert s["bus"]["cycles_incomplete"] == 0
     assert 0.2 < s["bus"]["load"] < 0.3                                 # 100 Hz, 250 kbit/s
+    from hardware.realtime import probe  # what this process may use, reported
+
+    assert s["realtime"] == probe().as_dict()
 
 
 @pytest.mark.parametrize("interface", INTERFACES)
