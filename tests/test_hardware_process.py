@@ -216,7 +216,9 @@ def test_a_movement_takes_the_real_time_scheduling_the_process_may_use(tmp_path)
     subject = sample_subjects(np.random.default_rng(1), 1, "healthy")
     runs = []
     for prio in (None, 10):
-        with RigSession(cfg, realtime=True, rt_priority=prio) as session:
+        # free-running (the replies' deadline is then 1 s): a loaded host cannot make a
+        # normally scheduled run miss a real-time deadline and so change the movement
+        with RigSession(cfg, realtime=False, rt_priority=prio) as session:
             runs.append(session.movement(0.3, 0.039, tmp_path / f"{prio}.csv", meta,
                                          subject=subject, rng=[(1, 1, 0)]))
             child = session.bench.scheduling
