@@ -1,9 +1,11 @@
 """A session on the rig: the bus opened once, then one movement after another.
 
-:class:`RigSession` opens the CAN rig (and, on the ``virtual`` interface, the emulated rig
-that answers it), runs movements (:func:`hardware.loop.run_movement`), writes each one's CSV
-(:func:`wristsim.riglogs.writer.write_movement_log`: the format the project's log reader reads) and
-measures how many periods a stop took on the bus. The rig evaluator
+:class:`RigSession` opens the CAN rig (and, on an emulated interface, the emulated rig that
+answers it: ``virtual``, in this process on python-can's virtual bus; ``unix``, in a child
+process on a bus between the two, :mod:`hardware.emulator.process`), runs movements
+(:func:`hardware.loop.run_movement`), writes each one's CSV
+(:func:`wristsim.riglogs.writer.write_movement_log`: the format the project's log reader
+reads) and measures how many periods a stop took on the bus. The rig evaluator
 (:mod:`hardware.evaluator`) and ``wristsim rig optimize`` (:mod:`hardware.optimize`) run
 their movements through it.
 """
@@ -18,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from hardware.emulator.faults import Fault
+from hardware.interfaces import UNIX, is_emulated
 from hardware.loop import MovementResult, benchmark_note, check_gains, is_benchmark, run_movement
-from hardware.rig import FLAGS, CanRig, SimRig
+from hardware.rig import FLAGS, CanRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
 from wristsim.riglogs.format import MovementLog
@@ -71,26 +74,38 @@ class RigSession:
     ----------
     cfg : Config
     faults : sequence of Fault
-        Injected by the emulated rig (``hardware.interface = "virtual"`` only).
+        Injected by the emulated rig (:data:`hardware.interfaces.EMULATED_INTERFACES`).
     realtime : bool
         Pace the loop to ``control.rate_hz`` (always on a real rig); False lets the emulated
         rig run as fast as it can (every tick still waits for all of its replies).
+    rt_priority : int, optional
+        Run each movement's loop under ``SCHED_FIFO`` at this priority, memory locked, when
+        the process may (:class:`hardware.realtime.RealtimeScheduling`; what it got goes into
+        the log's ``scheduling``); on ``unix`` the emulated rig's process too. None: normal
+        scheduling.
     """
 
-    def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True
-                 ) -> None:
-        self.cfg, self.realtime = cfg, realtime
-        self.emulated = cfg.hardware.interface == "virtual"
+    def __init__(self, cfg: Config, faults: Sequence[Fault] = (), realtime: bool = True, *,
+                 rt_priority: int | None = None) -> None:
+        self.cfg, self.realtime, self.rt_priority = cfg, realtime, rt_priority
+        self.emulated = is_emulated(cfg)
         if faults and not self.emulated:
-            raise ValueError("--fault is injected by the emulated rig: use --interface virtual")
+            raise ValueError("--fault is injected by the emulated rig: use --interface virtual "
+                             f"or {UNIX}")
         if not self.emulated and not realtime:
             raise ValueError("a real rig always runs paced to real time")
         self.bench = None
-        if self.emulated:
+        bus = None
+        if cfg.hardware.interface == UNIX:
+            from hardware.emulator.process import EmulatorProcess
+
+            self.bench = EmulatorProcess(cfg, list(faults), rt_priority=rt_priority)
+            bus = self.bench.bus
+        elif self.emulated:
             from hardware.emulator import EmulatedRig
 
             self.bench = EmulatedRig(cfg, list(faults))
-        self.rig = CanRig(cfg)
+        self.rig = CanRig(cfg, bus=bus)
         try:
             self.rig.open()
         except BaseException:
@@ -133,18 +148,18 @@ class RigSession:
         if self.bench is not None:
             if subject is None or rng is None:
                 raise ValueError("the emulated rig needs the simulated subject and its seed")
-            self.bench.attach(SimRig(cfg, subject, rng, gains=(B, K)))
-            start_tick = self.bench.session_tick + 1
+            start_tick = self.bench.start_movement(subject, rng, gains=(B, K))
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
-                           allow_non_passive=allow_non_passive, passivity_margin=m)
+                           allow_non_passive=allow_non_passive, passivity_margin=m,
+                           rt_priority=self.rt_priority)
         latency = None
         if self.bench is not None:
             self.rig.angle_now()     # an SDO round trip: the emulator has seen every frame
         if res.stopped_by:
             if self.bench is not None:
                 onset = start_tick + (res.stop_tick or 0)
-                for kind, tick in self.bench.faults.started.items():
+                for kind, tick in self.bench.fault_onsets().items():
                     if kind != "heartbeat-loss" and tick >= start_tick:
                         onset = min(onset, tick)
                 cmds = self.bench.recorder.current_commands(cfg.hardware.epos_node_id)
@@ -160,6 +175,7 @@ class RigSession:
                 "paced": "realtime" if self.realtime else "free-running",
                 "margin": m, "stop_latency_periods": latency,
                 "jitter_p99 [ms]": 1000.0 * res.timing.jitter_p99,
+                "scheduling": res.scheduling.describe(),
                 "overruns": res.timing.overruns,
                 "flag bits": " ".join(f"{name}={bit}" for name, bit in FLAGS.items())}
         write_movement_log(log, MovementLog(
