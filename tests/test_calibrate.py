@@ -170,3 +170,30 @@ def test_predict_gains_is_silent_unless_given_progress(truth, capsys):
     again = predict_gains(cfg, [0.5], [1.0], pop, n_subjects=10, chunk=6)
     assert capsys.readouterr() == ("", "")
     assert again.tau_rms.tolist() == pred.tau_rms.tolist()
+
+
+def test_under_drawn_targets_the_targets_carry_the_scatter(truth, tmp_path):
+    """With the game's drawn targets (task.target_spread > 0) the calibrated population gets
+    no aim scatter (the logged plateaus' scatter is the targets'), the task's centres and
+    spread are scaled by s_a together, and a base population's mechanism parameters (here the
+    impedance adaptation) pass through unchanged."""
+    cfg, _, logs, who = truth
+    base = tmp_path / "base.toml"
+    text = (MODELS_DIR / "populations" / "healthy.toml").read_text()
+    base.write_text(text + '\n[parameters.settled_cocontraction]\ndistribution = "constant"'
+                    '\nvalue = 0.4\n')
+    game = cfg.with_overrides({"task.target_spread": 0.05, "task.hold_rule": "gauge"})
+    result = calibrate(game, logs, who, base=str(base), n_subjects=4, n_movements=3, seed=1,
+                       max_iterations=2)
+    assert result.parameters["aim_scatter"] == {"distribution": "constant", "value": 0.0}
+    assert result.parameters["settled_cocontraction"] == {"distribution": "constant",
+                                                          "value": 0.4}
+    s_a = result.scales["s_a"]
+    t = game.task
+    assert result.task == pytest.approx({"target_flexion": s_a * t.target_flexion,
+                                         "target_extension": s_a * t.target_extension,
+                                         "target_spread": s_a * 0.05}, rel=1e-12)
+    fixed = calibrate(cfg, logs, who, base=str(base), n_subjects=4, n_movements=3, seed=1,
+                      max_iterations=1)
+    assert fixed.parameters["aim_scatter"]["value"] > 0       # fixed targets: the aim scatters
+    assert "target_spread" not in fixed.task
