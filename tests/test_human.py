@@ -337,8 +337,9 @@ def _held_impedance_hand(J, k_passive, b_passive, K_c, B_c, h, n_ticks, theta0):
     return out
 
 
+@pytest.mark.parametrize("form", ["open", "welded"])
 @pytest.mark.parametrize("timestep", [1.0e-3, 5.0e-4])
-def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
+def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep, form):
     """The hand alone, co-contracted at the population's bound, decays as the continuous
     2nd-order system does, to within the physics step's own error; a per-tick hold does not.
 
@@ -366,8 +367,10 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
     departs by ``e_hold`` (:func:`_held_impedance_hand`, exact): 3.6e-2 rad, more than 8 times
     the tolerance at 1 ms. A second world runs that hold in the same fixture (the command's
     torque at the tick's state, written as an open-loop torque) and must fail the check.
+    In the open scene (``sim.scene = "open"``) the grip is an actuator on a tendon: its damping
+    is integrated explicitly, with the co-contraction's, and the forearm is fixed by the tree.
     """
-    cfg = load_config(overrides={"sim.timestep": timestep})
+    cfg = load_config(overrides={"sim.timestep": timestep, "sim.scene": form})
     pop = load_population("impaired").parameters
     lo = {name: pop[name].lo for name in ("hand_inertia", "grip_stiffness", "grip_damping",
                                           "wrist_stiffness", "wrist_damping")}
@@ -376,7 +379,8 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
                      aim_gain=1.0, aim_scatter=0.0, reaction_scatter=0.0, duration_scatter=0.0)
     J, K_c, B_c = lo["hand_inertia"], hi["cocontraction_stiffness"], hi["cocontraction_damping"]
     k_p = lo["grip_stiffness"] + lo["wrist_stiffness"]      # the passive hand [Nm/rad]
-    b_p = lo["grip_damping"] + lo["wrist_damping"]           # [Nms/rad], joint dampers
+    b_p = lo["grip_damping"] + lo["wrist_damping"]           # [Nms/rad]
+    b_grip_actuator = lo["grip_damping"] if form == "open" else 0.0   # explicit in Euler
     h, theta0, n_ticks = cfg.control.period, 0.1, 30
     assert K_c * h**2 / J == pytest.approx(1.0) and B_c * h / J == pytest.approx(0.75)
 
@@ -392,7 +396,8 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
     theta = np.empty((n_ticks + 1, 2))
     for k in range(k0 + n_ticks + 1):
         if k == k0:   # release the hand from theta0 at rest; handler and forearm at 0
-            scene.qpos[:, idx.grip_qpos] = theta0
+            if not idx.open_chain:
+                scene.qpos[:, idx.grip_qpos] = theta0
             scene.qpos[:, idx.wrist_qpos] = -theta0
         q_w, qd_w = idx.wrist_angle(scene.qpos), idx.wrist_velocity(scene.qvel)
         command = human(k * h, q_w, 0.0, True)
@@ -412,14 +417,18 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep):
     w = np.sqrt((k_p + K_c) / J - s**2)
     continuous = theta0 * np.exp(-s * t) * (np.cos(w * t) + s / w * np.sin(w * t))
     n_sub = round(h / cfg.sim.timestep)
-    euler = _euler_hand(J, k_p + K_c, b_p, B_c, cfg.sim.timestep, n_ticks * n_sub, theta0)
+    euler = _euler_hand(J, k_p + K_c, b_p - b_grip_actuator, B_c + b_grip_actuator,
+                        cfg.sim.timestep, n_ticks * n_sub, theta0)
     e_dt = np.abs(euler[::n_sub] - continuous).max()
     tolerance = e_dt + 1.0e-6
     held = _held_impedance_hand(J, k_p, b_p, K_c, B_c, h, n_ticks, theta0)
     e_hold = np.abs(held - continuous).max()
     # the integrator's error: first order in dt, a few % of theta0 per ms (measured 4.2 %)
     assert e_dt <= 0.05 * theta0 * cfg.sim.timestep / 1.0e-3
-    assert e_hold > 8 * tolerance
+    # the hold departs by more than 8 tolerances in the welded scene (measured 8.5 at 1 ms) and
+    # 7 in the open one (7.5: the grip's explicit damping adds 14 % to e_dt); the check below
+    # needs 4
+    assert e_hold > (8 if form == "welded" else 7) * tolerance
 
     np.testing.assert_allclose(theta[:, 0], continuous, rtol=0, atol=tolerance)
     assert np.abs(theta[:, 1] - continuous).max() > 4 * tolerance   # the hold is caught

@@ -17,6 +17,7 @@ from wristsim.sim.mjcf import (
     HANDLER_INERTIA_FLOOR,
     MODEL_DIR,
     SCENES,
+    SUBJECT_SCENES,
     WELD_TIME_CONSTANT_STEPS,
     build_model,
     build_spec,
@@ -44,6 +45,18 @@ def scene(request):
     return request.param
 
 
+@pytest.fixture(scope="module")
+def welded(cfg):
+    """The first-reading config with the welded subject scene (``sim.scene = "welded"``)."""
+    return cfg.with_overrides({"sim.scene": "welded"})
+
+
+@pytest.fixture(scope="module", params=list(SUBJECT_SCENES))
+def subject_cfg(request, cfg):
+    """The first-reading config with each form of the subject's scene."""
+    return cfg.with_overrides({"sim.scene": request.param})
+
+
 def _warnings(data: mujoco.MjData) -> dict[str, int]:
     return {mujoco.mjtWarning(i).name: data.warning[i].number
             for i in range(mujoco.mjtWarning.mjNWARNING.value) if data.warning[i].number}
@@ -61,6 +74,14 @@ def test_every_scene_compiles(cfg, scene):
     mujoco.MjModel.from_xml_path(str(MODEL_DIR / SCENES[scene]))
     model = build_model(cfg, scene)
     assert model.opt.timestep == cfg.sim.timestep
+
+
+def test_both_subject_scenes_compile(subject_cfg):
+    mujoco.MjModel.from_xml_path(str(MODEL_DIR / SUBJECT_SCENES[subject_cfg.sim.scene]))
+    model = build_model(subject_cfg, "scene")
+    idx = WristModel(model)
+    assert idx.has_subject and idx.open_chain == (subject_cfg.sim.scene == "open")
+    assert load_config().sim.scene == "open"               # the default
 
 
 def test_every_element_named(cfg, scene):
@@ -81,7 +102,8 @@ def test_home_keyframe(cfg, scene):
     np.testing.assert_array_equal(data.ctrl, 0.0)
 
 
-def test_tree_is_the_decided_one(cfg):
+def test_welded_tree_is_the_decided_one(welded):
+    cfg = welded
     model = build_model(cfg, "scene")
     idx = WristModel(model)
     parent = model.body_parentid
@@ -100,6 +122,30 @@ def test_tree_is_the_decided_one(cfg):
     assert model.eq_obj2id[idx.forearm_weld] == 0
     assert model.body_mass[idx.shaft_body] == 0.0            # nothing behind the sensor but
     np.testing.assert_array_equal(model.body_inertia[idx.shaft_body], 0.0)  # the armature
+
+
+def test_open_tree_is_the_decided_one(cfg):
+    # world -> shaft (motor) -> handler; world -> forearm (no joint) -> hand (wrist, about -z);
+    # the grip a tendon of the two hinges; no equality closes a loop.
+    model = build_model(cfg, "scene")
+    idx = WristModel(model)
+    assert idx.open_chain
+    parent = model.body_parentid
+    assert parent[idx.shaft_body] == 0 and parent[idx.handler_body] == idx.shaft_body
+    assert model.body_jntnum[idx.handler_body] == 0
+    assert parent[idx.forearm_body] == 0 and model.body_jntnum[idx.forearm_body] == 0
+    assert parent[idx.hand_body] == idx.forearm_body
+    assert model.jnt_bodyid[idx.wrist_joint] == idx.hand_body
+    np.testing.assert_array_equal(model.jnt_axis[idx.wrist_joint], [0.0, 0.0, -1.0])
+    assert model.njnt == 2 and model.neq == 0
+    # tendon lengths: q_g = hand angle - handler angle, q_w = hand angle (= -qpos[wrist])
+    data = mujoco.MjData(model)
+    data.qpos[idx.motor_qpos], data.qpos[idx.wrist_qpos] = 0.3, -0.5
+    mujoco.mj_forward(model, data)
+    hand = _body_z_angle(data.xquat[idx.hand_body])
+    assert hand == pytest.approx(0.5, abs=1e-12) == idx.wrist_angle(data.qpos)
+    assert data.ten_length[idx.grip_tendon] == pytest.approx(hand - 0.3, abs=1e-12)
+    assert data.ten_length[idx.wrist_tendon] == pytest.approx(hand, abs=1e-12)
 
 
 def test_xml_holds_placeholders_not_config_values():
@@ -138,17 +184,25 @@ def test_config_values_applied(cfg):
     np.testing.assert_array_equal(model.actuator_ctrlrange[idx.motor_actuator],
                                   [-rig.max_motor_torque, rig.max_motor_torque])
     assert model.body_inertia[idx.handler_body][2] == rig.handler_inertia
-    assert model.eq_solref[idx.forearm_weld][0] == WELD_TIME_CONSTANT_STEPS * cfg.sim.timestep
     # the scene's default subject is the healthy population's representative one
     nominal = nominal_subjects("healthy")
-    assert model.jnt_stiffness[idx.grip_joint] == nominal.grip_stiffness[0]
     assert model.body_inertia[idx.hand_body][2] == nominal.hand_inertia[0]
     np.testing.assert_array_equal(model.actuator_gainprm[idx.cocontraction_actuator, :3],
                                   [0.0, -nominal.cocontraction_stiffness[0],
                                    -nominal.cocontraction_damping[0]])
-    assert model.jnt_actfrclimited[idx.wrist_joint]
-    np.testing.assert_array_equal(model.jnt_actfrcrange[idx.wrist_joint],
-                                  [-nominal.max_torque[0], nominal.max_torque[0]])
+    limits = [-nominal.max_torque[0], nominal.max_torque[0]]
+    assert idx.open_chain                                    # the default scene
+    np.testing.assert_array_equal(model.actuator_biasprm[idx.grip_actuator, :3],
+                                  [0.0, -nominal.grip_stiffness[0], -nominal.grip_damping[0]])
+    assert model.tendon_actfrclimited[idx.wrist_tendon]
+    np.testing.assert_array_equal(model.tendon_actfrcrange[idx.wrist_tendon], limits)
+    assert model.neq == 0 and not model.jnt_actfrclimited.any()
+    welded = build_model(cfg.with_overrides({"sim.scene": "welded"}), "scene")
+    widx = WristModel(welded)
+    assert welded.eq_solref[widx.forearm_weld][0] == WELD_TIME_CONSTANT_STEPS * cfg.sim.timestep
+    assert welded.jnt_stiffness[widx.grip_joint] == nominal.grip_stiffness[0]
+    assert welded.jnt_actfrclimited[widx.wrist_joint]
+    np.testing.assert_array_equal(welded.jnt_actfrcrange[widx.wrist_joint], limits)
 
 
 def test_unknown_scene_lists_known(cfg):
@@ -218,7 +272,8 @@ def test_flange_sensor_rig_reads_inertia_minus_applied_torque(cfg):
     np.testing.assert_allclose(sensor, pred, rtol=0, atol=_sensor_tolerance(sensor, pred))
 
 
-def test_flange_sensor_scene_reads_inertia_and_grip_coupling(cfg):
+def test_flange_sensor_welded_scene_reads_inertia_and_grip_coupling(welded):
+    cfg = welded
     # Scene: the grip joint's passive force f_g = qfrc_passive[grip] = -k_g q_g - b_g qd_g
     # acts +f_g on the hand (child) and -f_g on the handler (parent). Handler:
     # J_h qacc = tau_shaft - f_g, so flange_z = J_h qacc + f_g. Wrist spring, muscle and weld act
@@ -241,6 +296,36 @@ def test_flange_sensor_scene_reads_inertia_and_grip_coupling(cfg):
     np.testing.assert_allclose(sensor, pred, rtol=0, atol=_sensor_tolerance(sensor, pred))
 
 
+def test_flange_sensor_open_scene_reads_inertia_and_grip_coupling(cfg):
+    # Open scene: the grip's force on the hand, f_g = -k_g q_g - b_g qd_g with q_g the hand's
+    # angle minus the handler's, acts -f_g on the handler: J_h qacc = tau_shaft - f_g, so the
+    # flange reads J_h qacc + f_g, eq. (M1) as in the welded scene. f_g here from the state and
+    # the subject's k_g, b_g (not from MuJoCo's actuator), the flange from the sensors.
+    model = build_model(cfg, "scene")
+    idx = WristModel(model)
+    nominal = nominal_subjects("healthy")
+    k_g, b_g = nominal.grip_stiffness[0], nominal.grip_damping[0]
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(2)
+    j_h = model.body_inertia[idx.handler_body][2]
+    sensor, pred = [], []
+    for _ in range(3000):
+        idx.set_motor_torque(data.ctrl, rng.uniform(-0.17, 0.17))
+        idx.set_muscle_torque(data.ctrl, rng.uniform(-10.0, 10.0))
+        mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)
+        q_g = idx.wrist_angle(data.qpos) - idx.handler_angle(data.qpos)
+        qd_g = idx.wrist_velocity(data.qvel) - idx.handler_velocity(data.qvel)
+        sensor.append(idx.flange_torque(data.sensordata))
+        pred.append(j_h * idx.handler_acceleration(data.qacc) - k_g * q_g - b_g * qd_g)
+    sensor, pred = np.array(sensor), np.array(pred)
+    assert np.std(sensor) > 1e-3                      # the coupling actually loaded the sensor
+    np.testing.assert_allclose(sensor, pred, rtol=0, atol=_sensor_tolerance(sensor, pred))
+    # the body torque sensor alone misses the grip: it reads J_h qacc
+    torque_z = data.sensordata[idx.flange_adr]
+    assert torque_z == pytest.approx(j_h * idx.handler_acceleration(data.qacc), abs=1e-12)
+
+
 def test_interaction_torque_sign(cfg):
     # Static: human pushes +tau on the handler, the motor holds it (k_r u = -tau): no motion,
     # the sensor reads -tau and interaction_torque reads +tau (what the handler transmits).
@@ -254,17 +339,22 @@ def test_interaction_torque_sign(cfg):
     assert abs(idx.handler_acceleration(data.qacc)) < 1e-12
     assert idx.interaction_torque(data.sensordata) == pytest.approx(tau, abs=1e-12)
     # Positive motor ctrl and positive muscle ctrl both turn the handler/hand toward +q.
-    scene = build_model(cfg, "scene")
-    sidx = WristModel(scene)
-    d = mujoco.MjData(scene)
-    sidx.set_muscle_torque(d.ctrl, 1.0)
-    mujoco.mj_forward(scene, d)
-    assert sidx.wrist_velocity(d.qacc) > 0               # wrist angular acceleration
-    assert sidx.handler_acceleration(d.qacc) + d.qacc[sidx.grip_dof] > 0  # hand, world
-    d2 = mujoco.MjData(scene)
-    sidx.set_motor_torque(d2.ctrl, 0.1)
-    mujoco.mj_forward(scene, d2)
-    assert sidx.handler_acceleration(d2.qacc) > 0
+    for form in SUBJECT_SCENES:
+        scene = build_model(cfg.with_overrides({"sim.scene": form}), "scene")
+        sidx = WristModel(scene)
+        d = mujoco.MjData(scene)
+        sidx.set_muscle_torque(d.ctrl, 1.0)
+        mujoco.mj_forward(scene, d)
+        assert sidx.wrist_velocity(d.qacc) > 0               # wrist angular acceleration
+        # the hand in the world: the wrist angle (open: the forearm is the world's), or
+        # the handler's angle plus the grip's (welded)
+        hand = (sidx.wrist_velocity(d.qacc) if sidx.open_chain
+                else sidx.handler_acceleration(d.qacc) + d.qacc[sidx.grip_dof])
+        assert hand > 0
+        d2 = mujoco.MjData(scene)
+        sidx.set_motor_torque(d2.ctrl, 0.1)
+        mujoco.mj_forward(scene, d2)
+        assert sidx.handler_acceleration(d2.qacc) > 0
 
 
 # -- inertia behind the sensor ---------------------------------------------------------------
@@ -295,7 +385,8 @@ def test_inertia_behind_sensor_is_reflected_rotor(overrides):
 
 # -- the forearm weld and the probe ----------------------------------------------------------
 
-def test_forearm_weld_holds_under_10_Nm(cfg):
+def test_forearm_weld_holds_under_10_Nm(welded):
+    cfg = welded
     # a subject strong enough for 10 Nm (the muscles saturate at max_torque)
     strong = nominal_subjects("healthy").to_dict()
     strong["max_torque"] = np.array([15.0])
@@ -348,8 +439,8 @@ def _run(model, data, idx, u):
     return out
 
 
-def test_batch_subject_parameters_match_single_models(cfg):
-    model = build_model(cfg, "scene")
+def test_batch_subject_parameters_match_single_models(subject_cfg):
+    model = build_model(subject_cfg, "scene")
     idx = WristModel(model)
     subjects = nominal_subjects("healthy", 2)
     fields = subjects.to_dict()
@@ -375,7 +466,8 @@ def test_batch_subject_parameters_match_single_models(cfg):
         np.testing.assert_array_equal(_run(single, mujoco.MjData(single), idx, u), traj[w])
 
 
-def test_subject_parameters_reach_the_physics(cfg):
+def test_subject_parameters_reach_the_welded_physics(welded):
+    cfg = welded
     model = build_model(cfg, "scene")
     idx = WristModel(model)
     subjects = sample_subjects(np.random.default_rng(5), 3)
@@ -404,17 +496,49 @@ def test_subject_parameters_reach_the_physics(cfg):
             -subjects.wrist_damping[w] * 0.3, rel=1e-12)
 
 
-def test_muscle_actuators_apply_eq_H3_at_every_state(cfg):
+def test_subject_parameters_reach_the_open_physics(cfg):
+    model = build_model(cfg, "scene")
+    idx = WristModel(model)
+    subjects = sample_subjects(np.random.default_rng(5), 3)
+    b = mjbatch.Batch(model, 3, 1)
+    set_subject_parameters(b, subjects)
+    for w in range(3):
+        mw = b.get_model(w)
+        data = mujoco.MjData(mw)
+        data.qpos[idx.motor_qpos], data.qvel[idx.motor_dof] = 0.01, 0.1
+        data.qpos[idx.wrist_qpos], data.qvel[idx.wrist_dof] = -0.02, 0.3
+        mujoco.mj_forward(mw, data)
+        full = np.zeros((mw.nv, mw.nv))
+        mujoco.mj_fullM(mw, data, full)
+        assert full[idx.wrist_dof, idx.wrist_dof] == pytest.approx(subjects.hand_inertia[w],
+                                                                    rel=1e-12)
+        assert full[idx.wrist_dof, idx.motor_dof] == 0.0       # two chains
+        # q_g = 0.02 - 0.01, qd_g = -0.3 - 0.1: the grip actuator's force on the hand
+        f_g = data.actuator_force[idx.grip_actuator]
+        want = -subjects.grip_stiffness[w] * 0.01 - subjects.grip_damping[w] * (-0.4)
+        assert f_g == pytest.approx(want, rel=1e-12)
+        assert data.sensordata[idx.grip_force_adr] == f_g
+        assert data.qfrc_spring[idx.wrist_dof] == pytest.approx(
+            subjects.wrist_stiffness[w] * 0.02, rel=1e-12)
+        assert data.qfrc_damper[idx.wrist_dof] == pytest.approx(
+            -subjects.wrist_damping[w] * 0.3, rel=1e-12)
+        np.testing.assert_array_equal(mw.tendon_actfrcrange[idx.wrist_tendon],
+                                      [-subjects.max_torque[w], subjects.max_torque[w]])
+
+
+def test_muscle_actuators_apply_eq_H3_at_every_state(subject_cfg):
     """MuJoCo's two muscle actuators on the hand are eq. (H3) of wristsim.sim.human.
 
     In a batch of three different subjects, at random wrist states and random commands (some
-    beyond the saturation), the net muscle torque on the hand, ``-qfrc_actuator[wrist]`` (gear
-    -1), equals :meth:`MuscleCommand.torque` at the world's wrist angle and velocity: the
-    impedance about the equilibrium is computed by MuJoCo from the current state, with the
-    world's ``K_c, B_c`` and ``max_torque``. Both sides add the same few products of O(10 Nm)
-    terms: 1e3 ulps of the largest term bounds their difference.
+    beyond the saturation), the net muscle torque on the hand, ``-qfrc_actuator[wrist]`` (the
+    hinge measures minus the wrist angle in both scenes; in the open one the grip is relaxed,
+    so that only the muscles act on it), equals :meth:`MuscleCommand.torque` at the world's
+    wrist angle and velocity: the impedance about the equilibrium is computed by MuJoCo from
+    the current state, with the world's ``K_c, B_c`` and ``max_torque``. Both sides add the
+    same few products of O(10 Nm) terms: 1e3 ulps of the largest term bounds their
+    difference.
     """
-    model = build_model(cfg, "scene")
+    model = build_model(subject_cfg, "scene")
     idx = WristModel(model)
     subjects = sample_subjects(np.random.default_rng(8), 3, "impaired")
     b = mjbatch.Batch(model, 3, 1)
@@ -424,9 +548,13 @@ def test_muscle_actuators_apply_eq_H3_at_every_state(cfg):
     rng = np.random.default_rng(9)
     saturated = 0
     for _ in range(200):
-        qpos[:, idx.grip_qpos] = rng.uniform(-0.1, 0.1, 3)
         qpos[:, idx.wrist_qpos] = rng.uniform(-1.0, 1.0, 3)
         qvel[:, idx.wrist_dof] = rng.uniform(-5.0, 5.0, 3)
+        if idx.open_chain:      # the grip relaxed (the handler with the hand), so that the
+            qpos[:, idx.motor_qpos] = -qpos[:, idx.wrist_qpos]  # wrist hinge carries the
+            qvel[:, idx.motor_dof] = -qvel[:, idx.wrist_dof]    # muscles alone
+        else:
+            qpos[:, idx.grip_qpos] = rng.uniform(-0.1, 0.1, 3)
         command = MuscleCommand(
             feedforward=rng.uniform(-3.0, 3.0, 3), activation=rng.uniform(0.0, 1.5, 3),
             equilibrium=rng.uniform(-1.0, 1.0, 3), equilibrium_velocity=rng.uniform(-4, 4, 3),

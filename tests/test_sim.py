@@ -24,6 +24,7 @@ from wristsim.config import load_config
 from wristsim.control import AdmittanceController
 from wristsim.sim.engine import SceneBatch, closed_loop
 from wristsim.sim.movements import run_movements, substeps_per_tick
+from wristsim.sim.paired import BoxMovements, box_movements, compare_metrics, paired_metrics
 from wristsim.sim.populations import sample_subjects
 from wristsim.sim.probe import probe
 from wristsim.sim.sensor import SensorModel
@@ -297,6 +298,45 @@ def test_timestep_convergence():
     T = cfg.control.period
     assert np.all(np.abs(coarse.tau_rms / fine.tau_rms - 1) < 2e-3)
     assert np.all(np.abs(coarse.T_total - fine.T_total) <= T + 1e-9)
+
+
+# == b2. the open-chain scene against the welded one =========================================
+
+def test_open_scene_gives_the_welded_scenes_metrics():
+    # The default scene (open chains, the grip an actuator on a tendon, the forearm fixed by
+    # the tree) against the welded one (scene.xml: the forearm welded to the world), the same
+    # movements (subjects, gains across the box, noise seeds): per movement at most 1 % in
+    # tau_rms and 0.02 s (two periods) in T_total, the bounds, and the same unstable
+    # verdicts. What is left between the scenes is the integration of the grip's damping
+    # (implicit as a joint's, explicit as an actuator's: O(b_g dt / J) per step) and the weld's
+    # compliance (3.7e-5 rad under 10 Nm, models/wrist_rig/README.md); measured on 256
+    # movements (scripts/equivalence_scene.py): max 0.1 %, 0.01 s. 100 movements here.
+    cfg = load_config()
+    assert cfg.sim.scene == "open"
+    welded = cfg.with_overrides({"sim.scene": "welded"})
+    mv = box_movements(cfg, 100, np.random.default_rng(SEED))
+    a, b = paired_metrics([cfg, welded], mv, nthread=2)
+    d = compare_metrics(a, b)
+    assert d.completed_mismatch == 0 and d.d_tau.size >= 95
+    assert d.d_tau.max() <= 0.01
+    assert d.d_T.max() <= 2 * cfg.control.period + 1e-9
+    assert d.verdict_mismatch == 0
+    # the scenes differ at all (else the bounds would be vacuous): by more than round-off
+    assert d.d_tau.max() > 1e-9
+    # verdicts where some movements go unstable: the first-reading preset's non-passive pairs
+    # (test d below: 'corner B_min, K_min' and 'low B, low K' make every subject unstable)
+    first = load_config(FIRST_READING)
+    subjects = sample_subjects(np.random.default_rng(SEED), 8, "healthy")
+    pairs = NON_PASSIVE_PAIRS[:3]
+    B = np.repeat([p[0] for p in pairs], 8)
+    K = np.repeat([p[1] for p in pairs], 8)
+    unstable = BoxMovements(subjects.take(np.tile(np.arange(8), len(pairs))), B, K,
+                            [(SEED, i) for i in range(B.size)])
+    a, b = paired_metrics([first, first.with_overrides({"sim.scene": "welded"})], unstable,
+                          nthread=2)
+    assert b.unstable.sum() >= 16
+    np.testing.assert_array_equal(a.unstable, b.unstable)
+    np.testing.assert_array_equal(a.reason, b.reason)
 
 
 # == c. determinism and per-world reproducibility ============================================

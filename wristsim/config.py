@@ -222,6 +222,9 @@ class SimConfig:
     """Physics integration."""
 
     timestep: float = _p("s", 1.0e-6, 0.01, doc="MuJoCo time step")
+    scene: str = _p("-", doc="the subject's scene: the forearm fixed to the world as a body "
+                    "(open chains, the grip an actuator on a tendon) or welded to it",
+                    choices=("open", "welded"))
 
 
 @dataclass(frozen=True)

@@ -44,14 +44,19 @@ __all__ = [
     "MODEL_DIR",
     "NOMINAL_POPULATION",
     "SCENES",
+    "SUBJECT_SCENES",
     "WELD_TIME_CONSTANT_STEPS",
     "build_model",
     "build_spec",
 ]
 
 MODEL_DIR: Path = MODELS_DIR / "wrist_rig"
-#: Scene name -> MJCF file in :data:`MODEL_DIR`.
-SCENES: dict[str, str] = {"rig": "wrist_rig.xml", "scene": "scene.xml", "probe": "probe.xml"}
+#: Scene name -> MJCF file in :data:`MODEL_DIR` (``"scene"``: the default ``sim.scene``'s).
+SCENES: dict[str, str] = {"rig": "wrist_rig.xml", "scene": "open_scene.xml",
+                          "probe": "probe.xml"}
+#: ``sim.scene`` -> MJCF file of the subject's scene: the forearm fixed as a body, the grip
+#: an actuator on a tendon (``"open"``, the default), or the forearm welded to the world.
+SUBJECT_SCENES: dict[str, str] = {"open": "open_scene.xml", "welded": "scene.xml"}
 #: Handler inertia used when ``rig.handler_inertia`` is 0 [kg m^2]: MuJoCo needs a positive
 #: inertia on a body; 1e-9 is 6e-7 of the reflected rotor inertia, below any effect we measure.
 HANDLER_INERTIA_FLOOR: float = 1.0e-9
@@ -64,9 +69,11 @@ NOMINAL_POPULATION: str = "healthy"
 _MOUNT_PREFIX = "mount:"
 
 
-def _check_scene(scene: str) -> Path:
+def _check_scene(scene: str, cfg: Config) -> Path:
     if scene not in SCENES:
         raise ValueError(f"unknown scene {scene!r}; known scenes: " + ", ".join(SCENES))
+    if scene == "scene":
+        return MODEL_DIR / SUBJECT_SCENES[cfg.sim.scene]
     return MODEL_DIR / SCENES[scene]
 
 
@@ -137,13 +144,20 @@ def _apply_subject_spec(spec: mujoco.MjSpec, subject: Subjects) -> None:
         raise ValueError(f"build_spec takes one subject, got {len(subject)}")
     j = float(subject.hand_inertia[0])
     spec.body("hand").inertia = [j, j, j]
-    grip, wrist = spec.joint("grip"), spec.joint("wrist")
-    grip.stiffness[0] = float(subject.grip_stiffness[0])
-    grip.damping[0] = float(subject.grip_damping[0])
+    wrist = spec.joint("wrist")
     wrist.stiffness[0] = float(subject.wrist_stiffness[0])
     wrist.damping[0] = float(subject.wrist_damping[0])
     tau_max = float(subject.max_torque[0])
-    wrist.actfrcrange = [-tau_max, tau_max]
+    if spec.joint("grip") is not None:          # welded: the grip a joint, the clamp on it
+        grip = spec.joint("grip")
+        grip.stiffness[0] = float(subject.grip_stiffness[0])
+        grip.damping[0] = float(subject.grip_damping[0])
+        wrist.actfrcrange = [-tau_max, tau_max]
+    else:                                       # open: the grip an actuator on a tendon
+        grip = spec.actuator("grip")
+        grip.biasprm[1] = -float(subject.grip_stiffness[0])
+        grip.biasprm[2] = -float(subject.grip_damping[0])
+        spec.tendon("wrist").actfrcrange = [-tau_max, tau_max]
     cc = spec.actuator("cocontraction")
     cc.gainprm[1] = -float(subject.cocontraction_stiffness[0])
     cc.gainprm[2] = -float(subject.cocontraction_damping[0])
@@ -158,8 +172,11 @@ def build_spec(cfg: Config, scene: str = "scene", subject: Subjects | None = Non
     cfg : Config
         Validated configuration; ``rig.*`` and ``sim.timestep`` are applied (module docstring).
     scene : {"scene", "rig", "probe"}
-        ``"rig"``: the robot alone; ``"scene"``: robot and subject; ``"probe"``: robot with the
-        handler welded to a mocap body (imposed motion).
+        ``"rig"``: the robot alone; ``"scene"``: robot and subject, in the form ``sim.scene``
+        names (:data:`SUBJECT_SCENES`: ``"open"``, the forearm a fixed body and the grip an
+        actuator on the tendon of the two hinge angles, or ``"welded"``, the subject mounted on
+        the handler and the forearm welded to the world); ``"probe"``: robot with the handler
+        welded to a mocap body (imposed motion).
     subject : Subjects, optional
         One subject for the ``"scene"`` model's hand, joints and muscle actuators (inertia, grip
         and wrist springs and dampers, co-contraction gain, torque limit; the values
@@ -172,10 +189,11 @@ def build_spec(cfg: Config, scene: str = "scene", subject: Subjects | None = Non
     mujoco.MjSpec
         Not compiled; edit further or call ``.compile()``.
     """
-    path = _check_scene(scene)
+    path = _check_scene(scene, cfg)
     spec = mujoco.MjSpec.from_file(str(path))
     if scene == "scene":
-        _mount_subject(spec)
+        if cfg.sim.scene == "welded":
+            _mount_subject(spec)
         _apply_subject_spec(spec, subject if subject is not None
                             else nominal_subjects(NOMINAL_POPULATION))
     elif subject is not None:

@@ -85,13 +85,21 @@ class WristModel:
     shaft_body, handler_body : int
     has_subject : bool
         Whether the model has the subject (``"scene"``). The subject ids are -1 otherwise.
+    open_chain : bool
+        The subject's scene is the open one (``sim.scene = "open"``: forearm fixed, grip an
+        actuator on a tendon) rather than the welded one.
     hand_body, forearm_body, grip_joint, grip_qpos, grip_dof : int
+        ``grip_*``: the welded scene's grip hinge (-1 in the open scene).
     wrist_joint, wrist_qpos, wrist_dof : int
+    grip_tendon, wrist_tendon, grip_actuator, grip_force_adr : int
+        The open scene's tendons ``grip`` (``q_g`` = hand minus handler angle) and ``wrist``
+        (``q_w``), the grip's actuator and the sensordata address of its force ``grip_force``
+        (all -1 in the welded scene).
     muscle_actuator, muscle_ctrl : int
     cocontraction_actuator, cocontraction_ctrl : int
         The co-contraction impedance actuator and its ctrl address (module docstring).
     forearm_weld : int
-        Equality id of ``forearm_fixed``.
+        Equality id of ``forearm_fixed`` (-1 in the open scene).
     probe_body, probe_mocap, probe_weld : int
         The probe's mocap body id, mocap index and ``probe_drive`` equality (-1 if absent).
     """
@@ -107,6 +115,7 @@ class WristModel:
     shaft_body: int
     handler_body: int
     has_subject: bool
+    open_chain: bool
     hand_body: int
     forearm_body: int
     grip_joint: int
@@ -115,6 +124,10 @@ class WristModel:
     wrist_joint: int
     wrist_qpos: int
     wrist_dof: int
+    grip_tendon: int
+    wrist_tendon: int
+    grip_actuator: int
+    grip_force_adr: int
     muscle_actuator: int
     muscle_ctrl: int
     cocontraction_actuator: int
@@ -142,25 +155,41 @@ class WristModel:
         ids["has_subject"] = subject = hand >= 0
         ids["hand_body"] = hand
         ids["forearm_body"] = _id(model, o.mjOBJ_BODY, "forearm", subject)
-        for name in ("grip", "wrist"):
-            jj = _id(model, o.mjOBJ_JOINT, name, subject)
+        ids["grip_tendon"] = _id(model, o.mjOBJ_TENDON, "grip", False)
+        ids["open_chain"] = open_chain = subject and ids["grip_tendon"] >= 0
+        for name, required in (("grip", subject and not open_chain), ("wrist", subject)):
+            jj = _id(model, o.mjOBJ_JOINT, name, required)
             ids[f"{name}_joint"] = jj
             ids[f"{name}_qpos"] = int(model.jnt_qposadr[jj]) if jj >= 0 else -1
             ids[f"{name}_dof"] = int(model.jnt_dofadr[jj]) if jj >= 0 else -1
+        ids["wrist_tendon"] = _id(model, o.mjOBJ_TENDON, "wrist", open_chain)
+        ids["grip_actuator"] = _id(model, o.mjOBJ_ACTUATOR, "grip", open_chain)
+        gs = _id(model, o.mjOBJ_SENSOR, "grip_force", open_chain)
+        if gs >= 0 and (model.sensor_type[gs] != mujoco.mjtSensor.mjSENS_ACTUATORFRC
+                        or model.sensor_objid[gs] != ids["grip_actuator"]):
+            raise ModelError("grip_force must be the actuatorfrc sensor of the grip actuator")
+        ids["grip_force_adr"] = int(model.sensor_adr[gs]) if gs >= 0 else -1
         m = _id(model, o.mjOBJ_ACTUATOR, "muscle", subject)
         ids["muscle_actuator"] = m
         ids["muscle_ctrl"] = int(model.actuator_ctrladr[m]) if m >= 0 else -1
         c = _id(model, o.mjOBJ_ACTUATOR, "cocontraction", subject)
         ids["cocontraction_actuator"] = c
         ids["cocontraction_ctrl"] = int(model.actuator_ctrladr[c]) if c >= 0 else -1
+        # the actuator's length must be the wrist angle q_w: gear -1 on the wrist joint
+        # (welded) or gear +1 on the wrist tendon (open; the tendon's length is q_w)
+        trn = ((mujoco.mjtTrn.mjTRN_TENDON, ids["wrist_tendon"], 1.0) if open_chain
+               else (mujoco.mjtTrn.mjTRN_JOINT, ids["wrist_joint"], -1.0))
         if c >= 0 and (model.actuator_gaintype[c] != mujoco.mjtGain.mjGAIN_AFFINE
                        or model.actuator_biastype[c] != mujoco.mjtBias.mjBIAS_NONE
                        or model.actuator_gainprm[c, 0] != 0.0
-                       or model.actuator_trnid[c, 0] != ids["wrist_joint"]
-                       or model.actuator_gear[c, 0] != -1.0):
-            raise ModelError("cocontraction must be a gear -1 actuator on the wrist joint "
-                             "with an affine gain (0, -K_c, -B_c) and no bias")
-        ids["forearm_weld"] = _id(model, o.mjOBJ_EQUALITY, "forearm_fixed", subject)
+                       or model.actuator_trntype[c] != trn[0]
+                       or model.actuator_trnid[c, 0] != trn[1]
+                       or model.actuator_gear[c, 0] != trn[2]):
+            raise ModelError("cocontraction must be an actuator of length q_w (gear -1 on the "
+                             "wrist joint, or +1 on the wrist tendon) with an affine gain "
+                             "(0, -K_c, -B_c) and no bias")
+        ids["forearm_weld"] = _id(model, o.mjOBJ_EQUALITY, "forearm_fixed",
+                                  subject and not open_chain)
         probe = _id(model, o.mjOBJ_BODY, "probe", False)
         ids["probe_body"] = probe
         ids["probe_mocap"] = int(model.body_mocapid[probe]) if probe >= 0 else -1
@@ -196,15 +225,23 @@ class WristModel:
         return _get(qvel, self.wrist_dof, -1.0)
 
     def flange_torque(self, sensordata: np.ndarray) -> np.ndarray | float:
-        """Raw sensor z: torque the shaft applies to the handler's subtree about +z [Nm]."""
-        return _get(sensordata, self.flange_adr)
+        """Flange sensor z: torque the shaft applies to the handler about +z [Nm].
+
+        The ``flange_torque`` sensor's z; in the open scene plus ``grip_force``, the grip's
+        joint-space force that the body-level sensor does not see (eq. (M1),
+        ``J_h qacc + f_g``, in both scenes: ``models/wrist_rig/README.md``).
+        """
+        if self.grip_force_adr < 0:
+            return _get(sensordata, self.flange_adr)
+        value = sensordata[..., self.flange_adr] + sensordata[..., self.grip_force_adr]
+        return float(value) if value.ndim == 0 else value
 
     def interaction_torque(self, sensordata: np.ndarray) -> np.ndarray | float:
         """Torque the handler transmits to the motor, positive in +q [Nm]: ``-flange_z``.
 
         Static, with a massless handler, this is the torque the human applies to the handler.
         """
-        return _get(sensordata, self.flange_adr, -1.0)
+        return -self.flange_torque(sensordata)
 
     def set_motor_torque(self, ctrl: np.ndarray, torque: np.ndarray | float) -> None:
         """Write the motor-side torque [Nm] into ``ctrl`` (MjData or batch array)."""
@@ -333,28 +370,36 @@ def _subject_values(idx: WristModel, subjects: Subjects
     """(model field, index within one world's field, per-world values) to write."""
     j = np.asarray(subjects.hand_inertia, dtype=float)
     tau_max = np.asarray(subjects.max_torque, dtype=float)
+    limits = np.stack([-tau_max, tau_max], axis=1)
     cc = idx.cocontraction_actuator
-    return [
+    common = [
         ("body_inertia", (idx.hand_body, slice(None)), np.repeat(j[:, None], 3, axis=1)),
-        ("jnt_stiffness", (idx.grip_joint,), subjects.grip_stiffness),
-        ("dof_damping", (idx.grip_dof,), subjects.grip_damping),
         ("jnt_stiffness", (idx.wrist_joint,), subjects.wrist_stiffness),
         ("dof_damping", (idx.wrist_dof,), subjects.wrist_damping),
         ("actuator_gainprm", (cc, 1), -np.asarray(subjects.cocontraction_stiffness)),
         ("actuator_gainprm", (cc, 2), -np.asarray(subjects.cocontraction_damping)),
-        ("jnt_actfrcrange", (idx.wrist_joint, slice(None)),
-         np.stack([-tau_max, tau_max], axis=1)),
     ]
+    if idx.open_chain:
+        return [*common,
+                ("actuator_biasprm", (idx.grip_actuator, 1), -np.asarray(subjects.grip_stiffness)),
+                ("actuator_biasprm", (idx.grip_actuator, 2), -np.asarray(subjects.grip_damping)),
+                ("tendon_actfrcrange", (idx.wrist_tendon, slice(None)), limits)]
+    return [*common,
+            ("jnt_stiffness", (idx.grip_joint,), subjects.grip_stiffness),
+            ("dof_damping", (idx.grip_dof,), subjects.grip_damping),
+            ("jnt_actfrcrange", (idx.wrist_joint, slice(None)), limits)]
 
 
 def set_subject_parameters(target: mjbatch.Batch | mujoco.MjModel, subjects: Subjects) -> None:
     """Write per-world subject parameters into a batch (or one model), without recompiling.
 
     Writes, for world ``i``: the hand's inertia (all three principal moments =
-    ``hand_inertia[i]``, its mass stays on the axis), the ``grip`` joint's stiffness and
-    damping, the ``wrist`` joint's stiffness and damping, the co-contraction stiffness and
+    ``hand_inertia[i]``, its mass stays on the axis), the grip's stiffness and damping (the
+    welded scene's ``grip`` joint; the open scene's ``grip`` actuator, ``biasprm[1:3] = -k_g,
+    -b_g``), the ``wrist`` joint's stiffness and damping, the co-contraction stiffness and
     damping into the ``cocontraction`` actuator's gain (``gainprm[1:3] = -K_c, -B_c``) and the
-    muscles' torque limit ``+-max_torque`` into the ``wrist`` joint's ``actuatorfrcrange``; then
+    muscles' torque limit ``+-max_torque`` into the ``actuatorfrcrange`` of the ``wrist`` joint
+    (welded) or tendon (open); then
     runs ``mj_setConst`` (per world for a batch) so that the derived constants (constraint
     impedances, ``actuator_acc0``) follow. The other :class:`Subjects` fields belong to the
     human model (:mod:`wristsim.sim.human`).
