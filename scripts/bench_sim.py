@@ -1,34 +1,43 @@
-"""Closed-loop simulator throughput against bare ``mujoco.batch`` stepping, in one run.
+"""Closed-loop simulator throughput, open-chain against welded scene, beside bare stepping.
 
-Run: ``python scripts/bench_sim.py [--n 1 5 64 256] [--nthread 1]``. For each batch size N
-it times (a) :func:`wristsim.sim.movements.run_movements` (controller, sensor model, human model,
-task, every tick) on N default-population subjects with passive gains, and (b) bare
-``Batch.step`` of the same scene, ``T / sim.timestep`` substeps per call, replaying the
-torques (a) recorded at the ticks as held open-loop commands, so that only the closed loop's
-Python work is missing (the replayed motion is close to the closed loop's, not identical: the
-muscles' impedance, which acts between the ticks in (a), is not in the replay); it prints
-physics steps per second of both, their ratio, and movements per second of the closed loop
-(wall time including model building).
+Run: ``python scripts/bench_sim.py [--n 64 256] [--nthread 1 2] [--repeat 2]``. On the
+defaults (the task as configured, the benchmark gains ``optim.fixed_B``, ``fixed_K``), for each
+scene (``sim.scene`` = ``welded``, the old one, and ``open``, the default), batch size N and
+MuJoCo thread count it times
+
+(a) :func:`wristsim.sim.movements.run_movements` on N default-population subjects: the whole
+    closed loop (controller, sensor model, human model, task, every tick; wall time including
+    the model's build), in physics steps per second and movements per second per core (the
+    rate divided by the threads: a thread is a core here);
+(b) bare ``Batch.step`` of the same scene, ``T / sim.timestep`` substeps per call, replaying
+    the motor and muscle torques (a) recorded at the ticks as held open-loop commands, so
+    that only the closed loop's Python work is missing (the replayed motion is close to the
+    closed loop's, not identical: the muscles' impedance, which acts between the ticks in (a),
+    is not in the replay).
+
+It prints the load average before and after, the movement's mean length, (a) against (b), and
+the open scene's rates over the welded one's. Each figure is the best of ``--repeat`` runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 from wristsim.config import load_config
 from wristsim.sim.engine import SceneBatch, substeps_per_tick
-from wristsim.sim.movements import run_movements
+from wristsim.sim.movements import TrialResult, run_movements
 from wristsim.sim.populations import sample_subjects
 
 
-def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:
+def replay_steps_per_second(cfg, subjects, result: TrialResult, nthread: int) -> float:
     """Bare stepping of the same movements: the recorded torques written, nothing computed.
 
-    The motion (solver iterations depend on it) is close to the closed loop's; the only
-    Python work per tick is one ``ctrl`` write and the ``step`` call.
+    The motion (the friction's solver iterations depend on it) is close to the closed
+    loop's; the only Python work per tick is one ``ctrl`` write and the ``step`` call.
     """
     scene = SceneBatch(cfg, "scene", len(subjects), subjects, nthread)
     idx, tr = scene.idx, result.trace
@@ -46,7 +55,8 @@ def replay_steps_per_second(cfg, subjects, result, nthread: int) -> float:
     return int(tr.active.sum()) * scene.n_sub / wall
 
 
-def closed_loop(cfg, subjects, nthread: int, B: float, K: float):
+def closed_loop(cfg, subjects, nthread: int, B: float, K: float
+                ) -> tuple[float, float, TrialResult]:
     """(physics steps per second, movements per second, result) of the full closed loop."""
     n_sub = substeps_per_tick(cfg)
     t0 = time.perf_counter()
@@ -57,23 +67,52 @@ def closed_loop(cfg, subjects, nthread: int, B: float, K: float):
     return steps / wall, len(subjects) / wall, result
 
 
+def measure(cfg, n: int, nthread: int, gains: tuple[float, float], repeat: int
+            ) -> dict[str, float]:
+    """Best-of-``repeat`` closed-loop and bare rates of one scene, N and thread count."""
+    subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
+    best = {"loop": 0.0, "mps": 0.0, "bare": 0.0}
+    for _ in range(repeat):
+        loop, mps, result = closed_loop(cfg, subjects, nthread, *gains)
+        bare = replay_steps_per_second(cfg, subjects, result, nthread)
+        best = {"loop": max(best["loop"], loop), "mps": max(best["mps"], mps),
+                "bare": max(best["bare"], bare)}
+    best["length"] = float(np.mean(result.metrics.t_end))
+    return best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, nargs="+", default=[1, 5, 64, 256])
-    ap.add_argument("--nthread", type=int, default=1)
-    ap.add_argument("--gains", type=float, nargs=2, default=[0.05, 0.05], metavar=("B", "K"))
+    ap.add_argument("--n", type=int, nargs="+", default=[64, 256])
+    ap.add_argument("--nthread", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--gains", type=float, nargs=2, default=None, metavar=("B", "K"),
+                    help="default: the benchmark, optim.fixed_B and fixed_K")
     args = ap.parse_args()
-    cfg = load_config()
-    print(f"scene model, dt = {cfg.sim.timestep * 1e3:g} ms, controller {cfg.control.rate_hz:g} "
-          f"Hz ({substeps_per_tick(cfg)} substeps/tick), nthread = {args.nthread}, "
-          f"gains B = {args.gains[0]:g} Nms/rad, K = {args.gains[1]:g} Nm/rad")
-    print(f"{'N':>5} {'bare steps/s':>14} {'closed-loop steps/s':>20} {'ratio':>7} "
-          f"{'movements/s':>12}")
-    for n in args.n:
-        subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
-        loop, mps, result = closed_loop(cfg, subjects, args.nthread, *args.gains)
-        bare = replay_steps_per_second(cfg, subjects, result, args.nthread)
-        print(f"{n:>5} {bare:>14.4g} {loop:>20.4g} {loop / bare:>7.2f} {mps:>12.3g}")
+    base = load_config()
+    gains = tuple(args.gains) if args.gains else (base.optim.fixed_B, base.optim.fixed_K)
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min) on "
+          f"{os.cpu_count()} cores; dt = {base.sim.timestep * 1e3:g} ms, controller "
+          f"{base.control.rate_hz:g} Hz ({substeps_per_tick(base)} substeps/tick), gains "
+          f"B = {gains[0]:g} Nms/rad, K = {gains[1]:g} Nm/rad")
+    print(f"{'scene':>7} {'N':>5} {'nthread':>7} {'bare steps/s':>13} {'loop steps/s':>13} "
+          f"{'loop/bare':>9} {'movements/s':>12} {'per core':>9} {'length s':>9}")
+    rates: dict[tuple[str, int, int], dict[str, float]] = {}
+    for nthread in args.nthread:
+        for n in args.n:
+            for scene in ("welded", "open"):
+                cfg = base.with_overrides({"sim.scene": scene})
+                r = rates[scene, n, nthread] = measure(cfg, n, nthread, gains, args.repeat)
+                print(f"{scene:>7} {n:>5} {nthread:>7} {r['bare']:>13.3g} {r['loop']:>13.3g} "
+                      f"{r['loop'] / r['bare']:>9.2f} {r['mps']:>12.1f} "
+                      f"{r['mps'] / nthread:>9.1f} {r['length']:>9.2f}")
+    print("open over welded (same N, nthread):")
+    for (scene, n, nthread), r in rates.items():
+        if scene == "open":
+            w = rates["welded", n, nthread]
+            print(f"  N = {n}, nthread {nthread}: bare x{r['bare'] / w['bare']:.2f}, "
+                  f"closed loop x{r['mps'] / w['mps']:.2f}")
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
 
 
 if __name__ == "__main__":

@@ -154,11 +154,12 @@ class Task:
         self.peak_speed = np.zeros(n)
         self._reversals = np.full((n, t.oscillation_reversals), -np.inf)
         self._rev_head = np.zeros(n, dtype=np.int64)
+        self._rows = np.arange(n)
 
     @property
     def target(self) -> NDArray[np.float64]:
         """Current target angle per world [rad] (the last one once done)."""
-        return self.targets[np.arange(self.n), np.minimum(self.phase, 1)]
+        return self.targets[self._rows, np.minimum(self.phase, 1)]
 
     @property
     def in_band(self) -> NDArray[np.bool_]:
@@ -201,10 +202,14 @@ class Task:
         self.prev_sign = np.where(sign != 0, sign, self.prev_sign)
         oscillating = (t - self._reversals.min(axis=1)) <= c.oscillation_window
 
-        conds = [np.abs(q) >= self._rom_limit, np.abs(qvel) > c.velocity_limit, oscillating,
-                 energy_bound_exceeded(self.cfg, self.energy),
-                 np.full(self.n, t >= c.timeout - 0.5 * self.T)]
-        code = np.select(conds, np.arange(1, len(conds) + 1), 0)        # first listed wins
+        # the stop conditions in REASONS' order, the first listed wins: written last
+        code = np.zeros(self.n, dtype=np.int64)
+        if t >= c.timeout - 0.5 * self.T:
+            code[:] = 5
+        for number, cond in ((4, energy_bound_exceeded(self.cfg, self.energy)),
+                             (3, oscillating), (2, np.abs(qvel) > c.velocity_limit),
+                             (1, np.abs(q) >= self._rom_limit)):
+            code[cond] = number
         stop = act & ~finished & (code > 0)
         self.reason_code = np.where(stop, code, self.reason_code)
         ended = finished | stop
