@@ -181,7 +181,7 @@ def test_probe_with_a_stiff_friction_constraint_converges_to_the_sign_law(V, bat
     halves the deviation (first order; median ratio <= 0.6, none above 0.85) wherever it is
     above a tenth of the bound."""
     errs = []
-    for dt in (2 * CFG.sim.timestep, CFG.sim.timestep):
+    for dt in (2e-3, 1e-3):             # two whole fractions of the 10 ms period, 2:1
         cfg = CFG.with_overrides({"sim.timestep": dt})
         tc = 2 * dt
         r, fast, frac, v = _probe_between_ticks(cfg, V, FrictionLaw.coulomb(cfg), tc)

@@ -270,16 +270,16 @@ def test_rig_error_shrinks_linearly_with_the_sample_time():
 # == b. time-step convergence ================================================================
 
 def test_timestep_convergence():
-    # Re-measured on the shipped defaults (the identified rig, 1 ms step): halving
-    # sim.timestep (1 -> 0.5 ms; the 10 ms period stays a whole number of steps) changes
-    # tau_rms by at most 7.8e-4 (median 4.4e-5, relative) and T_total by at most one period
-    # (1 of the 40 movements) for 20 default-population subjects at the benchmark and at a
-    # client-passive pair (the numbers
-    # in models/params/sim.toml). Asserted with a margin: 2e-3 and one controller period
-    # (T_total is a whole number of periods, a threshold crossing that moves by a hair moves
-    # it by T).
+    # Re-measured on the shipped defaults (the identified rig, the open scene, 2 ms step, the
+    # step scripts/convergence_timestep.py chose): halving sim.timestep (2 -> 1 ms; the 10 ms
+    # period stays a whole number of steps) changes tau_rms by at most 1.45e-3 (median
+    # 8.3e-5, relative) and T_total by at most one period (4 of the 40 movements) for 20
+    # default-population subjects at the benchmark and at a client-passive pair (at 1 ms
+    # against 0.5 ms, with the welded scene: 7.8e-4 and 1 of 40). Asserted as before: 2e-3 and
+    # one controller period (T_total is a whole number of periods, a threshold crossing that
+    # moves by a hair moves it by T).
     cfg = load_config()
-    assert cfg.sim.timestep == 1e-3
+    assert cfg.sim.timestep == 2e-3
     n = 20
     subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
     pairs = [(cfg.optim.fixed_B, cfg.optim.fixed_K), (0.3, 0.039)]

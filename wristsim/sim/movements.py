@@ -24,12 +24,16 @@ N = 1 runs the same code.
 
 Time step
 ---------
-``sim.timestep`` defaults to 1 ms: halving it changes ``tau_rms`` of the default population
-on the identified rig by at most 7.8e-4 (relative) and ``T_total`` by at most one period
-(``tests/test_sim.py::test_timestep_convergence`` checks it on every run; the first-reading
-preset keeps 0.5 ms). The stiffest element is the grip coupling (up to ~100 Nm/rad on a
-hand of ~3e-3 kg m^2, ~30 Hz), integrated by MuJoCo's semi-implicit Euler with implicit
-joint damping (the co-contraction's damping, an actuator force, explicit).
+``sim.timestep`` defaults to 2 ms (5 physics steps per 10 ms tick), chosen by
+``scripts/convergence_timestep.py`` against 0.25 ms on 256 movements of the default population:
+the coarsest step within the scene-equivalence bounds (1 % in ``tau_rms``, 0.02 s in
+``T_total``, the same unstable verdicts) whose explicit grip damping stays monotone at the
+populations' bounds (``b_g dt / J_g`` = 0.94 <= 1; 2.5 ms passes the bounds too but has 1.18).
+Halving it changes ``tau_rms`` by at most 1.5e-3 (relative) and ``T_total`` by at most one
+period (``tests/test_sim.py::test_timestep_convergence``). The stiffest element is the grip
+coupling (up to ~100 Nm/rad between a hand of ~2e-3 kg m^2 and the handler side, ~55 Hz),
+integrated by MuJoCo's semi-implicit Euler; in the default open scene its damping and the
+co-contraction's are actuator forces, explicit, the joint dampers implicit.
 """
 
 from __future__ import annotations
