@@ -2,8 +2,8 @@
 
 Run: ``python scripts/bench_sim.py [--n 64 256] [--nthread 1 2] [--repeat 2]``. On the
 defaults (the task as configured, the benchmark gains ``optim.fixed_B``, ``fixed_K``), for each
-scene (``sim.scene`` = ``welded``, the old one, and ``open``, the default), batch size N and
-MuJoCo thread count it times
+scene (``sim.scene`` = ``welded``, the old one, and ``open``, the default, both at the default
+step; and ``welded@1ms``, the former defaults), batch size N and MuJoCo thread count it times
 
 (a) :func:`wristsim.sim.movements.run_movements` on N default-population subjects: the whole
     closed loop (controller, sensor model, human model, task, every tick; wall time including
@@ -31,6 +31,9 @@ from wristsim.config import load_config
 from wristsim.sim.engine import SceneBatch, substeps_per_tick
 from wristsim.sim.movements import TrialResult, run_movements
 from wristsim.sim.populations import sample_subjects
+
+#: The time step of the former defaults [s] (welded scene, 1 ms), kept as a reference row.
+FORMER_TIMESTEP = 1.0e-3
 
 
 def replay_steps_per_second(cfg, subjects, result: TrialResult, nthread: int) -> float:
@@ -95,23 +98,30 @@ def main() -> None:
           f"{os.cpu_count()} cores; dt = {base.sim.timestep * 1e3:g} ms, controller "
           f"{base.control.rate_hz:g} Hz ({substeps_per_tick(base)} substeps/tick), gains "
           f"B = {gains[0]:g} Nms/rad, K = {gains[1]:g} Nm/rad")
-    print(f"{'scene':>7} {'N':>5} {'nthread':>7} {'bare steps/s':>13} {'loop steps/s':>13} "
+    print(f"{'scene':>10} {'N':>5} {'nthread':>7} {'bare steps/s':>13} {'loop steps/s':>13} "
           f"{'loop/bare':>9} {'movements/s':>12} {'per core':>9} {'length s':>9}")
     rates: dict[tuple[str, int, int], dict[str, float]] = {}
+    dt = base.sim.timestep
+    variants = {"welded": {"sim.scene": "welded"}, "open": {"sim.scene": "open"}}
+    if dt != FORMER_TIMESTEP:
+        variants["welded@1ms"] = {"sim.scene": "welded", "sim.timestep": FORMER_TIMESTEP}
     for nthread in args.nthread:
         for n in args.n:
-            for scene in ("welded", "open"):
-                cfg = base.with_overrides({"sim.scene": scene})
-                r = rates[scene, n, nthread] = measure(cfg, n, nthread, gains, args.repeat)
-                print(f"{scene:>7} {n:>5} {nthread:>7} {r['bare']:>13.3g} {r['loop']:>13.3g} "
+            for name, overrides in variants.items():
+                cfg = base.with_overrides(overrides)
+                r = rates[name, n, nthread] = measure(cfg, n, nthread, gains, args.repeat)
+                print(f"{name:>10} {n:>5} {nthread:>7} {r['bare']:>13.3g} {r['loop']:>13.3g} "
                       f"{r['loop'] / r['bare']:>9.2f} {r['mps']:>12.1f} "
                       f"{r['mps'] / nthread:>9.1f} {r['length']:>9.2f}")
-    print("open over welded (same N, nthread):")
-    for (scene, n, nthread), r in rates.items():
-        if scene == "open":
+    print("open over welded, same step (and over welded@1ms, the former defaults):")
+    for (name, n, nthread), r in rates.items():
+        if name == "open":
             w = rates["welded", n, nthread]
-            print(f"  N = {n}, nthread {nthread}: bare x{r['bare'] / w['bare']:.2f}, "
-                  f"closed loop x{r['mps'] / w['mps']:.2f}")
+            line = (f"  N = {n}, nthread {nthread}: bare x{r['bare'] / w['bare']:.2f}, "
+                    f"closed loop x{r['mps'] / w['mps']:.2f}")
+            if ("welded@1ms", n, nthread) in rates:
+                line += f" (movements/s x{r['mps'] / rates['welded@1ms', n, nthread]['mps']:.2f})"
+            print(line)
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
 
 

@@ -309,8 +309,11 @@ def test_open_scene_gives_the_welded_scenes_metrics():
     # tau_rms and 0.02 s (two periods) in T_total, the bounds, and the same unstable
     # verdicts. What is left between the scenes is the integration of the grip's damping
     # (implicit as a joint's, explicit as an actuator's: O(b_g dt / J) per step) and the weld's
-    # compliance (3.7e-5 rad under 10 Nm, models/wrist_rig/README.md); measured on 256
-    # movements (scripts/equivalence_scene.py): max 0.1 %, 0.01 s. 100 movements here.
+    # compliance (3.7e-5 rad under 10 Nm, models/wrist_rig/README.md). Measured on 400
+    # movements at 2 ms (scripts/equivalence_scene.py, another seed): median 0.0094 %, p95
+    # 0.043 %, max 1.4 % in tau_rms, max 0.01 s; the one movement above 1 % is a stick-slip
+    # movement below the Coulomb friction at the box's low-gain corner, which moves by 7.6 %
+    # between 2 and 0.25 ms in the open scene itself (docs/simulator.md). 100 movements here.
     cfg = load_config()
     assert cfg.sim.scene == "open"
     welded = cfg.with_overrides({"sim.scene": "welded"})
