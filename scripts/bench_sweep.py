@@ -10,8 +10,9 @@ Run: ``python scripts/bench_sweep.py [--subjects 4] [--generations 2] [--out /tm
    ``Batch.step`` of the same scene replaying the recorded commands of 64 closed-loop
    movements (``scripts/bench_sim.py``: the same physics, no controller, human or task): the
    ratio is the share of the bare physics rate the sweep achieves.
-2. The same sweep on a Dask ``LocalCluster`` (127.0.0.1) of 1 and of 2 workers: movements per
-   second, the speed-up ``rate_2 / rate_1`` and the scaling efficiency ``rate_2 / (2 rate_1)``.
+2. The same sweep on a Dask ``LocalCluster`` (127.0.0.1) of 1 and of 2 workers, each cluster
+   started before the sweep's clock (its start-up printed apart): movements per second, the
+   speed-up ``rate_2 / rate_1`` and the scaling efficiency ``rate_2 / (2 rate_1)``.
 3. The study the project exists for, 1,000 subjects x 3 modes x 50 movements = 150,000
    movements: its projected wall time at the 2-worker rate and at twice the one-process rate.
 
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from optim.ledger import LEDGER_NAME, Ledger
+from optim.scale.executors import make_executor
 from optim.scale.spec import SweepSpec
 from optim.scale.sweep import run_sweep
 from wristsim.config import load_config
@@ -46,6 +48,18 @@ def _sweep(out: Path, spec: SweepSpec, **ex) -> tuple[float, int]:
     t0 = time.perf_counter()
     res = run_sweep(out, spec, load_config(), **ex)
     return res.movements / (time.perf_counter() - t0), res.movements
+
+
+def _dask_sweep(out: Path, spec: SweepSpec, workers: int) -> tuple[float, float]:
+    """(movements/s of the sweep on a started cluster, the cluster's start [s])."""
+    t0 = time.perf_counter()
+    executor = make_executor(None, workers, None)
+    start = time.perf_counter() - t0
+    try:
+        rate, _ = _sweep(out, spec, executor=executor)
+    finally:
+        executor.close()
+    return rate, start
 
 
 def _sweep_steps(out: Path, cfg) -> int:
@@ -95,16 +109,16 @@ def main() -> None:
     print(f"1. sweep in one process: {n} movements, {rate:.2f} movements/s per core, "
           f"{steps / wall:.4g} physics steps/s; bare Batch.step {bare:.4g} steps/s; "
           f"ratio {steps / wall / bare:.2f}; {_load()}")
-    r1, _ = _sweep(out / "dask1", spec, workers=1)
-    r2, _ = _sweep(out / "dask2", spec, workers=2)
-    print(f"2. Dask LocalCluster: 1 worker {r1:.2f} movements/s, 2 workers {r2:.2f} "
-          f"movements/s, speed-up x{r2 / r1:.2f}, scaling efficiency {r2 / (2 * r1):.2f}; "
-          f"{_load()}")
-    print(f"3. the study, {STUDY_MOVEMENTS:,} movements: {STUDY_MOVEMENTS / r2 / 60:.0f} min "
-          f"on the 2-worker cluster at {r2:.1f} movements/s, "
-          f"{STUDY_MOVEMENTS / (2 * rate) / 60:.0f} min at twice the one-process rate "
-          f"({2 * rate:.1f} movements/s; goal: 30 min, "
-          f"{STUDY_MOVEMENTS / 1800 / 2:.0f} movements/s per core)")
+    r1, s1 = _dask_sweep(out / "dask1", spec, 1)
+    r2, s2 = _dask_sweep(out / "dask2", spec, 2)
+    print(f"2. Dask LocalCluster (started beforehand: {s1:.1f} s for 1 worker, {s2:.1f} s for "
+          f"2): 1 worker {r1:.2f} movements/s, 2 workers {r2:.2f} movements/s, speed-up "
+          f"x{r2 / r1:.2f}, scaling efficiency {r2 / (2 * r1):.2f}; {_load()}")
+    print(f"3. the study, {STUDY_MOVEMENTS:,} movements: "
+          f"{(STUDY_MOVEMENTS / r2 + s2) / 60:.0f} min on the 2-worker cluster at "
+          f"{r2:.1f} movements/s (start included), {STUDY_MOVEMENTS / (2 * rate) / 60:.0f} min "
+          f"at twice the one-process rate ({2 * rate:.1f} movements/s); goal: 30 min, "
+          f"{STUDY_MOVEMENTS / 1800 / 2:.0f} movements/s per core")
 
 
 if __name__ == "__main__":
