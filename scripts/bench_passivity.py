@@ -9,6 +9,7 @@ each pair costing one eigenvalue problem per human of the set).
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -30,7 +31,8 @@ def main() -> None:
     B, K = B[None, :], K[:, None]
     n = side * side
     print(f"{n} gain pairs, best of {args.repeat}; sampled criterion on "
-          f"{cfg.passivity.n_frequencies} frequencies")
+          f"{cfg.passivity.n_frequencies} frequencies; load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (no MuJoCo here: no bare step rate)")
     for crit in CRITERIA:
         b, k, nc = B, K, n
         if crit == "coupled" and n > args.coupled_pairs:
