@@ -222,8 +222,7 @@ class SimConfig:
     """Physics integration."""
 
     timestep: float = _p("s", 1.0e-6, 0.01, doc="MuJoCo time step")
-    scene: str = _p("-", doc="subject scene: forearm fixed (open chains) or welded to the world",
-                    choices=("open", "welded"))
+    scene: str = _p("-", doc="forearm fixed (open chains) or welded", choices=("open", "welded"))
 
 
 @dataclass(frozen=True)
