@@ -273,6 +273,22 @@ def test_a_snapshot_predating_an_added_section_gets_its_shipped_defaults():
         Config.from_dict({k: v for k, v in old.items() if k != "task"})
 
 
+def test_a_snapshot_predating_an_added_key_gets_what_it_ran():
+    """A snapshot without a key of ADDED_KEYS gets the shipped default where that default
+    is the old behaviour (the task's continuous hold and fixed targets, vigor off), and what
+    it ran where the default changed: the welded scene, before the open-chain one existed."""
+    cfg = load_config()
+    old = cfg.to_dict()
+    old["sim"] = {k: v for k, v in old["sim"].items() if k != "scene"}
+    old["task"] = {k: v for k, v in old["task"].items() if k not in ("hold_rule", "target_spread")}
+    old["human"] = {k: v for k, v in old["human"].items() if k != "vigor"}
+    got = Config.from_dict(old)
+    assert cfg.sim.scene == "open" and got.sim.scene == "welded"
+    assert got.task.hold_rule == "continuous" and got.task.target_spread == 0.0
+    assert got.human.vigor is False
+    assert got.with_overrides({"sim.scene": "open"}) == cfg
+
+
 def test_adaptation_faster_than_retention_is_refused():
     """(A1) is ``k' = (a - b) k + b s``: with ``b > a`` it overshoots to negative expected
     stiffness, which no subject can hold; the config refuses it, naming both keys."""

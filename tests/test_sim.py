@@ -24,6 +24,7 @@ from wristsim.config import load_config
 from wristsim.control import AdmittanceController
 from wristsim.sim.engine import SceneBatch, closed_loop
 from wristsim.sim.movements import run_movements, substeps_per_tick
+from wristsim.sim.paired import BoxMovements, box_movements, compare_metrics, paired_metrics
 from wristsim.sim.populations import sample_subjects
 from wristsim.sim.probe import probe
 from wristsim.sim.sensor import SensorModel
@@ -269,16 +270,16 @@ def test_rig_error_shrinks_linearly_with_the_sample_time():
 # == b. time-step convergence ================================================================
 
 def test_timestep_convergence():
-    # Re-measured on the shipped defaults (the identified rig, 1 ms step): halving
-    # sim.timestep (1 -> 0.5 ms; the 10 ms period stays a whole number of steps) changes
-    # tau_rms by at most 7.8e-4 (median 4.4e-5, relative) and T_total by at most one period
-    # (1 of the 40 movements) for 20 default-population subjects at the benchmark and at a
-    # client-passive pair (the numbers
-    # in models/params/sim.toml). Asserted with a margin: 2e-3 and one controller period
-    # (T_total is a whole number of periods, a threshold crossing that moves by a hair moves
-    # it by T).
+    # Re-measured on the shipped defaults (the identified rig, the open scene, 2 ms step, the
+    # step scripts/convergence_timestep.py chose): halving sim.timestep (2 -> 1 ms; the 10 ms
+    # period stays a whole number of steps) changes tau_rms by at most 1.45e-3 (median
+    # 8.3e-5, relative) and T_total by at most one period (4 of the 40 movements) for 20
+    # default-population subjects at the benchmark and at a client-passive pair (at 1 ms
+    # against 0.5 ms, with the welded scene: 7.8e-4 and 1 of 40). Asserted as before: 2e-3 and
+    # one controller period (T_total is a whole number of periods, a threshold crossing that
+    # moves by a hair moves it by T).
     cfg = load_config()
-    assert cfg.sim.timestep == 1e-3
+    assert cfg.sim.timestep == 2e-3
     n = 20
     subjects = sample_subjects(np.random.default_rng(1), n, "healthy")
     pairs = [(cfg.optim.fixed_B, cfg.optim.fixed_K), (0.3, 0.039)]
@@ -297,6 +298,48 @@ def test_timestep_convergence():
     T = cfg.control.period
     assert np.all(np.abs(coarse.tau_rms / fine.tau_rms - 1) < 2e-3)
     assert np.all(np.abs(coarse.T_total - fine.T_total) <= T + 1e-9)
+
+
+# == b2. the open-chain scene against the welded one =========================================
+
+def test_open_scene_gives_the_welded_scenes_metrics():
+    # The default scene (open chains, the grip an actuator on a tendon, the forearm fixed by
+    # the tree) against the welded one (scene.xml: the forearm welded to the world), the same
+    # movements (subjects, gains across the box, noise seeds): per movement at most 1 % in
+    # tau_rms and 0.02 s (two periods) in T_total, the bounds, and the same unstable
+    # verdicts. What is left between the scenes is the integration of the grip's damping
+    # (implicit as a joint's, explicit as an actuator's: O(b_g dt / J) per step) and the weld's
+    # compliance (3.7e-5 rad under 10 Nm, models/wrist_rig/README.md). Measured on 400
+    # movements at 2 ms (scripts/equivalence_scene.py, another seed): median 0.0094 %, p95
+    # 0.043 %, max 1.4 % in tau_rms, max 0.01 s; the one movement above 1 % is a stick-slip
+    # movement below the Coulomb friction at the box's low-gain corner, which moves by 7.6 %
+    # between 2 and 0.25 ms in the open scene itself (docs/simulator.md). 100 movements here.
+    cfg = load_config()
+    assert cfg.sim.scene == "open"
+    welded = cfg.with_overrides({"sim.scene": "welded"})
+    mv = box_movements(cfg, 100, np.random.default_rng(SEED))
+    a, b = paired_metrics([cfg, welded], mv, nthread=2)
+    d = compare_metrics(a, b)
+    assert d.completed_mismatch == 0 and d.d_tau.size >= 95
+    assert d.d_tau.max() <= 0.01
+    assert d.d_T.max() <= 2 * cfg.control.period + 1e-9
+    assert d.verdict_mismatch == 0
+    # the scenes differ at all (else the bounds would be vacuous): by more than round-off
+    assert d.d_tau.max() > 1e-9
+    # verdicts where some movements go unstable: the first-reading preset's non-passive pairs
+    # (test d below: 'corner B_min, K_min' and 'low B, low K' make every subject unstable)
+    first = load_config(FIRST_READING)
+    subjects = sample_subjects(np.random.default_rng(SEED), 8, "healthy")
+    pairs = NON_PASSIVE_PAIRS[:3]
+    B = np.repeat([p[0] for p in pairs], 8)
+    K = np.repeat([p[1] for p in pairs], 8)
+    unstable = BoxMovements(subjects.take(np.tile(np.arange(8), len(pairs))), B, K,
+                            [(SEED, i) for i in range(B.size)])
+    a, b = paired_metrics([first, first.with_overrides({"sim.scene": "welded"})], unstable,
+                          nthread=2)
+    assert b.unstable.sum() >= 16
+    np.testing.assert_array_equal(a.unstable, b.unstable)
+    np.testing.assert_array_equal(a.reason, b.reason)
 
 
 # == c. determinism and per-world reproducibility ============================================

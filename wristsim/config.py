@@ -71,14 +71,13 @@ DEFAULT_FILES = tuple(f"params/{section}.toml" for section in
 #: behaviour before the section existed (``[hardware]`` does not act on a simulation;
 #: ``[human]`` ships with adaptation off). Any other missing section or key is an error.
 ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
-#: Keys added to an existing section after snapshots were first stored, ``(section, key)``;
-#: a snapshot without one gets its shipped default, which must not change what the snapshot
-#: did (``passivity.client_c`` acts only under the ``client`` criterion, the ``human_*`` keys
-#: only under ``coupled``, each added with its criterion).
-ADDED_KEYS: tuple[tuple[str, str], ...] = (
-    ("passivity", "client_c"),   # then the game's rules and vigor, whose defaults are the old
-    ("task", "hold_rule"), ("task", "target_spread"), ("human", "vigor"),
-    ("human", "time_cost_exponent"),
+#: Keys added to an existing section after snapshots were first stored: ``(section, key)``,
+#: filled with the shipped default, which must not change what the snapshot did (``client_c``
+#: acts only under ``client``, ``human_*`` only under ``coupled``, the game's rules and vigor
+#: default to the old behaviour), or ``(section, key, value)`` with what it ran (the scene).
+ADDED_KEYS: tuple[tuple[Any, ...], ...] = (
+    ("passivity", "client_c"), ("task", "hold_rule"), ("task", "target_spread"),
+    ("human", "vigor"), ("human", "time_cost_exponent"), ("sim", "scene", "welded"),
     *(("passivity", k) for k in ("human_hand_inertia", "human_grip_stiffness",
                                  "human_grip_damping", "human_wrist_stiffness",
                                  "human_wrist_damping", "human_levels")),
@@ -237,6 +236,7 @@ class SimConfig:
     """Physics integration."""
 
     timestep: float = _p("s", 1.0e-6, 0.01, doc="MuJoCo time step")
+    scene: str = _p("-", doc="forearm fixed (open chains) or welded", choices=("open", "welded"))
 
 
 @dataclass(frozen=True)
@@ -376,15 +376,15 @@ class Config:
         section and key must be present.
         """
         missing = [name for name in ADDED_SECTIONS if name not in raw]
-        keys = [(s, k) for s, k in ADDED_KEYS if s in raw and k not in raw[s]]
+        keys = [e for e in ADDED_KEYS if e[0] in raw and e[1] not in raw[e[0]]]
         if missing or keys:
             shipped: dict[str, dict[str, Any]] = {}
-            for name in {*missing, *(s for s, _ in keys)}:
+            for name in {*missing, *(e[0] for e in keys)}:
                 rel = f"params/{name}.toml"
                 merge_sections(shipped, read_toml(MODELS_DIR / rel), rel, _SECTIONS)
             raw = {**raw, **{name: shipped[name] for name in missing}}
-            for s, k in keys:
-                raw[s] = {**raw[s], k: shipped[s][k]}
+            for s, k, *ran in keys:
+                raw[s] = {**raw[s], k: ran[0] if ran else shipped[s][k]}
         return _build(raw, source="snapshot")
 
 
