@@ -1,4 +1,4 @@
-"""Shared test paths (issue 16: the shipped defaults are the identified rig).
+"""Shared test paths (the shipped defaults are the identified rig).
 
 ``FIRST_READING`` is the first-reading soft rig (the shipped defaults before they became the
 identified rig): the tests whose physics needs it (passive gains under ``sampled``, analytic

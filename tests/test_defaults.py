@@ -1,4 +1,4 @@
-"""The shipped defaults are the rig that ran (issue 16): the identified rig, controller, task
+"""The shipped defaults are the rig that ran: the identified rig, controller, task
 and search box, the calibrated population, the ``client`` criterion; the first-reading soft
 rig as the preset ``first-reading``; a criterion that rejects the whole box refused with one
 error line; the paper's benchmark (which ``client`` rejects) run as configured and marked."""
@@ -37,7 +37,7 @@ def test_defaults_are_the_identified_rig_with_the_client_criterion():
     for key, value in preset.items():
         section, name = key.split(".")
         if key == "passivity.criterion":
-            continue                    # the default criterion is client (issue 16, part 2)
+            continue                    # the default criterion is client
         assert cfg[section][name] == value, key
     assert cfg["passivity"]["criterion"] == "client"
 
