@@ -138,7 +138,7 @@ def _fail(message: str) -> int:
 
 def cmd_trial(args: argparse.Namespace) -> int:
     """One movement on the rig with fixed gains; print its metrics (``--json``)."""
-    from hardware.loop import check_gains
+    from hardware.loop import gate
     from hardware.preflight import check_session
     from hardware.session import RigSession
     from wristsim.cli.common import gain_pairs
@@ -148,7 +148,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     ((B, K),) = gain_pairs([args.gains])
     faults = _faults(args, cfg)
     check_session(cfg, faults, 1)
-    m = check_gains(cfg, B, K, None, args.allow_non_passive)       # before the bus opens
+    verdict = gate(cfg, B, K, None, args.allow_non_passive)       # before the bus opens
     subject = sample_subjects(np.random.default_rng(args.subject_seed), 1,
                               check_population(args.population))
     log = _trial_log(args.log)
@@ -167,10 +167,10 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                                "seed": args.seed},
                                    subject=subject, rng=np.random.default_rng(args.seed),
                                    allow_non_passive=args.allow_non_passive,
-                                   passivity_margin=m)
+                                   verdict=verdict)
     except _rig_errors() as exc:
         return _fail(str(exc))
-    return _report_trial(args, cfg, run, B, K, m)
+    return _report_trial(args, cfg, run, B, K, verdict.margin)
 
 
 def _report_trial(args: argparse.Namespace, cfg: Config, run, B: float, K: float,

@@ -23,7 +23,6 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TextIO
 
-from hardware.loop import is_benchmark
 from hardware.session import RigSession
 from hardware.supervisor import RIG_FAULTS
 from optim.protocol import EvalOutcome, EvalRequest
@@ -97,8 +96,7 @@ class RigEvaluator:
             run = self.session.movement(req.B, req.K, log, meta, subject=req.subject,
                                         rng=[req.seed], criterion=self.criterion,
                                         allow_non_passive=self.allow_non_passive)
-            through = not self.allow_non_passive and not run.margin >= 0 and is_benchmark(
-                self.session.cfg, req.B, req.K)
+            through = run.verdict.let_through
             res = run.result
             f = res.outcome_fields()
             if self.progress is not None:

@@ -46,8 +46,9 @@ from wristsim.passivity import margin
 from wristsim.sim.task import MovementMetrics, Task, movement_ticks
 from wristsim.tick import closed_loop
 
-__all__ = ["MovementResult", "NonPassiveRefused", "Pacer", "RigPlant", "StartRefused",
-           "TimingStats", "run_movement"]
+__all__ = ["GateVerdict", "MovementResult", "NonPassiveRefused", "Pacer", "RigPlant",
+           "StartRefused", "TimingStats", "benchmark_note", "gate", "is_benchmark",
+           "run_movement"]
 
 
 class NonPassiveRefused(InputError):
@@ -231,12 +232,68 @@ class RigPlant:
         return {k: v[:self._n] for k, v in self.rows.items()}
 
 
-def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
-                allow_non_passive: bool = False) -> float:
-    """The passivity margin of ``(B, K)``, refused if negative. Called before anything moves.
+@dataclass(frozen=True)
+class GateVerdict:
+    """What the gate decided of a gain pair, once, before anything moves (:func:`gate`).
 
-    The configured benchmark (:func:`is_benchmark`, the paper's reference) passes whatever
-    its margin: the caller marks it (:func:`benchmark_note`).
+    Attributes
+    ----------
+    B, K : float
+        Admittance damping [Nms/rad] and stiffness [Nm/rad].
+    criterion : str
+        The passivity criterion it was judged by.
+    margin : float
+        Its margin under ``criterion`` (>= 0: passive).
+    benchmark : bool
+        It is the configured benchmark (:func:`is_benchmark`).
+    allowed : bool
+        The operator allowed non-passive gains (``--allow-non-passive``).
+    """
+
+    B: float
+    K: float
+    criterion: str
+    margin: float
+    benchmark: bool
+    allowed: bool
+
+    @property
+    def passive(self) -> bool:
+        return bool(self.margin >= 0)
+
+    @property
+    def let_through(self) -> bool:
+        """Rejected by the criterion but run as the paper's reference (to be marked)."""
+        return not self.passive and not self.allowed and self.benchmark
+
+    @property
+    def admitted(self) -> bool:
+        """May reach the rig: passive, the benchmark, or allowed by the operator."""
+        return self.passive or self.allowed or self.benchmark
+
+    @property
+    def note(self) -> str | None:
+        """The ledger event and log line of a benchmark let through (None otherwise)."""
+        return benchmark_note(self.B, self.K, self.criterion, self.margin) \
+            if self.let_through else None
+
+    def admit(self) -> GateVerdict:
+        """Itself if admitted; else :class:`NonPassiveRefused` (nothing has moved)."""
+        if not self.admitted:
+            raise NonPassiveRefused(
+                f"B = {self.B:g} Nms/rad, K = {self.K:g} Nm/rad is not passive under the "
+                f"'{self.criterion}' criterion (margin {self.margin:.3g}): refused before any "
+                "motion (--allow-non-passive overrides)")
+        return self
+
+
+def gate(cfg: Config, B: float, K: float, criterion: str | None = None,
+         allow_non_passive: bool = False) -> GateVerdict:
+    """The gate before every rig movement: the verdict on ``(B, K)``, refused unless admitted.
+
+    A pair the criterion rejects is refused, except the configured benchmark (the paper's
+    reference, let through and marked: :attr:`GateVerdict.note`) and with
+    ``allow_non_passive``.
 
     Parameters
     ----------
@@ -246,23 +303,17 @@ def check_gains(cfg: Config, B: float, K: float, criterion: str | None = None,
     criterion : str, optional
         Passivity criterion; default ``passivity.criterion``.
     allow_non_passive : bool
-        Return a negative margin instead of refusing it.
-
-    Returns
-    -------
-    float
-        The margin (>= 0: passive).
+        Admit a negative margin (the operator's override).
 
     Raises
     ------
     NonPassiveRefused
-        The margin is negative, ``allow_non_passive`` is False and the gains are not the
-        configured benchmark.
+        The verdict is not :attr:`~GateVerdict.admitted`.
     """
     crit = criterion or cfg.passivity.criterion
     m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
-    _refuse_non_passive(B, K, crit, m, allow_non_passive or is_benchmark(cfg, B, K))
-    return m
+    return GateVerdict(float(B), float(K), crit, m, is_benchmark(cfg, B, K),
+                       bool(allow_non_passive)).admit()
 
 
 def is_benchmark(cfg: Config, B: float, K: float) -> bool:
@@ -281,23 +332,15 @@ def benchmark_note(B: float, K: float, crit: str, m: float) -> str:
             "paper's reference")
 
 
-def _refuse_non_passive(B: float, K: float, crit: str, m: float,
-                        allow_non_passive: bool) -> None:
-    if not m >= 0 and not allow_non_passive:
-        raise NonPassiveRefused(f"B = {B:g} Nms/rad, K = {K:g} Nm/rad is not passive under the "
-                                f"'{crit}' criterion (margin {m:.3g}): refused before any "
-                                "motion (--allow-non-passive overrides)")
-
-
 def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
                  realtime: bool, criterion: str | None = None,
                  allow_non_passive: bool = False,
                  supervisor: Supervisor | None = None,
-                 passivity_margin: float | None = None,
+                 verdict: GateVerdict | None = None,
                  rt_priority: int | None = None) -> MovementResult:
     """One movement on an open rig with admittance gains ``B`` [Nms/rad], ``K`` [Nm/rad].
 
-    The gains are checked against the passivity criterion (:func:`check_gains`) and the
+    The gains pass the gate (:func:`gate`) and the
     handler's angle ``theta0`` [rad] against ``hardware.start_tolerance`` before the drive
     is enabled; then :func:`wristsim.tick.closed_loop` runs the rig for at most
     ``task.timeout`` (:func:`wristsim.sim.task.movement_ticks` ticks). The task's targets are
@@ -308,10 +351,9 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     supervisor : Supervisor, optional
         Default :class:`hardware.supervisor.Supervisor` (the loop benchmark passes one that
         only counts).
-    passivity_margin : float, optional
-        The gains' margin under ``criterion`` if the caller has computed it already with
-        :func:`check_gains` (it is then not computed again; a negative one is still refused
-        unless ``allow_non_passive``).
+    verdict : GateVerdict, optional
+        The gate's verdict on these gains if the caller has it already (:func:`gate`; it is
+        not computed again, and one not admitted is still refused).
     rt_priority : int, optional
         Run the ticks under ``SCHED_FIFO`` at this priority with the memory locked, when the
         process may (:class:`hardware.realtime.RealtimeScheduling`); the result's
@@ -322,11 +364,13 @@ def run_movement(cfg: Config, rig: Rig, B: float, K: float, *, theta0: float,
     NonPassiveRefused, StartRefused
         Before any frame goes out.
     """
-    if passivity_margin is None:
-        check_gains(cfg, B, K, criterion, allow_non_passive)
+    if verdict is None:
+        gate(cfg, B, K, criterion, allow_non_passive)
+    elif (verdict.B, verdict.K) != (float(B), float(K)):
+        raise ValueError(f"the verdict is on B = {verdict.B:g}, K = {verdict.K:g}, not on "
+                         f"B = {B:g}, K = {K:g}")
     else:
-        _refuse_non_passive(B, K, criterion or cfg.passivity.criterion, passivity_margin,
-                            allow_non_passive or is_benchmark(cfg, B, K))
+        verdict.admit()
     if abs(theta0) > cfg.hardware.start_tolerance:
         raise StartRefused(f"the handler is at {theta0:.3f} rad: bring it within "
                            f"{cfg.hardware.start_tolerance:g} rad of neutral to start")

@@ -16,12 +16,11 @@ import numpy as np
 
 from hardware.emulator.faults import Fault
 from hardware.evaluator import RigEvaluator
-from hardware.loop import NonPassiveRefused, benchmark_note
+from hardware.loop import NonPassiveRefused, gate
 from hardware.session import RigSession
 from optim.ledger import LEDGER_NAME, Ledger
 from optim.runner import Run, check_start, drive, resume_config, subject_record
 from wristsim.config import Config
-from wristsim.passivity import margin
 from wristsim.sim.populations import sample_subjects
 
 __all__ = ["BENCHMARK_EVENT", "HARDWARE_KEYS", "rig_optimize"]
@@ -44,11 +43,8 @@ def _check_mode(cfg: Config, allow_non_passive: bool) -> str | None:
         raise NonPassiveRefused(f"mode {mode!r} may send controllers the "
                                 f"'{cfg.passivity.criterion}' criterion calls non-passive to "
                                 "the rig: refused without --allow-non-passive")
-    if mode == "fixed":
-        B, K, crit = cfg.optim.fixed_B, cfg.optim.fixed_K, cfg.passivity.criterion
-        m = float(np.asarray(margin(cfg, B, K, crit)).reshape(-1)[0])
-        if not m >= 0:
-            return benchmark_note(B, K, crit, m)
+    if mode == "fixed":                 # the benchmark: admitted, marked if rejected
+        return gate(cfg, cfg.optim.fixed_B, cfg.optim.fixed_K).note
     return None
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from hardware.emulator.faults import Fault
 from hardware.interfaces import UNIX, is_emulated
-from hardware.loop import MovementResult, benchmark_note, check_gains, is_benchmark, run_movement
+from hardware.loop import GateVerdict, MovementResult, gate, run_movement
 from hardware.rig import FLAGS, CanRig
 from wristsim.config import Config
 from wristsim.noise import SeedLike
@@ -64,7 +64,12 @@ class MovementRun:
     result: MovementResult
     log: Path
     stop_latency_periods: int | None
-    margin: float
+    verdict: GateVerdict
+
+    @property
+    def margin(self) -> float:
+        """The gains' passivity margin under the run's criterion."""
+        return self.verdict.margin
 
 
 class RigSession:
@@ -128,22 +133,20 @@ class RigSession:
                  subject: Subjects | None = None,
                  rng: np.random.Generator | Sequence[SeedLike] | None = None,
                  criterion: str | None = None, allow_non_passive: bool = False,
-                 passivity_margin: float | None = None) -> MovementRun:
+                 verdict: GateVerdict | None = None) -> MovementRun:
         """Run one movement and write its CSV to ``log``.
 
         On the emulated rig ``subject`` and ``rng`` make the simulated movement; on the real
         rig they are ignored. The targets are the game's (``task.target_flexion`` and
-        ``task.target_extension``), the same for every subject. The gains are checked
-        (:func:`hardware.loop.check_gains`) once, before anything moves; a caller that has
-        checked them already passes their ``passivity_margin`` under ``criterion``.
+        ``task.target_extension``), the same for every subject. The gains pass the gate
+        (:func:`hardware.loop.gate`) once, before anything moves; a caller that has its
+        verdict already passes it.
         """
         cfg = self.cfg
-        m = passivity_margin
-        if m is None:
-            m = check_gains(cfg, B, K, criterion, allow_non_passive)
-        crit = criterion or cfg.passivity.criterion
-        gate = ({"gate": benchmark_note(B, K, crit, m)}
-                if not m >= 0 and not allow_non_passive and is_benchmark(cfg, B, K) else {})
+        if verdict is None:
+            verdict = gate(cfg, B, K, criterion, allow_non_passive)
+        m = verdict.margin
+        marked = {"gate": verdict.note} if verdict.let_through else {}
         start_tick = 0
         if self.bench is not None:
             if subject is None or rng is None:
@@ -151,7 +154,7 @@ class RigSession:
             start_tick = self.bench.start_movement(subject, rng, gains=(B, K))
         res = run_movement(cfg, self.rig, B, K, theta0=self.rig.angle_now(),
                            realtime=self.realtime, criterion=criterion,
-                           allow_non_passive=allow_non_passive, passivity_margin=m,
+                           allow_non_passive=allow_non_passive, verdict=verdict,
                            rt_priority=self.rt_priority)
         latency = None
         if self.bench is not None:
@@ -170,7 +173,7 @@ class RigSession:
         rows = res.rows
         meta = {"B_y [Nms/rad]": float(B), "K_y [Nm/rad]": float(K),
                 "rate_hz": cfg.control.rate_hz, **meta,
-                "passive": bool(m >= 0), **gate, "stopped_by": res.stopped_by,
+                "passive": verdict.passive, **marked, "stopped_by": res.stopped_by,
                 "source": "emulated-rig" if self.emulated else "rig",
                 "paced": "realtime" if self.realtime else "free-running",
                 "margin": m, "stop_latency_periods": latency,
@@ -183,4 +186,4 @@ class RigSession:
             current=rows["current"], current_cmd=rows["current_cmd"], period=rows["dt"],
             flags=np.asarray(rows["flags"], dtype=np.int64),
             metadata={k: _meta_text(v) for k, v in meta.items()}))
-        return MovementRun(res, log, latency, m)
+        return MovementRun(res, log, latency, verdict)

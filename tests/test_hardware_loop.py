@@ -7,7 +7,7 @@ import pytest
 from conftest import FIRST_READING
 
 from hardware.emulator.epos import drive_lag_step
-from hardware.loop import NonPassiveRefused, StartRefused, run_movement
+from hardware.loop import GateVerdict, NonPassiveRefused, StartRefused, run_movement
 from hardware.rig import SimRig
 from hardware.session import RigSession
 from wristsim.config import load_config
@@ -224,9 +224,37 @@ def test_the_gains_are_checked_once_per_rig_movement(tmp_path, monkeypatch, caps
                  "--set", "hardware.heartbeat_consumer_ms=500"])
     assert code == 0, capsys.readouterr().err
     assert calls == [(0.5, 1.0)]
-    # a margin passed in is still refused if negative (gains other than the configured
-    # benchmark, which the gate lets through: tests/test_defaults.py)
+    # a verdict passed in is still refused if not admitted (gains other than the configured
+    # benchmark, which the gate lets through: tests/test_defaults.py), and must be on the
+    # gains it is passed with
     sim = SimRig(cfg, _subject(), [SEED])
+    rejected = GateVerdict(0.5, 1.1, cfg.passivity.criterion, -1e-3, False, False)
     with pytest.raises(NonPassiveRefused):
-        run_movement(cfg, sim, 0.5, 1.1, theta0=0.0, realtime=False, passivity_margin=-1e-3)
+        run_movement(cfg, sim, 0.5, 1.1, theta0=0.0, realtime=False, verdict=rejected)
+    passive = GateVerdict(0.5, 1.1, cfg.passivity.criterion, 1e-3, False, False)
+    with pytest.raises(ValueError, match="not on"):
+        run_movement(cfg, sim, 0.5, 1.0, theta0=0.0, realtime=False, verdict=passive)
     assert sim.plant._ticks == 0
+
+
+def test_the_gate_is_one_verdict():
+    """On the defaults (criterion client): the benchmark is rejected by the criterion yet
+    admitted and marked (the one let through); a pair the criterion accepts is admitted
+    unmarked; any other rejected pair is refused unless the operator allows it, and then it is
+    admitted unmarked (the override is the operator's, not the benchmark's)."""
+    from hardware.loop import gate
+
+    cfg = load_config()
+    B0, K0 = cfg.optim.fixed_B, cfg.optim.fixed_K
+    bench = gate(cfg, B0, K0)
+    assert not bench.passive and bench.benchmark and bench.let_through and bench.admitted
+    assert "let through the gate" in bench.note and cfg.passivity.criterion in bench.note
+    ok = gate(cfg, 0.6, 0.15)
+    assert ok.passive and not ok.let_through and ok.note is None
+    with pytest.raises(NonPassiveRefused, match="refused before any motion"):
+        gate(cfg, 0.1, 1.0)
+    forced = gate(cfg, 0.1, 1.0, allow_non_passive=True)
+    assert not forced.passive and forced.admitted and not forced.let_through
+    assert forced.note is None
+    allowed_bench = gate(cfg, B0, K0, allow_non_passive=True)
+    assert not allowed_bench.let_through            # allowed: not marked as let through
