@@ -3,12 +3,15 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 ``T_total`` on ``K_y`` and ``B_y`` (:mod:`wristsim.riglogs.timefit`, eq. (T1)) simulated at the
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
-Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--json]`` (LOGDIR: the rig's
-movement logs, e.g. the paper's slider-game folder). A cheap evaluation: ``--subjects``
-simulated subjects per gain pair (the issue's fit allows it; confirm a choice with a full
+Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid] [--json]`` (LOGDIR:
+the rig's movement logs, e.g. the paper's slider-game folder). A cheap evaluation:
+``--subjects`` simulated subjects per gain pair (confirm a choice with a full
 ``wristsim predict``). The settings are explicit below; the game's task is the preset
 ``models/params/presets/game-task.toml``; under it the populations' aim scatter is set to 0
-(the game's targets carry the scatter). Nothing here is fitted: it maps the mechanisms.
+(the game's targets carry the scatter). With ``--grid`` the settings are instead the impedance
+adaptation's grid under the game's task (``settled_cocontraction`` x ``relax_time``, alarm at
+0.3 rad/s), and the run ends with a cross-validation by subject: the grid point closest to one
+subject's logged slopes (chi-square in the logged standard errors), scored on the other's.
 """
 
 from __future__ import annotations
@@ -42,6 +45,13 @@ SETTINGS: list[tuple[str, Path | None, dict, dict]] = [
 ]
 
 
+#: The adaptation's grid (``--grid``): settled co-contraction [-] x relax time [s].
+GRID = [(f"g_s {g:g}, relax {r:g} s", GAME, {},
+         {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": g, "alarm_speed": 0.3,
+          "relax_time": r})
+        for g in (0.1, 0.15, 0.2, 0.25, 0.3) for r in (0.5, 1.0, 2.0)]
+
+
 def population_with(constants: dict, folder: Path) -> Path:
     """The default population file with some parameters replaced by constants."""
     text = (MODELS_DIR / "populations" / "healthy.toml").read_text()
@@ -66,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
     ap.add_argument("--subjects", type=int, default=5, help="simulated subjects per gain pair")
+    ap.add_argument("--grid", action="store_true",
+                    help="the impedance adaptation's grid and the cross-validation by subject")
     ap.add_argument("--json", action="store_true", help="print JSON lines")
     args = ap.parse_args(argv)
     root, logs = read_folder(args.dir, True)
@@ -84,8 +96,9 @@ def main(argv: list[str] | None = None) -> int:
           " s per Nm/rad, Nms/rad; by subject "
           + ", ".join(f"{s} {slopes(f)['K_y']:+.2f}/{slopes(f)['B_y']:+.2f}"
                       for s, f in logged_by.items()), file=sys.stderr)
+    results = []
     with tempfile.TemporaryDirectory() as tmp:
-        for label, preset, human, constants in SETTINGS:
+        for label, preset, human, constants in (GRID if args.grid else SETTINGS):
             t0 = time.perf_counter()
             cfg = load_config(preset, overrides=human)
             pop = population_with(constants, Path(tmp)) if constants else "healthy"
@@ -102,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                    "pooled_inside_logged_ci": {k: bool(ci[k][0] <= v <= ci[k][1])
                                                for k, v in pooled.items()},
                    "seconds": round(time.perf_counter() - t0, 1)}
+            results.append(out)
             if args.json:
                 print(json.dumps(out), flush=True)
             else:
@@ -110,7 +124,26 @@ def main(argv: list[str] | None = None) -> int:
                       f" Nm: K_y {pooled['K_y']:+.2f} B_y {pooled['B_y']:+.2f}; by subject "
                       + ", ".join(f"{s} {v['K_y']:+.2f}/{v['B_y']:+.2f}" for s, v in by.items())
                       + f" ({out['seconds']:.0f} s)", flush=True)
+    if args.grid:
+        cross_validate(results, logged_by)
     return 0
+
+
+def cross_validate(results: list[dict], logged_by: dict) -> None:
+    """Fit on one subject (the setting nearest its logged slopes, chi-square in the logged
+    SEs), predict the other: print both ways."""
+    def chi2(out: dict, subject: str) -> float:
+        f = logged_by[subject]
+        return sum(((out["by_subject"][subject][k] - f.slopes[k].estimate) / f.slopes[k].se)
+                   ** 2 for k in ("K_y", "B_y"))
+    subjects = sorted(logged_by)
+    for fit in subjects:
+        for held in (s for s in subjects if s != fit):
+            best = min(results, key=lambda o: chi2(o, fit))
+            sim, lg = best["by_subject"][held], slopes(logged_by[held])
+            print(f"fitted on {fit}: {best['setting']} (chi2 {chi2(best, fit):.2f}); "
+                  f"{held} simulated K_y {sim['K_y']:+.2f} B_y {sim['B_y']:+.2f}, logged "
+                  f"{lg['K_y']:+.2f} {lg['B_y']:+.2f} (chi2 {chi2(best, held):.1f})")
 
 
 if __name__ == "__main__":
