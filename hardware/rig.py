@@ -137,9 +137,7 @@ class SimRig:
         # an ideal drive: the configured lag is the controller's to add
         self.own_delay_samples = 0
         self.k_t = cfg.rig.torque_constant
-        self.plant = MovementPlant(cfg, subject, rng, record=True)
-        if gains is not None:
-            self.plant.human.feel(cfg, np.array([gains[0]]), np.array([gains[1]]))
+        self.plant = MovementPlant(cfg, subject, rng, record=True, gains=gains)
         self.n_ticks = self.plant.n_ticks
         self._k = -1
         self._theta = float(self.plant.theta0[0])

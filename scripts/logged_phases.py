@@ -23,8 +23,8 @@ import sys
 
 import numpy as np
 
-from wristsim.cli.logs_audit import audited_rows
 from wristsim.cli.logs_common import read_folder
+from wristsim.cli.logs_timefit import logged_rows
 from wristsim.riglogs.timefit import fit_rows, fit_time
 
 SETTLE_RAD, SETTLE_S = 0.01, 0.2
@@ -55,13 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
     args = ap.parse_args(argv)
     root, logs = read_folder(args.dir, True)
-    by_path = {str(root / r.path): lg for r, lg in zip(audited_rows(root, logs)[1], logs,
-                                                          strict=True)}
-    rows = fit_rows([{**r.as_dict(), "B_y": lg.B_y, "K_y": lg.K_y}
-                     for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)])
+    every = logged_rows(root, logs)
+    by_path = {r["path"]: lg for r, lg in zip(every, logs, strict=True)}
+    rows = fit_rows(every)
     out, missing = [], 0
     for r in rows:
-        lg = by_path[str(root / r["path"])]
+        lg = by_path[r["path"]]
         ph = phases(np.asarray(lg.t), np.asarray(lg.q))
         if ph is None:
             missing += 1

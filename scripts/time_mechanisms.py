@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wristsim.cli.logs_audit import audited_rows
 from wristsim.cli.logs_common import read_folder
+from wristsim.cli.logs_timefit import logged_rows
 from wristsim.config import MODELS_DIR, load_config
 from wristsim.riglogs.predict import predict_gains
 from wristsim.riglogs.timefit import fit_by_subject, fit_rows, fit_time, gains_si
@@ -81,8 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print JSON lines")
     args = ap.parse_args(argv)
     root, logs = read_folder(args.dir, True)
-    rows = fit_rows([{**r.as_dict(), "B_y": lg.B_y, "K_y": lg.K_y}
-                     for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)])
+    rows = fit_rows(logged_rows(root, logs))
     if not rows:
         print(f"{args.dir}: no distinct optimization movement with known gains", file=sys.stderr)
         return 2

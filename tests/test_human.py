@@ -447,26 +447,30 @@ def _adapting(g_s=0.2, alarm=0.5, relax=0.4):
     return HumanModel(s, np.random.default_rng(1))
 
 
+def _reach_and_settle(h, dt=0.01, target=0.3, ticks=400):
+    """Drive ``h`` to ``target`` with the wrist following its plan exactly; returns the
+    final angle and each tick's co-contraction level."""
+    q, levels = 0.0, []
+    for k in range(ticks):
+        cmd = h(k * dt, q, target, abs(q - target) < 0.01)
+        q = float(h.plan(k * dt)[0][0])
+        levels.append(float(cmd.activation[0]))
+    return q, levels
+
+
 def test_cocontraction_relaxes_once_settled_and_rises_when_the_handler_oscillates():
     """Eq. (H4): full during the movement; at g_s once the plan is over and the wrist still;
     back to full at the first tick the wrist moves faster than alarm_speed; then
     g_s + (1 - g_s) exp(-t / T_relax) exactly (tick period 10 ms)."""
     h, dt, target = _adapting(), 0.01, 0.3
-    levels, t = [], 0.0
-    q = 0.0
-    for k in range(400):                      # reach and settle at the target
-        t = k * dt
-        cmd = h(t, q, target, abs(q - target) < 0.01)
-        x, _, _ = h.plan(t)
-        q = float(x[0])                       # the wrist follows the plan exactly
-        levels.append(float(cmd.activation[0]))
+    q, levels = _reach_and_settle(h, dt, target)
     onset, plan_end = h._t0[0], h._t0[0] + h._T[0]   # the primary (no correction was needed)
     assert h.corrections[0] == 0
     moving = [lv for k, lv in enumerate(levels) if onset + dt <= k * dt < plan_end - dt]
     assert moving and np.allclose(moving, 1.0)
     assert levels[-1] == pytest.approx(0.2)
     # an oscillation: 0.02 rad in one tick is 2 rad/s > 0.5 rad/s
-    k0 = 400
+    k0 = len(levels)
     cmd = h(k0 * dt, q + 0.02, target, True)
     assert cmd.activation[0] == pytest.approx(1.0)
     for j in range(1, 60):                    # still again: relaxes exponentially
@@ -478,12 +482,9 @@ def test_cocontraction_relaxes_once_settled_and_rises_when_the_handler_oscillate
 def test_slow_drift_below_the_alarm_speed_does_not_stiffen():
     """A settled wrist creeping at 0.3 rad/s (below alarm_speed 0.5) stays at g_s."""
     h, dt, target = _adapting(), 0.01, 0.3
-    q = 0.0
-    for k in range(400):
-        h(k * dt, q, target, abs(q - target) < 0.01)
-        q = float(h.plan(k * dt)[0][0])
+    q, levels = _reach_and_settle(h, dt, target)
     for j in range(50):
-        cmd = h((400 + j) * dt, q + 0.003 * j, target, True)
+        cmd = h((len(levels) + j) * dt, q + 0.003 * j, target, True)
     assert cmd.activation[0] == pytest.approx(0.2)
 
 

@@ -91,28 +91,38 @@ def test_completes_after_two_holds_at_the_expected_time(cfg):
     assert m.t_end[0] == m.T_total[0]
 
 
+def _flexion_hold(cfg):
+    """A ramp into the flexion band and a hold there: ``(hold ticks, base q, base qd, tick of
+    the first entry, an angle just outside the band)``."""
+    c, T = cfg.task, cfg.control.period
+    t = np.arange(_ticks(cfg, 2 * c.hold_time + 3.0)) * T
+    base, base_d = _ramp_hold(t, 0.303, 0.0, c.target_flexion, 1.6)
+    k_in = _first(np.abs(base - c.target_flexion) <= c.tolerance)
+    return _ticks(cfg, c.hold_time), base, base_d, k_in, c.target_flexion + 1.1 * c.tolerance
+
+
+def _first_hold_done(cfg, q, qd):
+    """The tick at which each world (rows of q, qd) completes the first target."""
+    T, n_w = cfg.control.period, q.shape[0]
+    task = Task(cfg, n_w)
+    done_at = np.full(n_w, -1)
+    for k in range(q.shape[1]):
+        task.update(k * T, q[:, k], qd[:, k], np.zeros(n_w))
+        done_at = np.where((done_at < 0) & (task.phase >= 1), k, done_at)
+    return done_at
+
+
 def test_leaving_the_band_resets_the_dwell(cfg):
     # World 0 stays in the flexion band; world 1 is the same but steps just outside the band
     # for one tick after 150 ticks of dwell; world 2 steps out one tick before the hold
     # would complete. Whatever the hold convention, a reset means each interrupted world
     # completes the first hold exactly (tick of re-entry - tick of first entry) later.
-    c, T = cfg.task, cfg.control.period
-    hold = _ticks(cfg, c.hold_time)
-    n = _ticks(cfg, 2 * c.hold_time + 3.0)
-    t = np.arange(n) * T
-    base, base_d = _ramp_hold(t, 0.303, 0.0, c.target_flexion, 1.6)
-    k_in = _first(np.abs(base - c.target_flexion) <= c.tolerance)
-    out = c.target_flexion + 1.1 * c.tolerance
+    hold, base, base_d, k_in, out = _flexion_hold(cfg)
     q = np.tile(base, (3, 1))
     for w, k_out in ((1, k_in + 150), (2, k_in + hold - 1)):
-        assert base[k_out] == c.target_flexion
+        assert base[k_out] == cfg.task.target_flexion
         q[w, k_out] = out
-    qd = np.tile(base_d, (3, 1))
-    task = Task(cfg, 3)
-    done_at = np.full(3, -1)
-    for k in range(n):
-        task.update(k * T, q[:, k], qd[:, k], np.zeros(3))
-        done_at = np.where((done_at < 0) & (task.phase >= 1), k, done_at)
+    done_at = _first_hold_done(cfg, q, np.tile(base_d, (3, 1)))
     assert np.all(done_at > 0)
     assert done_at[1] - done_at[0] == 151
     assert done_at[2] - done_at[0] == hold
@@ -124,33 +134,18 @@ def test_the_games_gauge_drains_outside_the_band_and_never_below_empty(cfg):
     by 2 m ticks (m out, m to refill) when m <= d, and by m + d when the gauge runs empty
     (it then restarts from empty); a continuous hold would restart from the re-entry."""
     g = cfg.with_overrides({"task.hold_rule": "gauge"})
-    c, T = g.task, g.control.period
-    hold = _ticks(g, c.hold_time)
-    n = _ticks(g, 2 * c.hold_time + 3.0)
-    t = np.arange(n) * T
-    base, base_d = _ramp_hold(t, 0.303, 0.0, c.target_flexion, 1.6)
-    k_in = _first(np.abs(base - c.target_flexion) <= c.tolerance)
-    out = c.target_flexion + 1.1 * c.tolerance
+    hold, base, base_d, k_in, out = _flexion_hold(g)
     q = np.tile(base, (3, 1))
     # world 1: 20 ticks out after 50 in (delay 40); world 2: 80 out after 30 in (delay 110)
     for w, start, m in ((1, k_in + 50, 20), (2, k_in + 30, 80)):
-        assert np.all(base[start:start + m] == c.target_flexion)
+        assert np.all(base[start:start + m] == g.task.target_flexion)
         q[w, start:start + m] = out
     qd = np.tile(base_d, (3, 1))
-    task = Task(g, 3)
-    done_at = np.full(3, -1)
-    for k in range(n):
-        task.update(k * T, q[:, k], qd[:, k], np.zeros(3))
-        done_at = np.where((done_at < 0) & (task.phase >= 1), k, done_at)
+    done_at = _first_hold_done(g, q, qd)
     assert done_at[1] - done_at[0] == 2 * 20
     assert done_at[2] - done_at[0] == 80 + 30
     # a world that never leaves completes where the continuous hold does
-    cont, k_cont = Task(cfg, 1), -1
-    for k in range(n):
-        cont.update(k * T, q[:1, k], qd[:1, k], np.zeros(1))
-        if cont.phase[0] >= 1:
-            k_cont = k
-            break
+    k_cont = _first_hold_done(cfg, q[:1], qd[:1])[0]
     assert k_cont == done_at[0] and k_cont - k_in == hold
 
 

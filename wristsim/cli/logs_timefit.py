@@ -14,10 +14,15 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from wristsim.cli.common import UsageError, check_out_file, prepare_out_file
 from wristsim.cli.logs_common import LOG_DIR_HELP, SKIP_BAD_HELP, num, read_folder
+
+if TYPE_CHECKING:
+    from wristsim.riglogs.format import MovementLog
 
 __all__ = ["cmd_logs_timefit", "read_predicted", "register_logs_timefit"]
 
@@ -128,18 +133,25 @@ def _print_text(report: dict) -> None:
               f"n={r['n_movements']:3}: {num(r['spearman'], '.2f')}")
 
 
+def logged_rows(root: Path, logs: Sequence[MovementLog]) -> list[dict]:
+    """Every log's audited summary row with its SI gains ``B_y`` [Nms/rad], ``K_y`` [Nm/rad]:
+    what :func:`wristsim.riglogs.timefit.fit_rows` selects from (the scripts' too)."""
+    from wristsim.cli.logs_audit import audited_rows
+
+    return [{**r.as_dict(), "B_y": lg.B_y, "K_y": lg.K_y}
+            for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)]
+
+
 def cmd_logs_timefit(args: argparse.Namespace) -> int:
     """Eq. (T1) on the logged ``T_total``, and with ``--predicted`` on ``T_total_sim``."""
-    from wristsim.cli.logs_audit import audited_rows, keep_admittance
+    from wristsim.cli.logs_audit import keep_admittance
     from wristsim.riglogs.audit import KEPT
     from wristsim.riglogs.timefit import fit_rows, rank_agreement
 
     figure = check_out_file(args.figure, (".png",), "--figure")
     predicted = read_predicted(args.predicted) if args.predicted is not None else None
     root, logs = read_folder(args.dir, args.skip_bad)
-    rows = [{**r.as_dict(), "B_y": lg.B_y, "K_y": lg.K_y}
-            for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)]
-    candidates = fit_rows(rows)
+    candidates = fit_rows(logged_rows(root, logs))
     if not candidates:
         raise UsageError(f"{args.dir}: no distinct optimization movement with known gains "
                          "(modes constrained, unconstrained)")

@@ -144,6 +144,9 @@ class MovementPlant:
         :func:`~wristsim.noise.world_streams` of these seeds); default: that of ``rng``. The
         optimizer keys it by subject too, so subjects who share the noise seeds (common random
         numbers) still scatter independently.
+    gains : (array_like, array_like), optional
+        Each world's ``(B_y, K_y)`` [Nms/rad, Nm/rad], which its subject feels before it moves
+        (:meth:`wristsim.sim.human.HumanModel.feel`; needed with ``human.vigor``).
 
     Attributes
     ----------
@@ -156,7 +159,8 @@ class MovementPlant:
     def __init__(self, cfg: Config, subjects: Subjects,
                  rng: np.random.Generator | Sequence[SeedLike], *, record: bool = True,
                  nthread: int = 1, human_options: HumanOptions | None = None,
-                 scatter_seeds: Sequence[SeedLike] | None = None) -> None:
+                 scatter_seeds: Sequence[SeedLike] | None = None,
+                 gains: tuple[ArrayLike, ArrayLike] | None = None) -> None:
         n = len(subjects)
         self.n, self.period, self.kr = n, cfg.control.period, cfg.rig.gear_ratio
         self.scene = SceneBatch(cfg, "scene", n, subjects, nthread)
@@ -175,6 +179,9 @@ class MovementPlant:
         self.task = Task(cfg, n, draw_targets(cfg, rng_task))
         self.theta0 = self.sensors.measure(idx.handler_angle(qpos), np.zeros(n))[0]
         self.human.reset(idx.wrist_angle(qpos))
+        if gains is not None:             # the subjects feel the gains before they move
+            self.human.feel(cfg, *(np.broadcast_to(np.asarray(g, dtype=float), (n,))
+                                   for g in gains))
         self.n_ticks = movement_ticks(cfg)
         self.record = record
         if record:
@@ -266,8 +273,8 @@ def run_movements(cfg: Config, B: ArrayLike, K: ArrayLike, subjects: Subjects,
     if len(subjects) != n:
         raise ValueError(f"{len(subjects)} subjects for {n} worlds")
     plant = MovementPlant(cfg, subjects, rng, record=record, nthread=nthread,
-                          human_options=human_options, scatter_seeds=scatter_seeds)
-    plant.human.feel(cfg, B, K)     # the subjects feel the gains before they move
+                          human_options=human_options, scatter_seeds=scatter_seeds,
+                          gains=(B, K))
     controller = AdmittanceController(cfg, B, K)
     controller.reset(plant.theta0)
     closed_loop(plant, controller, plant.n_ticks)
