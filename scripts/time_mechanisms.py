@@ -3,10 +3,11 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 ``T_total`` on ``K_y`` and ``B_y`` (:mod:`wristsim.riglogs.timefit`, eq. (T1)) simulated at the
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
-Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid] [--json]`` (LOGDIR:
-the rig's movement logs, e.g. the paper's slider-game folder). A cheap evaluation:
-``--subjects`` simulated subjects per gain pair (confirm a choice with a full
-``wristsim predict``). The settings are explicit below; the game's task is the preset
+Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid] [--only TEXT]
+[--json]`` (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder). A cheap
+evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a full
+``wristsim predict``); ``--only`` runs the settings whose label contains the text. The
+settings are explicit below; the game's task is the preset
 ``models/params/presets/game-task.toml``; under it the populations' aim scatter is set to 0
 (the game's targets carry the scatter). With ``--grid`` the settings are instead the impedance
 adaptation's grid under the game's task (``settled_cocontraction`` x ``relax_time``, alarm at
@@ -42,6 +43,14 @@ SETTINGS: list[tuple[str, Path | None, dict, dict]] = [
      {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": 0.3, "alarm_speed": 0.3}),
     ("game task, settled co-contraction 0.15", GAME, {},
      {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": 0.15, "alarm_speed": 0.3}),
+    ("game task, felt stiffness", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "stiffness_compensation": 1.0}),
+    ("game task, felt stiffness, g_s 0.2", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "stiffness_compensation": 1.0,
+      "settled_cocontraction": 0.2, "alarm_speed": 0.3}),
+    ("game task, half the felt stiffness, g_s 0.2", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "stiffness_compensation": 0.5,
+      "settled_cocontraction": 0.2, "alarm_speed": 0.3}),
 ]
 
 
@@ -78,8 +87,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--subjects", type=int, default=5, help="simulated subjects per gain pair")
     ap.add_argument("--grid", action="store_true",
                     help="the impedance adaptation's grid and the cross-validation by subject")
+    ap.add_argument("--only", metavar="TEXT", help="only the settings whose label contains TEXT")
     ap.add_argument("--json", action="store_true", help="print JSON lines")
     args = ap.parse_args(argv)
+    settings = [st for st in (GRID if args.grid else SETTINGS)
+                if args.only is None or args.only in st[0]]
+    if not settings:
+        print(f"--only {args.only!r}: no setting's label contains it", file=sys.stderr)
+        return 2
     root, logs = read_folder(args.dir, True)
     rows = fit_rows(logged_rows(root, logs))
     if not rows:
@@ -97,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                       for s, f in logged_by.items()), file=sys.stderr)
     results = []
     with tempfile.TemporaryDirectory() as tmp:
-        for label, preset, human, constants in (GRID if args.grid else SETTINGS):
+        for label, preset, human, constants in settings:
             t0 = time.perf_counter()
             cfg = load_config(preset, overrides=human)
             pop = population_with(constants, Path(tmp)) if constants else "healthy"

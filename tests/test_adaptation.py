@@ -11,6 +11,7 @@ import pytest
 from optim.evaluator import EvalOutcome, EvalRequest
 from optim.ledger import Ledger
 from optim.runner import Run, drive, subject_record
+from wristsim import continuous
 from wristsim.config import load_config
 from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
 from wristsim.sim.human import HumanModel
@@ -37,14 +38,22 @@ def test_constant_gains_converge_geometrically_to_the_learner_fixed_point():
     np.testing.assert_array_equal(expected_stiffness(load_config(), K, k0=0.3), 0.3)
 
 
-def test_rendered_stiffness_is_the_admittance_in_series_with_the_inner_loop():
-    cfg = load_config()
-    inner = cfg.control.kp * cfg.rig.gear_ratio**2
-    K = np.array([1e-3, inner, 1e3 * inner])
-    s = rendered_stiffness(cfg, K)
-    np.testing.assert_allclose(1 / s, 1 / K + 1 / inner, rtol=1e-14)
-    assert s[1] == pytest.approx(inner / 2, rel=1e-14)   # equal springs in series: half
-    assert s[2] < inner                                   # never stiffer than the inner loop
+@pytest.mark.parametrize("form", ["spring_damper", "paper"])
+@pytest.mark.parametrize("derivative_on", ["measurement", "error"])
+def test_rendered_stiffness_is_the_static_limit_of_the_rendered_impedance(form, derivative_on):
+    """Eq. (A2) against the block diagram's own impedance, eq. (Z1) of wristsim.continuous:
+    the static stiffness is ``lim s Z(s)``, here ``j w Z(j w)`` at ``w`` = 1e-6 rad/s (the
+    remainder is O(w) relative). Spring-damper: ``K_y`` in series with ``k_r kp`` (the inner
+    loop's stiffness at the handler); the paper's ``s/(B s + K)`` renders no static spring of
+    its own, so only the inner loop's."""
+    cfg = load_config(overrides={"control.admittance_form": form,
+                                 "control.derivative_on": derivative_on})
+    K = np.array([1e-2, 0.5, 1.6, 50.0])
+    w = 1e-6
+    static = (1j * w * continuous.impedance_at(cfg, 0.5, K, w)).real
+    np.testing.assert_allclose(rendered_stiffness(cfg, K), static, rtol=1e-5)
+    inner = cfg.control.kp * cfg.rig.gear_ratio
+    assert np.all(rendered_stiffness(cfg, K) <= inner * (1 + 1e-12))   # never stiffer
 
 
 def test_expected_stiffness_is_compensated_by_feedforward():

@@ -516,3 +516,130 @@ def test_a_relaxed_hand_overshoots_on_a_lightly_damped_handler():
     band = cfg.task.tolerance
     assert over[1.0] < 0.1 * band
     assert over[0.15] > 0.5 * band
+
+
+# -- the felt stiffness (3c.) ----------------------------------------------------------------
+
+def _static_handler_angle(s, x, k_exp, k_robot, inner, friction):
+    """The handler angle [rad] where hand, grip and robot are at rest, for a static friction
+    torque ``friction`` [Nm] behind the sensor: (H3) at ``g = 1`` on the plan's endpoint ``x``,
+    the passive wrist spring, the grip spring ``k_g (q_w - q_h)``, and the robot's static law
+    ``q_h = tau_g / s + f / (k_r kp)`` (admittance ``tau_g / K_y`` plus the inner loop's error
+    ``(tau_g + f) / (k_r kp)``, eq. (A2) of wristsim.sim.adaptation)."""
+    K_c, k_w, k_g = s.cocontraction_stiffness[0], s.wrist_stiffness[0], s.grip_stiffness[0]
+    # unknowns (q_w, q_h): hand (k_w + k_exp) x + K_c (x - q_w) - k_w q_w - k_g (q_w - q_h) = 0
+    #                      handler k_g (q_w - q_h) (1/s) + friction / inner - q_h = 0
+    a = np.array([[K_c + k_w + k_g, -k_g], [k_g / k_robot, -k_g / k_robot - 1.0]])
+    b = np.array([(k_w + k_exp + K_c) * x, -friction / inner])
+    return float(np.linalg.solve(a, b)[1])
+
+
+def test_a_subject_who_feels_the_stiffness_holds_where_it_aims():
+    """3c. in MuJoCo on the defaults' rig, a stiff handler (K_y 1.5 Nm/rad): the noise-free
+    nominal subject at the end of the flexion hold. Naive (rho = 0), the robot's spring pulls
+    the hand short of its plan; with rho = 1 the feedforward carries ``s(K_y)`` and the handler
+    stays on the plan's endpoint. Each angle lies within the static equilibria that the rig's
+    Coulomb friction allows (``+-rig.coulomb_friction`` in the static law), and the two sets
+    are disjoint."""
+    from dataclasses import replace
+
+    from wristsim.sim.adaptation import rendered_stiffness
+    from wristsim.sim.movements import run_movements
+
+    cfg = load_config(overrides={"sensor.noise_std": 0.0})
+    base = nominal_subjects("healthy", 1)
+    one = np.ones(1)
+    base = replace(base, noise_coefficient=0 * one, aim_gain=one, aim_scatter=0 * one,
+                   reaction_scatter=0 * one, duration_scatter=0 * one)
+    K = 1.5
+    s_K = float(rendered_stiffness(cfg, K))
+    inner = cfg.control.kp * cfg.rig.gear_ratio
+    x, f = cfg.task.target_flexion, cfg.rig.coulomb_friction
+    width, sag = {}, {}
+    for rho in (0.0, 1.0):
+        subject = replace(base, stiffness_compensation=rho * one)
+        r = run_movements(cfg, 0.5, K, subject, [3])
+        tr = r.trace
+        last = int(np.flatnonzero(tr.target[0] == tr.target[0, 0])[-1])   # flexion's last tick
+        q = tr.q[0, last]
+        lo, hi = (_static_handler_angle(subject, x, rho * s_K, s_K, inner, sign * f)
+                  for sign in (-1.0, 1.0))
+        width[rho] = hi - lo
+        assert lo - 1e-4 <= q <= hi + 1e-4, (rho, q, lo, hi)
+        sag[rho] = x - _static_handler_angle(subject, x, rho * s_K, s_K, inner, 0.0)
+    # felt: only the grip's compliance, which the feedforward does not know, is left; it is
+    # at most the robot's torque at x through the grip spring
+    assert 0 < sag[1.0] <= s_K * x / base.grip_stiffness[0]
+    # the two sets of static equilibria are disjoint, the gap between them wider than either
+    assert sag[0.0] - sag[1.0] > 2 * max(width.values())
+
+
+def test_the_felt_damping_is_the_slow_limit_of_the_rendered_impedance():
+    """Eq. (H6) against the slow limit derived by hand on the defaults' law (spring-damper, D
+    on the measurement): with ``Z = J_h s + F(s) / s``, ``F = N (B s + K) / Delta``,
+    ``N = J s^2 + beta s + k_r P``, ``Delta = B s + K + k_r P``, ``beta = b + k_r D``, the
+    real part at ``s -> 0`` is
+    ``F'(0) = (B P^2 k_r^2 + beta K^2 + beta K k_r P) / (K + k_r P)^2``."""
+    from wristsim.sim.felt import felt_impedance
+
+    cfg = load_config()
+    r, c = cfg.rig, cfg.control
+    assert (c.admittance_form, c.derivative_on) == ("spring_damper", "measurement")
+    B, K = np.array([0.05, 0.5, 1.0]), np.array([1.6, 1.0, 0.01])
+    rho_b = np.array([1.0, 0.5, 1.0])
+    s = Subjects(**{**nominal_subjects("healthy", 3).to_dict(), "damping_compensation": rho_b})
+    kr, P, D, b = r.gear_ratio, c.kp, c.kd, r.damping
+    beta = b + kr * D
+    closed = (B * P**2 * kr**2 + beta * K**2 + beta * K * kr * P) / (K + kr * P) ** 2
+    np.testing.assert_allclose(felt_impedance(cfg, s, B, K)[1], rho_b * closed, rtol=1e-6)
+
+
+def test_the_felt_stiffness_is_in_the_feedforward():
+    """Eq. (H5): after :meth:`HumanModel.feel`, at rest on the plan's endpoint (no target, no
+    noise), (H3) gives ``(k_w + (1 - rho) k_session + rho s(K_y)) x``."""
+    from wristsim.sim.adaptation import rendered_stiffness
+
+    cfg = load_config()
+    base = nominal_subjects("healthy", 3)
+    rho = np.array([0.0, 0.5, 1.0])
+    k_session = np.array([0.2, 0.2, 0.2])
+    s = Subjects(**{**base.to_dict(), "stiffness_compensation": rho,
+                    "expected_stiffness": k_session, "noise_coefficient": np.zeros(3)})
+    K = np.array([0.3, 1.0, 1.6])
+    human = HumanModel(s, np.random.default_rng(0))
+    human.feel(cfg, np.full(3, 0.5), K)
+    human.reset(q0=0.3)
+    q = np.full(3, 0.3)
+    tau = human(0.0, q, np.nan, False).torque(q, np.zeros(3))
+    k_exp = (1 - rho) * k_session + rho * rendered_stiffness(cfg, K)
+    np.testing.assert_allclose(tau, (s.wrist_stiffness + k_exp) * 0.3, rtol=1e-12)
+
+
+def test_corrections_close_the_markers_error_not_the_hands():
+    """4. The screen shows the handler; the hand is ahead of it by the grip's deflection. On
+    the game's band (+-0.0123 rad), a soft grip (10 Nm/rad, the populations' bound) holding
+    the benchmark's spring at the flexion target leaves the handler ``s x / k_g`` ~ 0.02 rad
+    behind a hand that sits on the target, more than the band: corrections on the hand's own
+    error would never bring the marker in (the movement would time out). On the marker's
+    error they do: every movement completes, and the flexion target was left with the marker
+    inside the band."""
+    from dataclasses import replace
+
+    from wristsim.sim.adaptation import rendered_stiffness
+    from wristsim.sim.movements import run_movements
+
+    cfg = load_config(GAME_TASK, overrides={"sensor.noise_std": 0.0})
+    n, K = 4, cfg.optim.fixed_K
+    one = np.ones(n)
+    s = replace(nominal_subjects("healthy", n), grip_stiffness=10.0 * one,
+                stiffness_compensation=one, noise_coefficient=0 * one, aim_gain=one,
+                aim_scatter=0 * one, reaction_scatter=0 * one, duration_scatter=0 * one)
+    lag = float(rendered_stiffness(cfg, K)) * cfg.task.target_flexion / 10.0
+    assert lag > cfg.task.tolerance          # the premise: the hand's error would not do
+    r = run_movements(cfg, cfg.optim.fixed_B, K, s, list(range(n)))
+    assert np.all(r.metrics.reason == "")
+    assert np.all(r.metrics.T_total < 0.5 * cfg.task.timeout)
+    tr = r.trace
+    for i in range(n):
+        last = int(np.flatnonzero(tr.target[i] == tr.target[i, 0])[-1])
+        assert abs(tr.q[i, last] - tr.target[i, 0]) <= cfg.task.tolerance

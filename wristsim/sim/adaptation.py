@@ -9,9 +9,14 @@ the stiffness the subject expects during movement ``m`` and ``s_m`` the one the 
 
 ``b`` the learning rate and ``a`` the retention (``config.human``). The rendered stiffness is the
 static stiffness at the handler, the admittance spring in series with the inner position loop
-(motor-side ``kp`` seen through the gear ratio ``k_r``):
+(the motor-side torque ``kp e`` for a handler-side error ``e``, seen through the gear ratio
+``k_r``: ``k_r kp``, as in eq. (C3) of :mod:`wristsim.control` and eq. (Z1) of
+:mod:`wristsim.continuous`, whose ``lim s Z(s)`` it is):
 
-``s = 1 / (1 / K_y + 1 / (kp k_r^2))``.                                          (A2)
+``s = 1 / (1 / K_y + 1 / (k_r kp))``.                                            (A2)
+
+(With ``control.admittance_form = "paper"``, ``s/(B s + K)``, the admittance renders no static
+spring and ``s = k_r kp``.)
 
 The expectation depends only on the gains the subject met before, not on the outcomes, so a
 session's expectations are known before its movements run: the optimizer's runs compute them
@@ -40,8 +45,10 @@ __all__ = ["expected_stiffness", "rendered_stiffness"]
 def rendered_stiffness(cfg: Config, K: ArrayLike) -> NDArray[np.float64]:
     """Static stiffness of the robot at the handler for admittance stiffness ``K`` [Nm/rad],
     eq. (A2) of the module."""
-    inner = cfg.control.kp * cfg.rig.gear_ratio**2
+    inner = cfg.control.kp * cfg.rig.gear_ratio
     K = np.asarray(K, dtype=float)
+    if cfg.control.admittance_form == "paper":   # s/(B s + K): no static spring of its own
+        return np.full(K.shape, inner)
     return K * inner / (K + inner)
 
 

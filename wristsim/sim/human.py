@@ -37,28 +37,35 @@ Model
    own hand and passive wrist plus the muscles' impedance about the plan (eq. (H3)) [2]_, the
    plan's terms taken at the tick, ``q`` and ``qd`` the current ones:
 
-   ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + b_w xd + g(t) [K_c (x - q) + B_c (xd - qd)]``
+   ``tau = (J_hand + J_load) xdd + (k_w + k_exp) x + (b_w + b_exp) xd``
+   ``+ g(t) [K_c (x - q) + B_c (xd - qd)]``
 
    with ``K_c, B_c`` the co-contraction stiffness and damping, at full strength (``g = 1``)
    from the onset of the first movement while a target is shown (movements, corrections and
    holds alike: a stiffness that dropped after each movement would shift the equilibrium and
    throw the marker out of the band), at ``rest_cocontraction`` before it and while no target
    is shown. ``J_load`` is the load inertia the subject expects from the robot (0 = naive),
-   ``k_exp`` the robot stiffness it expects (the subject's ``expected_stiffness``, 0 = naive;
-   learned across a session by :mod:`wristsim.sim.adaptation`).
+   ``k_exp``, ``b_exp`` the robot stiffness and damping it expects (3c.; without them the
+   subject's ``expected_stiffness``, learned by :mod:`wristsim.sim.adaptation`, and 0).
 3b. **Impedance adaptation** (Burdet et al. 2001; Franklin et al. 2008: co-contraction is
    raised where the task is unstable and relaxed where it is not). ``g = 1`` while a movement
    or a correction runs; once settled, ``g = g_s + (1 - g_s) h`` (eq. (H4)) with the subject's
    ``settled_cocontraction`` ``g_s``: ``h`` jumps to 1 when the wrist moves faster than
    ``alarm_speed`` (the handler oscillates) and relaxes as ``exp(-t / relax_time)``. The
    defaults (``g_s = 1``) keep full co-contraction throughout.
+3c. **The felt handler** (:mod:`wristsim.sim.felt`): having held the handler before it moves,
+   the subject's feedforward expects a share of its spring and slow damping, ``k_exp`` and
+   ``b_exp`` of eqs. (H5)-(H6), set by :meth:`HumanModel.feel` (none by default).
 4. **Visual corrections.** When the marker has been outside the target band for
    ``visual_delay`` and the last movement ended at least ``visual_delay`` ago, a corrective
-   submovement is planned from the current virtual state; its endpoint moves by the error
-   ``target - q`` (so repeated corrections integrate the visual error: this is how the
-   subject overcomes a resisting robot). A subject with a ``correction_speed`` waits until the
-   marker moves slower than it: the correction is planned on the error where the marker has
-   come to rest (Meyer et al. 1988), not on one a lagging handler is still closing.
+   submovement is planned from the current virtual state; its endpoint moves by the visual
+   error ``target - q_m``, ``q_m`` the marker's angle (the handler's, which the screen shows;
+   the hand differs from it by the grip's deflection, 0.015 rad at 0.17 Nm through a soft
+   grip, more than the game's band), so repeated corrections integrate the visual error: this
+   is how the subject overcomes a resisting robot. A subject with a ``correction_speed``
+   waits until the marker moves slower than it: the correction is planned on the error where
+   the marker has come to rest (Meyer et al. 1988), not on one a lagging handler is still
+   closing.
 5. **Noise.** Signal-dependent [3]_: ``tau <- tau (1 + c n)``, ``n`` a unit-variance AR(1)
    process with correlation time ``noise_time_constant``, from the injected generator, drawn at
    the tick and held over it. It scales the whole torque, the co-contraction's impedance with
@@ -78,7 +85,8 @@ the visual error).
 
 (H3) For ``t`` in ``[t_k, t_k + h)``, subscript ``k`` = sampled at tick ``k``:
 ``tau(t) = sat(tau_max, tau_ff,k + a_k [K_c (x_k - q(t)) + B_c (xd_k - qd(t))])`` with the
-feedforward ``tau_ff,k = (1 + c n_k) [(J_hand + J_load) xdd_k + (k_w + k_exp) x_k + b_w xd_k]``
+feedforward ``tau_ff,k = (1 + c n_k) [(J_hand + J_load) xdd_k + (k_w + k_exp) x_k``
+``+ (b_w + b_exp) xd_k]``
 and the co-contraction level ``a_k = g_k (1 + c n_k)`` (:class:`MuscleCommand`).
 
 References
@@ -99,6 +107,7 @@ import numpy as np
 
 from wristsim.config import Config
 from wristsim.noise import WorldNoise
+from wristsim.sim.felt import felt_impedance
 from wristsim.sim.muscle import MuscleCommand
 from wristsim.sim.subjects import Subjects
 from wristsim.sim.trajectory import minimum_jerk
@@ -209,15 +218,21 @@ class HumanModel:
         self.options = options or HumanOptions()
         self.n = len(subjects)
         self.vigor: VigorPlanner | None = None
+        #: The stiffness [Nm/rad] and damping [Nms/rad] the feedforward expects, eqs. (H5)-(H6)
+        #: (``expected_stiffness`` and 0 until :meth:`feel` has felt the robot).
+        self.expected_stiffness = np.asarray(subjects.expected_stiffness, dtype=float)
+        self.expected_damping = np.zeros(self.n)
         self.reset()
 
     def feel(self, cfg: Config, B: np.ndarray, K: np.ndarray) -> None:
         """The subjects feel the robot at gains ``B`` [Nms/rad], ``K`` [Nm/rad] (one per world)
-        before they move: with ``options.vigor``, their primary durations follow eq. (V1) of
-        :mod:`wristsim.sim.vigor` through ``cfg``'s rig at these gains."""
+        before they move: their feedforward expects the handler of eqs. (H5)-(H6) (3c.), and with
+        ``options.vigor`` their primary durations follow eq. (V1) of :mod:`wristsim.sim.vigor`
+        through ``cfg``'s rig at these gains."""
+        s = self.subjects
+        self.expected_stiffness, self.expected_damping = felt_impedance(cfg, s, B, K)
         if not self.options.vigor:
             return
-        s = self.subjects
         self.vigor = VigorPlanner(cfg, B, K, s.hand_inertia, s.wrist_damping, s.wrist_stiffness,
                                   s.movement_duration, REFERENCE_AMPLITUDE,
                                   self.options.time_cost_exponent)
@@ -243,6 +258,7 @@ class HumanModel:
         self._t_last = np.full(n, np.nan)
         self._t_level = np.full(n, np.nan)               # 3b.: last tick's time and angle
         self._q_level = np.zeros(n)
+        self._m_level = np.zeros(n)                      # 4.: last tick's marker angle
         self._alarm = np.zeros(n)                        # 3b.: h of eq. (H4)
         #: Corrective submovements made so far, per world.
         self.corrections = np.zeros(n, dtype=int)
@@ -286,7 +302,8 @@ class HumanModel:
 
     # -- evaluation ----------------------------------------------------------------------
     def __call__(self, t: np.ndarray | float, q: np.ndarray, target: np.ndarray | float,
-                 in_band: np.ndarray | bool) -> MuscleCommand:
+                 in_band: np.ndarray | bool, marker: np.ndarray | None = None
+                 ) -> MuscleCommand:
         """The motor command for this tick, held until the next.
 
         Parameters
@@ -295,12 +312,15 @@ class HumanModel:
             Time [s], non-decreasing from call to call.
         q : ndarray
             Wrist angle [rad], hand relative to forearm, + = flexion: where the first call
-            holds, and the visual corrections' error (4.); the impedance acts on the state
-            through :meth:`MuscleCommand.torque` (or MuJoCo's actuators).
+            holds, and the speed of 3b.; the impedance acts on the state through
+            :meth:`MuscleCommand.torque` (or MuJoCo's actuators).
         target : float or ndarray
             Current target angle [rad]; NaN = no target shown. A change starts a movement.
         in_band : bool or ndarray
             Whether the marker is inside the target band.
+        marker : ndarray, optional
+            The marker's angle on the screen [rad] (the handler's): the visual error and
+            speed of the corrections (4.). Default ``q`` (no handler between hand and screen).
 
         Returns
         -------
@@ -324,10 +344,13 @@ class HumanModel:
         ok = np.isfinite(dt) & (dt > 0)
         self._dt = np.where(ok, dt, 0.0)
         self._speed = np.where(ok, np.abs(q - self._q_level) / np.where(ok, dt, 1.0), 0.0)
-        self._t_level, self._q_level = t.copy(), q.copy()
+        marker = q if marker is None else np.broadcast_to(np.asarray(marker, dtype=float), (n,))
+        self._marker_speed = np.where(ok, np.abs(marker - self._m_level)
+                                      / np.where(ok, dt, 1.0), 0.0)
+        self._t_level, self._q_level, self._m_level = t.copy(), q.copy(), marker.copy()
         shown = self._react(t, target)                              # 1.
         self._start_primaries(t)                                    # 2.
-        self._correct(t, q, shown, in_band)                         # 4.
+        self._correct(t, marker, shown, in_band)                    # 4.
         return self._command(t, q, shown)                           # 3., 3b., 5.; 6. torque()
 
     def _react(self, t: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -366,10 +389,11 @@ class HumanModel:
         self._moved[start] = True
         self.primaries[start] += 1
 
-    def _correct(self, t: np.ndarray, q: np.ndarray, shown: np.ndarray,
+    def _correct(self, t: np.ndarray, marker: np.ndarray, shown: np.ndarray,
                  in_band: np.ndarray) -> None:
-        """4. Visual corrections: a submovement by the visual error ``target - q`` once the
-        marker has been out of the band, and the last movement over, for ``visual_delay``."""
+        """4. Visual corrections: a submovement by the visual error ``target - marker`` once
+        the marker has been out of the band, and the last movement over, for
+        ``visual_delay``."""
         s, o = self.subjects, self.options
         out = shown & ~in_band
         self._out_since = np.where(out, np.where(np.isnan(self._out_since), t,
@@ -378,9 +402,9 @@ class HumanModel:
         correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
                                  & (t - self._out_since >= s.visual_delay)
                                  & (t >= plan_end + s.visual_delay)
-                                 & (self._speed <= s.correction_speed))
+                                 & (self._marker_speed <= s.correction_speed))
         if correct.size:
-            error = self._target[correct] - q[correct]
+            error = self._target[correct] - marker[correct]
             self._replan(correct, t[correct], self._xe[correct] + o.correction_gain * error,
                          error)
             self.corrections[correct] += 1
@@ -408,8 +432,8 @@ class HumanModel:
         g = np.where(self._moved & shown, self._adapted_level(t, q), o.rest_cocontraction)
         noise = self._noise_factor(t)
         feedforward = ((s.hand_inertia + o.load_inertia) * xdd
-                       + (s.wrist_stiffness + s.expected_stiffness) * x
-                       + s.wrist_damping * xd)
+                       + (s.wrist_stiffness + self.expected_stiffness) * x
+                       + (s.wrist_damping + self.expected_damping) * xd)
         return MuscleCommand(feedforward=noise * feedforward, activation=noise * g,
                              equilibrium=x, equilibrium_velocity=xd,
                              stiffness=s.cocontraction_stiffness,

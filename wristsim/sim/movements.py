@@ -199,7 +199,8 @@ class MovementPlant:
         theta, self._tau = self.sensors.measure(self._q, idx.interaction_torque(sc.sensordata))
         self.task.update(t, self._q, self._qvel, self._tau)
         q_w = idx.wrist_angle(sc.qpos)
-        self._command = self.human(t, q_w, self.task.target, self.task.in_band)
+        self._command = self.human(t, q_w, self.task.target, self.task.in_band,
+                                   marker=self._q)
         self._h = self._command.torque(q_w, idx.wrist_velocity(sc.qvel))
         return theta, self._tau
 

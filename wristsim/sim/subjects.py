@@ -102,6 +102,9 @@ class Subjects:
     of :mod:`wristsim.sim.human` (3b.); they default to 1, 1e3 rad/s and 1 s (full
     co-contraction throughout, as before they existed). ``correction_speed`` makes a visual
     correction wait until the marker moves slower than it (4.; default 1e3 rad/s: no wait).
+    ``stiffness_compensation`` is the fraction of the handler's felt stiffness the subject's
+    feedforward carries (3c.; default 0: the expectation is ``expected_stiffness`` alone),
+    ``damping_compensation`` that of its damping at slow speeds (default 0).
 
     The movement's targets are not a subject's: the rig's game shows the same targets to
     everyone (``task.target_flexion``, ``task.target_extension``).
@@ -131,6 +134,10 @@ class Subjects:
     relax_time: np.ndarray | None = field(default=None, metadata=_m("s", 1e-3, 60.0, 1.0))
     correction_speed: np.ndarray | None = field(default=None,
                                                 metadata=_m("rad/s", 0.0, 1e3, 1e3))
+    stiffness_compensation: np.ndarray | None = field(default=None,
+                                                      metadata=_m("-", 0.0, 1.0, 0.0))
+    damping_compensation: np.ndarray | None = field(default=None,
+                                                    metadata=_m("-", 0.0, 1.0, 0.0))
 
     def __post_init__(self) -> None:
         n = None
@@ -223,6 +230,8 @@ _SHORT = {
     "alarm_speed": ("v_alarm", 1.0, None),
     "relax_time": ("T_relax", 1.0, None),
     "correction_speed": ("v_corr", 1.0, None),
+    "stiffness_compensation": ("rho_k", 1.0, None),
+    "damping_compensation": ("rho_b", 1.0, None),
 }
 
 
