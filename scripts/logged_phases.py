@@ -1,31 +1,42 @@
-"""Where in a logged movement does its time depend on the gains? One run prints the
-fixed-effects slopes (eq. (T1) of :mod:`wristsim.riglogs.timefit`, without the generation
-term) of each phase's duration and of the plateau angles on ``K_y`` and ``B_y``.
+"""Where in a logged movement does its time depend on the gains? One run prints the fixed-effects
+slopes (eq. (T1) of :mod:`wristsim.riglogs.timefit`, without the generation term) of each
+phase's duration and of the plateau angles on ``K_y`` and ``B_y``.
 
-Run: ``python scripts/logged_phases.py LOGDIR``. Per distinct optimization movement (the rows
-``wristsim logs timefit`` fits): the flexion peak (the largest angle); the extension plateau's
-arrival (the first moment after the peak, below -0.05 rad, from which the angle stays within
-0.01 rad for 0.2 s) and its angle (median over those 0.2 s); the final angle (median over the
-last 1 s, the hold that completed the target, so within the game's band of it);
-``arrival_short`` = arrival - final angle (> 0: the hand stopped short of where it ended on
-the extension side), ``arrival_miss`` its magnitude. Phases: ``t_arrival`` (file start to the
-arrival, s), ``t_after`` (arrival to the file's end, s; ``T_total`` is their sum) and
+Run: ``python scripts/logged_phases.py LOGDIR [--setting LABEL [--subjects 20]]``. Per distinct
+optimization movement (the rows ``wristsim logs timefit`` fits): the flexion peak (the largest
+angle); the extension plateau's arrival (the first moment after the peak, below -0.05 rad, from
+which the angle stays within 0.01 rad for 0.2 s) and its angle (median over those 0.2 s); the
+final angle (median over the last 1 s, the hold that completed the target, so within the game's
+band of it); ``arrival_short`` = arrival - final angle (> 0: the hand stopped short of where it
+ended on the extension side), ``arrival_miss`` its magnitude. Phases: ``t_arrival`` (file start
+to the arrival, s), ``t_after`` (arrival to the file's end, s; ``T_total`` is their sum) and
 ``t_last_hold`` (from the last entry into +-0.0123 rad of the final angle, the game's band
 about its best estimate, to the file's end: the game's 1.25 s gauge plus whatever interrupted
-it). Movements without such an arrival are left out
-(and counted).
+it). Movements without such an arrival are left out (and counted).
+
+With ``--setting LABEL`` (a label of ``scripts/time_mechanisms.py``'s settings or grid) the
+same decomposition runs on simulated movements instead: ``--subjects`` simulated subjects at
+every logged gain pair under that setting (recorded traces, the same seeds as
+``time_mechanisms``), each phase averaged over the subjects of a pair, then the same fit: the
+check of where a mechanism spends its time, beside where the logged subjects spent theirs.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
+from time_mechanisms import GRID, SETTINGS, population_with
 
 from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_timefit import logged_rows
-from wristsim.riglogs.timefit import fit_rows, fit_time
+from wristsim.config import load_config
+from wristsim.riglogs.timefit import fit_rows, fit_time, gains_si
+from wristsim.sim.movements import run_movements
+from wristsim.sim.populations import sample_subjects
 
 SETTLE_RAD, SETTLE_S = 0.01, 0.2
 BAND_RAD = 0.0123          # the game's band at a 1920-pixel window (models/README.md)
@@ -50,18 +61,60 @@ def phases(t: np.ndarray, q: np.ndarray) -> dict[str, float] | None:
     return None
 
 
+def simulated_phases(rows: list[dict], setting: tuple, n_subjects: int
+                     ) -> dict[tuple[float, float], dict[str, float] | None]:
+    """Per logged gain pair, the phases of :func:`phases` averaged over ``n_subjects``
+    simulated movements under one ``time_mechanisms`` setting (None: no movement had an
+    extension plateau); ``T_total`` is the simulated one."""
+    label, preset, human, constants = setting
+    pairs = sorted({gains_si(r) for r in rows})
+    cfg = load_config(preset, overrides=human)
+    with tempfile.TemporaryDirectory() as tmp:
+        pop = population_with(constants, Path(tmp)) if constants else "healthy"
+        subjects = sample_subjects(np.random.default_rng(0), n_subjects, pop)
+    gi = np.repeat(np.arange(len(pairs)), n_subjects)
+    si = np.tile(np.arange(n_subjects), len(pairs))
+    B, K = (np.array([p[j] for p in pairs]) for j in (0, 1))
+    found: list[list[dict]] = [[] for _ in pairs]
+    for start in range(0, gi.size, 300):
+        sl = slice(start, min(start + 300, gi.size))
+        res = run_movements(cfg, B[gi[sl]], K[gi[sl]], subjects.take(si[sl]),
+                            [1 + int(i) for i in si[sl]])   # predict_gains' seeds
+        for w, g in enumerate(gi[sl]):
+            m = res.trace.movement(w)
+            ph = phases(m["t"], m["q"])
+            if ph is not None:
+                found[g].append({**ph, "T_total": float(res.metrics.T_total[w])})
+        print(f"{label}: {sl.stop}/{gi.size} simulated movements", file=sys.stderr, flush=True)
+    return {p: ({k: float(np.mean([f[k] for f in fs])) for k in fs[0]} if fs else None)
+            for p, fs in zip(pairs, found, strict=True)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
+    ap.add_argument("--setting", metavar="LABEL",
+                    help="simulate this setting of scripts/time_mechanisms.py at the logged gains")
+    ap.add_argument("--subjects", type=int, default=20, help="simulated subjects per gain pair")
     args = ap.parse_args(argv)
     root, logs = read_folder(args.dir, True)
     every = logged_rows(root, logs)
     by_path = {r["path"]: lg for r, lg in zip(every, logs, strict=True)}
     rows = fit_rows(every)
+    if args.setting is not None:
+        known = {st[0]: st for st in SETTINGS + GRID}
+        if args.setting not in known:
+            print(f"--setting {args.setting!r}: not a setting of scripts/time_mechanisms.py "
+                  f"({'; '.join(known)})", file=sys.stderr)
+            return 2
+        simulated = simulated_phases(rows, known[args.setting], args.subjects)
     out, missing = [], 0
     for r in rows:
-        lg = by_path[r["path"]]
-        ph = phases(np.asarray(lg.t), np.asarray(lg.q))
+        if args.setting is None:
+            lg = by_path[r["path"]]
+            ph = phases(np.asarray(lg.t), np.asarray(lg.q))
+        else:
+            ph = simulated[gains_si(r)]
         if ph is None:
             missing += 1
             continue
