@@ -17,8 +17,9 @@ Tables
 ``sweep_meta``      key, value (JSON): a sweep's spec and config (:mod:`optim.scale.sweep`)
 ``sweep_runs``      run_id, population, subject, seed, mode, criterion, optimizer: the
                     sweep's grid of runs
-``reference_grid``  population, subject, point, B, K, tau_rms, T_total, completed, unstable,
-                    reason: the dense passive grid of ``wristsim methods``
+``estimates``       population, subject, B, K, repeat, tau_rms, T_total, completed: the
+                    repeated movements of ``wristsim methods`` (:mod:`optim.scale.estimates`;
+                    ledgers written before hold a ``reference_grid`` table instead, unused)
 
 Every write is its own transaction with ``synchronous=FULL`` (or one of
 :meth:`Ledger.transaction`): when a call returns, the row is on disk and survives a SIGKILL
@@ -44,7 +45,7 @@ import numpy as np
 
 from wristsim.errors import InputError
 
-__all__ = ["EVAL_COLUMNS", "LEDGER_NAME", "REFERENCE_COLUMNS", "SCHEMA_VERSION", "SWEEP_KEY",
+__all__ = ["ESTIMATE_COLUMNS", "EVAL_COLUMNS", "LEDGER_NAME", "SCHEMA_VERSION", "SWEEP_KEY",
            "Ledger", "LedgerError"]
 
 LEDGER_NAME = "ledger.sqlite"
@@ -83,19 +84,18 @@ CREATE TABLE IF NOT EXISTS sweep_runs (
     subject INTEGER NOT NULL, seed INTEGER NOT NULL, mode TEXT NOT NULL,
     criterion TEXT NOT NULL, optimizer TEXT NOT NULL,
     UNIQUE (population, subject, seed, mode, criterion, optimizer));
-CREATE TABLE IF NOT EXISTS reference_grid (
-    population TEXT NOT NULL, subject INTEGER NOT NULL, point INTEGER NOT NULL,
-    B REAL NOT NULL, K REAL NOT NULL, tau_rms REAL NOT NULL, T_total REAL NOT NULL,
-    completed INTEGER NOT NULL, unstable INTEGER NOT NULL, reason TEXT NOT NULL,
-    PRIMARY KEY (population, subject, point));
+CREATE TABLE IF NOT EXISTS estimates (
+    population TEXT NOT NULL, subject INTEGER NOT NULL, B REAL NOT NULL, K REAL NOT NULL,
+    repeat INTEGER NOT NULL, tau_rms REAL NOT NULL, T_total REAL NOT NULL,
+    completed INTEGER NOT NULL, PRIMARY KEY (population, subject, B, K, repeat));
 """
 
 #: Version-1 ledgers recorded ``--allow-non-passive`` as an event starting with this text.
 _V1_ALLOW_EVENT = "rig: --allow-non-passive"
 
 SWEEP_KEY = ("population", "subject", "seed", "mode", "criterion", "optimizer")
-REFERENCE_COLUMNS = ("population", "subject", "point", "B", "K", "tau_rms", "T_total",
-                     "completed", "unstable", "reason")
+ESTIMATE_COLUMNS = ("population", "subject", "B", "K", "repeat", "tau_rms", "T_total",
+                    "completed")
 
 _TABLES = frozenset(re.findall(r"CREATE TABLE IF NOT EXISTS (\w+)", _SCHEMA))
 
@@ -370,28 +370,20 @@ class Ledger:
         return int(self.db.execute("SELECT COUNT(*) FROM evaluations WHERE run_id IN "
                                    "(SELECT run_id FROM sweep_runs)").fetchone()[0])
 
-    # -- the reference grid of wristsim methods -----------------------------------------
-    def reference_points(self, population: str | None = None, subject: int | None = None,
-                         completed: bool | None = None) -> list[dict[str, Any]]:
-        """Reference grid movements (:data:`REFERENCE_COLUMNS`), optionally of one subject
-        or only the completed ones, in (population, subject, point) order."""
-        sql, args = "SELECT * FROM reference_grid WHERE 1=1", []
-        for col, v in (("population", population), ("subject", subject),
-                       ("completed", completed)):
-            if v is not None:
-                sql += f" AND {col}=?"
-                args.append(int(v) if isinstance(v, bool) else v)
-        rows = self.db.execute(sql + " ORDER BY population, subject, point", args)
-        return [{**dict(r), "completed": bool(r["completed"]), "unstable": bool(r["unstable"])}
-                for r in rows]
+    # -- the objective estimates of wristsim methods (optim.scale.estimates) --------------
+    def estimate_rows(self, population: str, subject: int) -> list[dict[str, Any]]:
+        """One subject's estimate repeats (:data:`ESTIMATE_COLUMNS`)."""
+        rows = self.db.execute("SELECT * FROM estimates WHERE population=? AND subject=?",
+                               (population, int(subject)))
+        return [{**dict(r), "completed": bool(r["completed"])} for r in rows]
 
-    def add_reference_points(self, rows: Iterable[Mapping[str, Any]]) -> None:
-        """Commit reference grid movements (:data:`REFERENCE_COLUMNS`) in one transaction."""
+    def add_estimates(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Commit estimate repeats (:data:`ESTIMATE_COLUMNS`) in one transaction."""
         with self.transaction():
             for r in rows:
-                self.db.execute(f"INSERT INTO reference_grid VALUES "
-                                f"({', '.join('?' * len(REFERENCE_COLUMNS))})",
-                                tuple(_plain(r[c]) for c in REFERENCE_COLUMNS))
+                self.db.execute(f"INSERT OR REPLACE INTO estimates VALUES "
+                                f"({', '.join('?' * len(ESTIMATE_COLUMNS))})",
+                                tuple(_plain(r[c]) for c in ESTIMATE_COLUMNS))
 
 
 def _run_row(row: sqlite3.Row) -> dict[str, Any]:

@@ -20,6 +20,8 @@ checkpoints them after each generation and a killed run resumes with the same pr
   the study with its constraint violation (so the sampler learns the boundary) and penalty
   objectives, never simulated, never counted as a movement. A generation is the first
   ``pop_size`` passive trials.
+- ``bo``: multi-objective Bayesian optimization (:mod:`optim.bayes`; BoTorch, the optional
+  extra ``[bo]``), its acquisition maximized over passive candidates only.
 
 The constrained optimizers run in the ``constrained`` mode, so the runner's own check that no
 controller its criterion calls non-passive is evaluated applies to them as to NSGA-II.
@@ -51,7 +53,7 @@ __all__ = ["OPTIMIZERS", "OPTIMIZER_MODES", "OptunaSearch", "PassiveRandomSearch
            "UnknownOptimizer", "expand_optimizers", "factory"]
 
 #: Optimizer names a sweep or ``wristsim methods`` accepts (``optuna`` = both samplers).
-OPTIMIZERS: tuple[str, ...] = ("nsga2", "random", "optuna-nsga2", "optuna-tpe")
+OPTIMIZERS: tuple[str, ...] = ("nsga2", "random", "optuna-nsga2", "optuna-tpe", "bo")
 
 #: The modes each optimizer runs in (the others search only the passive region).
 OPTIMIZER_MODES: dict[str, tuple[str, ...]] = {
@@ -59,6 +61,7 @@ OPTIMIZER_MODES: dict[str, tuple[str, ...]] = {
     "random": ("constrained",),
     "optuna-nsga2": ("constrained",),
     "optuna-tpe": ("constrained",),
+    "bo": ("constrained",),
 }
 
 #: Proposals an optimizer may draw per generation before it gives up finding passive ones.
@@ -239,4 +242,8 @@ def factory(optimizer: str) -> AlgorithmFactory:
         return _random
     if optimizer in ("optuna-nsga2", "optuna-tpe"):
         return functools.partial(_optuna, sampler=optimizer.removeprefix("optuna-"))
+    if optimizer == "bo":
+        from optim.bayes import make_bo
+
+        return make_bo
     raise UnknownOptimizer(f"unknown optimizer {optimizer!r}; known: {', '.join(OPTIMIZERS)}")

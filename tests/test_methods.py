@@ -126,7 +126,7 @@ def test_random_search_samples_the_passive_region_uniformly():
     assert np.array_equal(again.ask().get("X"), X)
 
 
-@pytest.mark.parametrize("optimizer", ["optuna-tpe", "optuna-nsga2", "random"])
+@pytest.mark.parametrize("optimizer", ["optuna-tpe", "optuna-nsga2", "random", "bo"])
 def test_resumed_optimizer_asks_what_an_uninterrupted_one_asks(tmp_path, optimizer):
     ref_ledger = Ledger(tmp_path / "ref.sqlite")
     ref = Run.create(ref_ledger, CFG, "constrained", "sampled", 5, _subject(),
@@ -162,46 +162,66 @@ def test_optimizer_names():
 def test_methods_command_json(tmp_path):
     out = tmp_path / "m"
     proc = subprocess.run(
-        [sys.executable, "-m", "wristsim", "methods", "--subjects", "1", "--budget", "4",
-         "--grid", "3", "--processes", "0", "--out", str(out), "--json",
-         "--methods", "nsga2,random,optuna,nsga2-unconstrained",
+        [sys.executable, "-m", "wristsim", "methods", "--subjects", "2", "--budget", "4",
+         "--grid", "3", "--repeats", "2", "--long", "8", "--processes", "0",
+         "--out", str(out), "--json",
+         "--methods", "nsga2,random,optuna,bo,nsga2-unconstrained",
          "--set", "optim.pop_size=2", "--set", "task.hold_time=0.3"],
         capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout)
+    report = json.loads(proc.stdout)
+    summary = report["summary"]
     assert [s["method"] for s in summary] == ["nsga2", "random", "optuna-nsga2", "optuna-tpe",
-                                              "nsga2-unconstrained"]
+                                              "bo", "nsga2-unconstrained"]
     for s in summary:
-        assert set(s) >= {"method", "subjects", "hv_fraction_median", "reached_90pct_share",
-                          "movements_to_90pct_median", "non_passive_executed"}
-        assert s["subjects"] == 1
-        assert s["hv_fraction_median"] >= 0
+        assert set(s) >= {"method", "subjects", "runs", "hv_fraction", "reached_90pct_share",
+                          "movements_to_90pct_median", "non_passive_executed",
+                          "refused_before_simulation", "hv_fraction_max"}
+        assert s["subjects"] == 2 and s["runs"] == 2
+        assert s["hv_fraction"]["4"]["median"] >= 0
         if s["method"] != "nsga2-unconstrained":
             assert s["non_passive_executed"] == 0
-    for name in ("methods.json", "methods.md", "methods_hv.png", "evaluations.parquet"):
+        if s["method"] in ("bo", "random", "nsga2"):
+            assert s["refused_before_simulation"] == 0
+    ref = report["reference"]
+    assert ref["grid_points_kept"] + ref["grid_points_dropped"] == 9
+    assert ref["repeats"] == 2 and ref["long_run_movements"] == 8
+    assert [(t["first"], t["second"]) for t in report["paired_tests"]] == [("nsga2", "random"),
+                                                                          ("nsga2", "bo")]
+    for name in ("methods.json", "methods.md", "methods_hv.png", "evaluations.parquet",
+                 "long/ledger.sqlite"):
         assert (out / name).stat().st_size > 0
+    # every estimate has its repeats, each a fresh movement: not one of the methods' seeds
+    from optim.scale.estimates import ESTIMATE_SEED_TAG
+
+    with Ledger(out / "ledger.sqlite", create=False) as ledger:
+        rows = ledger.estimate_rows("healthy", 0)
+        assert rows and {r["repeat"] for r in rows} == {0, 1}
+        assert ESTIMATE_SEED_TAG > max(r["generation"] for r in ledger.evaluations())
 
 
-def test_bo_is_an_error_not_a_skip(tmp_path, capsys):
-    """No Bayesian optimizer exists yet: asking for one is one ``error:`` line, exit status 2,
-    nothing written (the command and the library alike)."""
+def test_unknown_methods_are_an_error_and_bo_is_a_method(tmp_path, capsys):
+    """An unknown method is one ``error:`` line, exit status 2, nothing written (the command
+    and the library alike); ``bo`` is offered and accepted."""
+    from optim.scale.cli import METHOD_NAMES
+    from optim.scale.methods import METHODS
     from wristsim.cli.main import main
 
+    assert tuple(METHODS) == METHOD_NAMES and "bo" in METHOD_NAMES
     out = tmp_path / "m"
-    for methods, message in (("nsga2,bo", "method bo (Bayesian optimization) is not "
-                              "implemented"), ("bo", "not implemented"),
-                             ("nsga2,simplex", "unknown method(s) simplex")):
+    for methods, message in (("nsga2,simplex", "unknown method(s) simplex"),
+                             ("bo,annealing", "unknown method(s) annealing")):
         assert main(["methods", "--out", str(out), "--methods", methods]) == 2
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
-        assert not lines[0].rstrip().endswith(", bo")        # no longer offered
+        assert "bo" in lines[0]                                # offered
         assert not out.exists()
-    with pytest.raises(UnknownMethod, match="bo"):
-        methods_comparison(CFG, out, ["random", "bo"], n_subjects=1, budget=4, grid=3,
+    with pytest.raises(UnknownMethod, match="simplex"):
+        methods_comparison(CFG, out, ["random", "simplex"], n_subjects=1, budget=4, grid=3,
                            processes=0)
     assert not out.exists()
-    assert check_methods(["optuna", "nsga2", "optuna-tpe"]) == ("optuna-nsga2", "optuna-tpe",
-                                                                "nsga2")
+    assert check_methods(["optuna", "nsga2", "optuna-tpe", "bo"]) == (
+        "optuna-nsga2", "optuna-tpe", "nsga2", "bo")
 
 
 def test_optuna_is_a_dependency_not_an_option():
@@ -218,28 +238,60 @@ def test_optuna_is_a_dependency_not_an_option():
     assert "find_spec" not in Path(optim.optimizers.__file__).read_text()
 
 
-def test_analyse_scores_a_method_against_the_reference_grid(tmp_path):
-    """``_analyse`` on a real ledger: the sweep's runs, their movements and a reference grid,
-    against hypervolumes worked out here from the same rows."""
+def test_analyse_scores_a_method_by_the_estimates_against_the_reference(tmp_path):
+    """``_analyse`` on a real ledger: a run's movements, the estimates of the reference grid and
+    of the run's gains (five repeats about a known mean each), against hypervolumes worked
+    out here from the means."""
     from optim.scale.methods import _analyse
+
+    def bowls(B, K):
+        b, k = np.log10(B), np.log10(K)
+        return (b + 1.0) ** 2 + 0.1 * k ** 2, (b + 3.0) ** 2 + (k - 0.5) ** 2
 
     ledger = Ledger(tmp_path / "l.sqlite")
     run = Run.create(ledger, CFG, "constrained", "sampled", 3, _subject(), factory("random"))
     ledger.add_sweep_run(run.run_id, ("healthy", 0, 3, "constrained", "sampled", "random"))
     drive([run], ClosedFormEvaluator())
     grid = [(10 ** b, 10 ** k) for b in (-2.0, -1.0) for k in (-1.0, 0.0, 0.5)]
-    ledger.add_reference_points(
-        {"population": "healthy", "subject": 0, "point": j, "B": B, "K": K,
-         "tau_rms": (np.log10(B) + 1) ** 2 + 0.1 * np.log10(K) ** 2,
-         "T_total": (np.log10(B) + 3) ** 2 + (np.log10(K) - 0.5) ** 2, "completed": True,
-         "unstable": False, "reason": "completed"} for j, (B, K) in enumerate(grid))
-    summary, curves = _analyse(ledger, ["random", "optuna-tpe"], 10, "sampled")
-    G = np.array([[r["tau_rms"], r["T_total"]] for r in ledger.reference_points()])
+    chosen = [(r["B"], r["K"]) for r in ledger.evaluations(run.run_id)[:10]]
+    offsets = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) * 0.01        # mean 0: the estimate
+    ledger.add_estimates(
+        {"population": "healthy", "subject": 0, "B": B, "K": K, "repeat": r,
+         "tau_rms": bowls(B, K)[0] + offsets[r], "T_total": bowls(B, K)[1] - offsets[r],
+         "completed": True} for B, K in grid + chosen for r in range(5))
+    rng = np.random.default_rng(0)
+    B, K = (np.array(v) for v in zip(*grid, strict=True))
+    summary, curves, facts = _analyse(ledger, ["random", "optuna-tpe"], 10, "sampled", (B, K),
+                                      {}, 5, rng, 200)
+    G = np.array([bowls(b, k) for b, k in grid])
     point = G.max(axis=0) + 0.05 * (G.max(axis=0) - G.min(axis=0))
-    F = np.array([[r["tau_rms"], r["T_total"]] for r in ledger.evaluations(run.run_id)[:10]])
-    assert curves["random"].shape == (1, 10)
-    assert curves["random"][0, -1] == pytest.approx(hypervolume(F, point) / hypervolume(G, point))
+    F = np.array([bowls(b, k) for b, k in chosen])
+    c = curves["random"][0][0]
+    assert c.shape == (10,)
+    assert c[-1] == pytest.approx(hypervolume(F, point) / hypervolume(G, point), rel=1e-9)
+    assert c[2] == pytest.approx(hypervolume(F[:3], point) / hypervolume(G, point), rel=1e-9)
     s = {x["method"]: x for x in summary}
     assert s["random"]["subjects"] == 1 and s["random"]["non_passive_executed"] == 0
-    assert s["random"]["hv_fraction_median"] == pytest.approx(curves["random"][0, -1])
-    assert s["optuna-tpe"]["subjects"] == 0 and s["optuna-tpe"]["hv_fraction_median"] is None
+    assert s["random"]["hv_fraction"]["10"]["median"] == pytest.approx(c[-1])
+    assert s["optuna-tpe"]["runs"] == 0 and s["optuna-tpe"]["hv_fraction"] == {}
+    assert facts["admissible_grid_points_median"] == len(grid)
+
+
+def test_paired_tests_are_scipys_wilcoxon_with_the_rank_biserial_effect():
+    """Per-subject means at the budget: the p-value is scipy's, ``r`` the rank-biserial
+    correlation worked out by hand (7 of 8 subjects better, the worse one the smallest
+    difference)."""
+    from scipy import stats
+
+    from optim.scale.scoring import paired_tests
+
+    d = np.array([0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, -0.01])
+    y = np.linspace(0.3, 0.6, 8)
+    curves = {"nsga2": {s: [np.array([0.0, y[s] + d[s]])] for s in range(8)},
+              "random": {s: [np.array([0.0, y[s]])] for s in range(8)}}
+    t, = paired_tests(curves)
+    assert (t["first"], t["second"], t["subjects"]) == ("nsga2", "random", 8)
+    assert t["wilcoxon_p"] == pytest.approx(stats.wilcoxon(y + d, y).pvalue)
+    # ranks of |d|: the -0.01 ranks 1, the others 2..8: W+ = 35, W- = 1
+    assert t["rank_biserial"] == pytest.approx((35 - 1) / 36)
+    assert t["median_difference"] == pytest.approx(np.median(d))

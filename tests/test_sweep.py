@@ -112,7 +112,7 @@ def test_the_ledger_owns_the_sweep_tables(tmp_path):
     before the ledger is written."""
     with Ledger(tmp_path / "empty.sqlite") as ledger:
         assert ledger.sweep_meta() == {} and ledger.sweep_runs() == {}
-        assert ledger.sweep_evaluation_count() == 0 and ledger.reference_points() == []
+        assert ledger.sweep_evaluation_count() == 0 and ledger.estimate_rows("healthy", 0) == []
     spec = SweepSpec(subjects=1, modes=("fixed", "constrained"), generations=1, pop=2)
     sw = open_sweep(tmp_path, spec, _cfg(), resume=False)
     with sw.ledger as ledger:

@@ -41,7 +41,7 @@ __all__ = ["METHOD_NAMES", "RANGES", "register"]
 #: ``wristsim methods``' method names, in order (:data:`optim.scale.methods.METHODS`, which
 #: a test holds equal to this; not imported here: registering the command stays cheap).
 METHOD_NAMES = ("nsga2", "nsga2-penalty", "nsga2-unconstrained", "random", "optuna-nsga2",
-                "optuna-tpe")
+                "optuna-tpe", "bo")
 
 #: The integer options' ranges, per command (:func:`optim.cli.check_ranges`).
 RANGES: dict[str, dict[str, tuple[int, int | None]]] = {
@@ -50,7 +50,9 @@ RANGES: dict[str, dict[str, tuple[int, int | None]]] = {
               "bootstrap": (1, MAX_BOOTSTRAP), "processes": (0, None), "workers": (1, None)},
     "report": {"bootstrap": (1, MAX_BOOTSTRAP)},
     "methods": {"subjects": (1, SWEEP_MAX_SUBJECTS), "budget": (1, METHODS_MAX_BUDGET),
-                "grid": (2, METHODS_MAX_GRID), "processes": (0, None), "workers": (1, None)},
+                "grid": (2, METHODS_MAX_GRID), "seeds": (1, None), "repeats": (1, None),
+                "long": (0, METHODS_MAX_BUDGET), "processes": (0, None),
+                "workers": (1, None)},
 }
 
 _SPEC_FLAGS = ("subjects", "population", "subject_seed", "seeds", "modes", "criteria",
@@ -199,10 +201,12 @@ def cmd_methods(args: argparse.Namespace) -> int:
         res = methods_comparison(cfg, out, methods, n_subjects=args.subjects,
                                  budget=args.budget, population=population,
                                  subject_seed=args.subject_seed, grid=args.grid,
-                                 criterion=args.criterion, executor=executor,
+                                 criterion=args.criterion, seeds=args.seeds,
+                                 repeats=args.repeats, long=args.long, executor=executor,
                                  progress=sys.stderr)
     if args.json:
-        print(json.dumps(res.summary, indent=2))
+        print(json.dumps({"summary": res.summary, "paired_tests": res.paired_tests,
+                          "reference": res.reference}, indent=2))
     else:
         print(res.markdown)
         print("\nwrote " + ", ".join(str(p) for p in res.files.values()))
@@ -264,8 +268,8 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     _bootstrap_option(p)
 
     p = add_command(sub, handlers, "methods", cmd_methods,
-                     help="NSGA-II, random search and Optuna side by side, "
-                         "hypervolume against a dense passive grid")
+                     help="NSGA-II, random search, Optuna and Bayesian optimization side "
+                         "by side, hypervolume against a reference of repeated movements")
     p.add_argument("--subjects", type=int, default=4,
                    help=f"simulated subjects, 1 to {SWEEP_MAX_SUBJECTS} (default 4)")
     p.add_argument("--budget", type=int, default=50,
@@ -279,8 +283,15 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
                    help="seed of the subject draw, >= 0 (default 1)")
     p.add_argument("--criterion", choices=CRITERIA, help="the boundary (default "
                    "passivity.criterion)")
-    p.add_argument("--grid", type=int, default=16,
-                   help=f"reference grid points per axis, 2 to {METHODS_MAX_GRID} (default 16)")
+    p.add_argument("--grid", type=int, default=24,
+                   help=f"reference grid points per axis, 2 to {METHODS_MAX_GRID} (default 24)")
+    p.add_argument("--seeds", type=int, default=1,
+                   help="optimizer seeds per subject and method, >= 1 (default 1)")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="fresh movements per estimate of a gain pair, >= 1 (default 5)")
+    p.add_argument("--long", type=int, default=500, metavar="N",
+                   help="movements of the long reference run per subject, 0 = none "
+                   "(default 500)")
     p.add_argument("--out", default="out/methods", metavar="DIR",
                    help="output folder (default: out/methods)")
     p.add_argument("--json", action="store_true", help="print the JSON summary")
