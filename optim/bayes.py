@@ -155,8 +155,11 @@ class BayesianSearch:
     def _acquire(self, choices: np.ndarray) -> np.ndarray:
         """Indices into ``choices`` of the greedy qLogNEHVI batch."""
         b = _botorch()
-        with warnings.catch_warnings():   # the Cholesky's added jitter is reported, not an error
+        with warnings.catch_warnings():
+            # reported fallbacks, not errors: the Cholesky's added jitter, and qLogNEHVI's
+            # standard sampling where its low-rank update of an ill-conditioned covariance fails
             warnings.simplefilter("ignore", b["NumericalWarning"])
+            warnings.filterwarnings("ignore", message="Low-rank cholesky updates failed")
             return self._acquire_with(b, choices)
 
     def _acquire_with(self, b: dict[str, Any], choices: np.ndarray) -> np.ndarray:

@@ -12,7 +12,11 @@ ended on the extension side), ``arrival_miss`` its magnitude. Phases: ``t_arriva
 to the arrival, s), ``t_after`` (arrival to the file's end, s; ``T_total`` is their sum) and
 ``t_last_hold`` (from the last entry into +-0.0123 rad of the final angle, the game's band
 about its best estimate, to the file's end: the game's 1.25 s gauge plus whatever interrupted
-it). Movements without such an arrival are left out (and counted).
+it); after the arrival, ``exits_after`` (exits from that band, count) and ``outside_after``
+(time outside it, s); ``hold_sd``, the angle's sd over the last 1 s [rad]. The game's own
+band is about the target, which the logs do not hold: an exit from it that stays inside the
+band about the final angle is not seen. Movements without such an arrival are left out (and
+counted).
 
 With ``--setting LABEL`` (a label of ``scripts/time_mechanisms.py``'s settings or grid) the
 same decomposition runs on simulated movements instead: ``--subjects`` simulated subjects at
@@ -54,8 +58,12 @@ def phases(t: np.ndarray, q: np.ndarray) -> dict[str, float] | None:
             k = len(q) - 1
             while k > 0 and inside[k - 1]:
                 k -= 1
+            after = inside[i:]
             return {"t_last_hold": float(t[-1] - t[k]), "t_arrival": float(t[i] - t[0]),
                     "t_after": float(t[-1] - t[i]),
+                    "exits_after": float(np.sum(after[:-1] & ~after[1:])),
+                    "outside_after": float(np.sum(~after) * dt),
+                    "hold_sd": float(np.std(q[t > t[-1] - 1.0])),
                     "arrival_angle": arrival, "final_angle": final,
                     "arrival_short": arrival - final, "arrival_miss": abs(arrival - final)}
     return None
@@ -125,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(out)} movements ({missing} without an extension plateau left out); slopes "
           "per Nm/rad of K_y and per Nms/rad of B_y, estimate +- SE")
     for key, unit in (("T_total", "s"), ("t_arrival", "s"), ("t_after", "s"),
-                      ("t_last_hold", "s"),
+                      ("t_last_hold", "s"), ("exits_after", "-"), ("outside_after", "s"),
+                      ("hold_sd", "rad"),
                       ("arrival_angle", "rad"), ("final_angle", "rad"),
                       ("arrival_short", "rad"), ("arrival_miss", "rad")):
         f = fit_time(out, key, with_generation=False)

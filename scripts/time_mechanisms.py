@@ -51,6 +51,15 @@ SETTINGS: list[tuple[str, Path | None, dict, dict]] = [
     ("game task, half the felt stiffness, g_s 0.2", GAME, {},
      {"aim_gain": 1.0, "aim_scatter": 0.0, "stiffness_compensation": 0.5,
       "settled_cocontraction": 0.2, "alarm_speed": 0.3}),
+    ("game task, felt stiffness and damping", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "stiffness_compensation": 1.0,
+      "damping_compensation": 1.0}),
+    *[(f"game task, edge aim {e:g}, felt stiffness {rho:g}", GAME, {},
+       {"aim_gain": 1.0, "aim_scatter": 0.0, "edge_aim": e, "stiffness_compensation": rho})
+      for e in (0.5, 0.8) for rho in (1.0, 0.7)],
+    ("game task, edge aim 0.8, felt stiffness 1, g_s 0.3", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "edge_aim": 0.8, "stiffness_compensation": 1.0,
+      "settled_cocontraction": 0.3, "alarm_speed": 0.3}),
 ]
 
 

@@ -643,3 +643,33 @@ def test_corrections_close_the_markers_error_not_the_hands():
     for i in range(n):
         last = int(np.flatnonzero(tr.target[i] == tr.target[i, 0])[-1])
         assert abs(tr.q[i, last] - tr.target[i, 0]) <= cfg.task.tolerance
+
+
+def test_a_subject_who_aims_for_the_band_stops_short_of_its_centre():
+    """1b.'s ``edge_aim`` ``e``: on the rigid plant with the exact internal model and no noise
+    (at rest ``q = x``), a subject aiming at the target ends ``e`` half-widths short of it,
+    inside the band with no correction; one whose primary falls short of the band (aim gain
+    0.8) is brought by its correction to the same point, not to the centre. ``e`` = 0 ends on
+    the target. The hand ends on its last plan's endpoint to within the band times the decay
+    of its slowest mode (``J s^2 + (b_w + B_c) s + k_w + K_c``) from that plan's end; the
+    endpoint is the short point exactly without a correction, and with one to within the lag
+    the correction saw (at most the amplitude, decayed over the visual delay)."""
+    j_robot = CFG.rig.total_inertia
+    options = HumanOptions(load_inertia=j_robot, band=TOL)
+    t_end = 4.0
+    for e in (0.0, 0.5):
+        for gain in (1.0, 0.8):
+            subjects = _with(nominal_subjects(HEALTHY_FIRST_READING), noise_coefficient=0.0,
+                             edge_aim=e, aim_gain=gain)
+            _, qs, _, human = _simulate(subjects, j_robot=j_robot, options=options, t_end=t_end)
+            s0 = subjects
+            poles = np.roots([s0.hand_inertia[0] + j_robot,
+                              s0.wrist_damping[0] + s0.cocontraction_damping[0],
+                              s0.wrist_stiffness[0] + s0.cocontraction_stiffness[0]])
+            sigma = np.min(-poles.real)
+            settled = t_end - float(human._t0[0] + human._T[0])
+            assert qs[-1, 0] == pytest.approx(human._xe[0], abs=TOL * np.exp(-sigma * settled))
+            lag = 0.0 if gain == 1.0 else gain * TARGET * np.exp(-sigma * s0.visual_delay[0])
+            assert human._xe[0] == pytest.approx(TARGET - e * TOL, abs=lag + 1e-12), (e, gain)
+            assert human.corrections[0] == (0 if gain == 1.0 else 1), (e, gain)
+            assert abs(qs[-1, 0] - TARGET) < TOL                   # inside the band

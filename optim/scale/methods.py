@@ -159,7 +159,7 @@ def _analyse(ledger: Ledger, methods: Sequence[str], budget: int, criterion: str
         curves[method] = by
         summary.append(scoring.summarize(method, by, non_passive, refused, budget, rng, n_boot))
     facts = {"subjects": len(refs),
-             "front_points_median": float(np.median([len(r[1]) for r in refs.values()]))
+             "reference_points_median": float(np.median([len(r[1]) for r in refs.values()]))
              if refs else None,
              "admissible_grid_points_median": float(np.median([r[4] for r in refs.values()]))
              if refs else None}
@@ -237,5 +237,5 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
     files["md"].write_text(md + "\n")
     scoring.figure(curves, files["figure"], np.random.default_rng(boot_seed + 1), n_boot,
                    f"{n_subjects} {population} subjects x {seeds} seed(s), {budget} movements, "
-                   f"boundary '{criterion}'; median over subjects, 95 % bootstrap band")
+                   f"boundary '{criterion}'\nmedian over subjects, 95 % bootstrap band")
     return MethodsResult(summary, md, files, tests, facts)

@@ -26,7 +26,9 @@ Model
    times eq. (H2)'s duration, with ``z`` standard normal draws made for the world at
    :meth:`HumanModel.reset` (from the scatter stream, so the motor noise does not change and a
    world's draws do not depend on the others). The aim may lie anywhere in the band, or
-   outside it (then the visual corrections of 4. bring the marker in).
+   outside it (then the visual corrections of 4. bring the marker in). A subject with an
+   ``edge_aim`` ``e`` aims ``e`` band half-widths short of it, towards the band's near edge
+   (the task asks for the band, not its centre), its corrections too.
 2. **Planning.** A movement is a minimum-jerk trajectory [1]_ of the *virtual trajectory*
    ``x(t)`` from its current position, velocity and acceleration to an endpoint, eq. (H1) below,
    lasting ``T(A) = max(T_min, T_move (A / A_ref)^p)`` for amplitude ``A`` (eq. (H2); ``T_move`` is
@@ -113,16 +115,8 @@ from wristsim.sim.subjects import Subjects
 from wristsim.sim.trajectory import minimum_jerk
 from wristsim.sim.vigor import VigorPlanner
 
-__all__ = [
-    "DURATION_EXPONENT",
-    "MIN_REACTION_TIME",
-    "REFERENCE_AMPLITUDE",
-    "SCATTER_DRAWS",
-    "HumanModel",
-    "HumanOptions",
-    "MuscleCommand",
-    "minimum_jerk",
-]
+__all__ = ["DURATION_EXPONENT", "MIN_REACTION_TIME", "REFERENCE_AMPLITUDE", "SCATTER_DRAWS",
+           "HumanModel", "HumanOptions", "MuscleCommand", "minimum_jerk"]
 
 #: Amplitude whose planned duration is the subject's ``movement_duration`` [rad] (the paper's
 #: 0.8 rad flexion target reached from the neutral position).
@@ -167,6 +161,8 @@ class HumanOptions:
         ``K_y``, where the logged subjects' grew with ``K_y`` (docs/simulator.md).
     time_cost_exponent : float
         ``nu`` of eq. (V1), the curvature of the cost of time [-].
+    band : float
+        The task's band half-width [rad] (``task.tolerance``), for the ``edge_aim`` of 1b.
     """
 
     duration_exponent: float = DURATION_EXPONENT
@@ -177,6 +173,7 @@ class HumanOptions:
     correction_gain: float = 1.0
     vigor: bool = False
     time_cost_exponent: float = 3.0
+    band: float = 0.0
 
 
 class HumanModel:
@@ -384,6 +381,7 @@ class HumanModel:
             z = self._draws(start)
             aim = s.aim_gain[start] * aim + s.aim_scatter[start] * z[0]
             factor = np.exp(s.duration_scatter[start] * z[2])
+        aim = aim - s.edge_aim[start] * self.options.band * np.sign(aim - x_on)   # 1b.
         self._replan(start, onset, aim, aim - x_on, factor, primary=True)
         self._onset[start] = np.inf
         self._moved[start] = True
@@ -405,8 +403,9 @@ class HumanModel:
                                  & (self._marker_speed <= s.correction_speed))
         if correct.size:
             error = self._target[correct] - marker[correct]
-            self._replan(correct, t[correct], self._xe[correct] + o.correction_gain * error,
-                         error)
+            short = s.edge_aim[correct] * o.band * np.sign(error)          # 1b.
+            self._replan(correct, t[correct],
+                         self._xe[correct] + o.correction_gain * (error - short), error)
             self.corrections[correct] += 1
 
     def _adapted_level(self, t: np.ndarray, q: np.ndarray) -> np.ndarray:

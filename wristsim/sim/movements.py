@@ -174,6 +174,7 @@ class MovementPlant:
         if human_options is None:
             human_options = HumanOptions(vigor=cfg.human.vigor,
                                          time_cost_exponent=cfg.human.time_cost_exponent)
+        human_options = dataclasses.replace(human_options, band=cfg.task.tolerance)
         self.human = HumanModel(subjects, rng_human, human_options, scatter_rng=rng_scatter)
         # the same targets for every subject, or (task.target_spread) each movement its own
         self.task = Task(cfg, n, draw_targets(cfg, rng_task))

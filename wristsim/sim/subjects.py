@@ -104,7 +104,8 @@ class Subjects:
     correction wait until the marker moves slower than it (4.; default 1e3 rad/s: no wait).
     ``stiffness_compensation`` is the fraction of the handler's felt stiffness the subject's
     feedforward carries (3c.; default 0: the expectation is ``expected_stiffness`` alone),
-    ``damping_compensation`` that of its damping at slow speeds (default 0).
+    ``damping_compensation`` that of its damping at slow speeds (default 0). ``edge_aim``:
+    how far short of the band's centre the subject aims, in band half-widths (1b.; default 0).
 
     The movement's targets are not a subject's: the rig's game shows the same targets to
     everyone (``task.target_flexion``, ``task.target_extension``).
@@ -138,6 +139,7 @@ class Subjects:
                                                       metadata=_m("-", 0.0, 1.0, 0.0))
     damping_compensation: np.ndarray | None = field(default=None,
                                                     metadata=_m("-", 0.0, 1.0, 0.0))
+    edge_aim: np.ndarray | None = field(default=None, metadata=_m("-", 0.0, 1.0, 0.0))
 
     def __post_init__(self) -> None:
         n = None
@@ -232,6 +234,7 @@ _SHORT = {
     "correction_speed": ("v_corr", 1.0, None),
     "stiffness_compensation": ("rho_k", 1.0, None),
     "damping_compensation": ("rho_b", 1.0, None),
+    "edge_aim": ("e_aim", 1.0, None),
 }
 
 
