@@ -297,6 +297,11 @@ class Run:
             subject = self.subject
             if expected is not None:
                 subject = Subjects(**{**subject.to_dict(), "expected_stiffness": [expected[i]]})
+            slowing = self.cfg.human.slowing_per_movement
+            if slowing > 0.0:   # waning attention: the run is one session, in (gen, i) order
+                made = (gen - 1) * self.pop_size + i
+                subject = Subjects(**{**subject.to_dict(), "reaction_time":
+                                      subject.reaction_time + slowing * made})
             seed = (int(self.seed), gen, i)
             out.append(EvalRequest(self.run_id, gen, i, float(b), float(k), seed, subject,
                                    scatter_seed=scatter_seed(

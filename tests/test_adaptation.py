@@ -115,3 +115,30 @@ def test_a_run_is_one_session_and_its_ledger_gives_the_expectations(tmp_path):
         drive([Run.resume(ledger, first.run_id, generations=3)], part)
     np.testing.assert_array_equal(
         [float(r.subject.expected_stiffness[0]) for r in part.requests], got)
+
+
+def test_waning_attention_lengthens_each_reaction_by_the_configured_step(tmp_path):
+    """``human.slowing_per_movement``: the m-th movement of a run (in (generation, individual)
+    order, m from 0) asks for a subject whose reaction time is the subject's plus ``m`` steps,
+    resumed runs included; shipped off, every request carries the subject's own."""
+    overrides = {"optim.generations": 3, "optim.pop_size": 4,
+                 "human.slowing_per_movement": 0.004}
+    cfg = load_config(overrides=overrides)
+    subject = subject_record(sample_subjects(np.random.default_rng(2), 1, "healthy"),
+                             "healthy", 2, 0)
+    rt0 = subject["parameters"]["reaction_time"]
+    rec = _Recorder()
+    with Ledger(tmp_path / "a") as ledger:
+        run = Run.create(ledger, cfg.with_overrides({"optim.generations": 1}), "unconstrained",
+                         "sampled", 3, subject)
+        drive([run], rec)
+        drive([Run.resume(ledger, run.run_id, generations=3)], rec)
+    m = np.array([(r.generation - 1) * 4 + r.individual for r in rec.requests])
+    np.testing.assert_array_equal(m, np.arange(12))
+    got = np.array([float(r.subject.reaction_time[0]) for r in rec.requests])
+    np.testing.assert_allclose(got, rt0 + 0.004 * m, rtol=0, atol=1e-15)
+    off = _Recorder()
+    with Ledger(tmp_path / "b") as ledger:
+        drive([Run.create(ledger, load_config(overrides={"optim.generations": 2}),
+                          "unconstrained", "sampled", 3, subject)], off)
+    assert all(float(r.subject.reaction_time[0]) == rt0 for r in off.requests)

@@ -186,6 +186,8 @@ def test_methods_command_json(tmp_path):
     ref = report["reference"]
     assert ref["grid_points_kept"] + ref["grid_points_dropped"] == 9
     assert ref["repeats"] == 2 and ref["long_run_movements"] == 8
+    rescored = ref["reference_rescored"]                # a second, independent estimate
+    assert 0 < rescored["min"] <= rescored["median"] <= rescored["max"]
     assert [(t["first"], t["second"]) for t in report["paired_tests"]] == [("nsga2", "random"),
                                                                           ("nsga2", "bo")]
     for name in ("methods.json", "methods.md", "methods_hv.png", "evaluations.parquet",
@@ -196,7 +198,9 @@ def test_methods_command_json(tmp_path):
 
     with Ledger(out / "ledger.sqlite", create=False) as ledger:
         rows = ledger.estimate_rows("healthy", 0)
-        assert rows and {r["repeat"] for r in rows} == {0, 1}
+        assert rows and {r["repeat"] for r in rows} == {0, 1, 2, 3}   # 2, 3: the rescoring
+        assert {r["repeat"] for r in rows if r["repeat"] >= 2} and all(
+            r["B"] in {q["B"] for q in rows if q["repeat"] < 2} for r in rows)
         assert ESTIMATE_SEED_TAG > max(r["generation"] for r in ledger.evaluations())
 
 

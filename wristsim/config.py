@@ -77,7 +77,8 @@ ADDED_SECTIONS: tuple[str, ...] = ("hardware", "human")
 #: default to the old behaviour), or ``(section, key, value)`` with what it ran (the scene).
 ADDED_KEYS: tuple[tuple[Any, ...], ...] = (
     ("passivity", "client_c"), ("task", "hold_rule"), ("task", "target_spread"),
-    ("human", "vigor"), ("human", "time_cost_exponent"), ("sim", "scene", "welded"),
+    ("human", "vigor"), ("human", "time_cost_exponent"), ("human", "slowing_per_movement"),
+    ("sim", "scene", "welded"),
     *(("passivity", k) for k in ("human_hand_inertia", "human_grip_stiffness",
                                  "human_grip_damping", "human_wrist_stiffness",
                                  "human_wrist_damping", "human_levels")),
@@ -300,13 +301,8 @@ class HardwareConfig:
 
 @dataclass(frozen=True)
 class HumanConfig:
-    """The simulated subjects' motor adaptation across a session (:mod:`wristsim.sim.adaptation`).
-
-    A single-state trial-by-trial learner of the robot's stiffness, ``k_{m+1} = a k_m
-    + b (k_robot,m - k_m)`` (Thoroughman & Shadmehr 2000; Smith et al. 2006): ``b`` the
-    learning rate, ``a`` the retention. ``b = 0`` is no adaptation (the subject's internal
-    model never includes the robot).
-    """
+    """The simulated subjects across a session: motor adaptation (:mod:`wristsim.sim.adaptation`,
+    eq. (A1), ``b = 0``: none), vigor, and waning attention (``optim.runner``)."""
 
     adaptation_rate: float = _p("-", 0.0, 1.0, doc="trial-by-trial learning rate b of the "
                                 "robot's stiffness, 0 = no adaptation")
@@ -314,6 +310,8 @@ class HumanConfig:
                                      "learned stiffness")
     vigor: bool = _p("-", doc="durations from wristsim.sim.vigor's eq. (V1), else eq. (H2)")
     time_cost_exponent: float = _p("-", 0.1, 20.0, doc="nu of eq. (V1) of wristsim.sim.vigor")
+    slowing_per_movement: float = _p("s", 0.0, 0.1, doc="reaction time added per movement "
+                                     "already made in the session, 0 = none")
 
 
 _SECTIONS: dict[str, type] = {

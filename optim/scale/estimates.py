@@ -52,8 +52,9 @@ def _key(B: float, K: float) -> tuple[int, int]:
 def run_estimates(ledger: Ledger, cfg: Config, population: str, subject_seed: int,
                   n_subjects: int, wanted: Mapping[int, Iterable[tuple[float, float]]],
                   executor: Executor, repeats: int = REPEATS, label: str = "estimates",
-                  progress: TextIO | None = None) -> None:
-    """Run the repeats the ledger lacks for every subject's wanted gain pairs.
+                  progress: TextIO | None = None, first: int = 0) -> None:
+    """Run the repeats ``first .. first + repeats - 1`` the ledger lacks for every subject's
+    wanted gain pairs.
 
     ``wanted`` maps a subject index (of ``sample_subjects(default_rng(subject_seed),
     n_subjects, population)``) to its gain pairs ``(B [Nms/rad], K [Nm/rad])``. One task per
@@ -72,7 +73,7 @@ def run_estimates(ledger: Ledger, cfg: Config, population: str, subject_seed: in
             if k in seen:
                 continue
             seen.add(k)
-            for r in range(repeats):
+            for r in range(first, first + repeats):
                 if (k, r) in have:
                     continue
                 key = (int(seed), ESTIMATE_SEED_TAG + r, *k)
@@ -95,13 +96,14 @@ def run_estimates(ledger: Ledger, cfg: Config, population: str, subject_seed: in
                       "movements)", file=progress, flush=True)
 
 
-def estimates(ledger: Ledger, population: str, subject: int, repeats: int = REPEATS
-              ) -> dict[tuple[int, int], Estimate]:
+def estimates(ledger: Ledger, population: str, subject: int, repeats: int = REPEATS,
+              first: int = 0) -> dict[tuple[int, int], Estimate]:
     """Every estimated gain pair of one subject, keyed by :func:`gain_bits` of ``(B, K)``:
-    the means over its first ``repeats`` repeats (pairs with fewer are left out)."""
+    the means over its repeats ``first .. first + repeats - 1`` (pairs with fewer are left
+    out; ``first = repeats`` gives an independent second estimate)."""
     by: dict[tuple[int, int], list[dict]] = {}
     for r in ledger.estimate_rows(population, subject):
-        if r["repeat"] < repeats:
+        if first <= r["repeat"] < first + repeats:
             by.setdefault(_key(r["B"], r["K"]), []).append(r)
     out = {}
     for k, rows in by.items():

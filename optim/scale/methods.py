@@ -131,6 +131,22 @@ def _refused(ledger: Ledger, run_id: int) -> int:
     return 0 if ckpt is None else int(getattr(pickle.loads(ckpt[1]), "refused", 0))
 
 
+def _rescored(ledger: Ledger, population: str, n_subjects: int,
+              grid: tuple[np.ndarray, np.ndarray], long_picks: dict, repeats: int
+              ) -> dict[str, float]:
+    """The reference rescored from its second, independent estimate (repeats ``repeats ..
+    2 repeats - 1``), over subjects: median, min, max of :func:`scoring.rescored_reference`."""
+    ratios = []
+    for s in range(n_subjects):
+        grid_pairs, picks = list(zip(*grid, strict=True)), long_picks.get((population, s), [])
+        table = estimates(ledger, population, s, repeats=repeats)
+        _, point, hv_ref, _ = scoring.reference_front(table, grid_pairs, picks)
+        fresh = estimates(ledger, population, s, repeats=repeats, first=repeats)
+        ratios.append(scoring.rescored_reference(fresh, [*grid_pairs, *picks], point, hv_ref))
+    return {"median": float(np.median(ratios)), "min": float(np.min(ratios)),
+            "max": float(np.max(ratios))}
+
+
 def _analyse(ledger: Ledger, methods: Sequence[str], budget: int, criterion: str,
              grid: tuple[np.ndarray, np.ndarray], long_picks: dict, repeats: int,
              rng: np.random.Generator, n_boot: int) -> tuple[list[dict], dict, dict]:
@@ -177,7 +193,9 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
     """Run every method on ``n_subjects`` subjects x ``seeds`` optimizer seeds for ``budget``
     movements and score them against the reference (module docstring).
 
-    Writes ``ledger.sqlite`` and ``evaluations.parquet`` (the methods' sweep), ``long/`` (the
+    The reference is also rescored from a second, independent estimate of its pairs
+    (``reference_rescored``: the noise a fraction carries). Writes ``ledger.sqlite`` and
+    ``evaluations.parquet`` (the methods' sweep), ``long/`` (the
     long reference run's sweep; none when ``long`` is 0), ``methods.json`` (summaries, paired
     tests, the reference's facts), ``methods.md`` and ``methods_hv.png`` to ``out``. The
     sweeps and the estimates run on ``executor`` if given (the caller closes it), else on one
@@ -216,9 +234,16 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
                                          [:budget] if r["passive"]]
             run_estimates(ledger, scfg, population, subject_seed, n_subjects, wanted, ex,
                           repeats, progress=progress)
+            reference = {s: [*zip(B, K, strict=True), *long_picks.get((population, s), [])]
+                         for s in range(n_subjects)}
+            run_estimates(ledger, scfg, population, subject_seed, n_subjects, reference, ex,
+                          repeats, label="reference rescored", progress=progress,
+                          first=repeats)
             rng = np.random.default_rng(boot_seed)
             summary, curves, facts = _analyse(ledger, methods, budget, criterion, (B, K),
                                               long_picks, repeats, rng, n_boot)
+            facts["reference_rescored"] = _rescored(ledger, population, n_subjects, (B, K),
+                                                    long_picks, repeats)
     tests = scoring.paired_tests(curves)
     facts = {**facts, "grid": grid, "grid_points_dropped": dropped,
              "grid_points_kept": int(B.size), "long_run_movements": long, "repeats": repeats,

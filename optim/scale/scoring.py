@@ -35,7 +35,7 @@ from optim.pareto import hypervolume, hypervolume_curve
 from optim.scale.estimates import Estimate, estimate_of
 
 __all__ = ["MARKS", "PAIRS", "figure", "markdown", "paired_tests", "reference_front",
-           "run_curve", "summarize"]
+           "rescored_reference", "run_curve", "summarize"]
 
 #: Movements at which the fractions are reported (those within the budget).
 MARKS: tuple[int, ...] = (10, 20, 30, 50)
@@ -59,6 +59,17 @@ def reference_front(table: Mapping[tuple[int, int], Estimate],
     point = G.max(axis=0) + 0.05 * (G.max(axis=0) - G.min(axis=0))
     F = np.vstack([G, admissible(long_picks)])
     return F, point, hypervolume(F, point), len(G)
+
+
+def rescored_reference(fresh: Mapping[tuple[int, int], Estimate],
+                       pairs: Sequence[tuple[float, float]], point: np.ndarray, hv_ref: float
+                       ) -> float:
+    """The reference scored again from independent repeats: the hypervolume of a second,
+    independent estimate (``fresh``) of every reference pair, over the reference hypervolume.
+    Its spread over subjects is the noise of a hypervolume fraction (a method that found the
+    reference's gains would score that)."""
+    F = [e[:2] for e in (estimate_of(fresh, B, K) for B, K in pairs) if e is not None and e[2]]
+    return hypervolume(np.array(F).reshape(-1, 2), point) / hv_ref if hv_ref > 0 else 0.0
 
 
 def run_curve(table: Mapping[tuple[int, int], Estimate], rows: Sequence[Mapping[str, Any]],
