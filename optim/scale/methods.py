@@ -182,6 +182,30 @@ def _analyse(ledger: Ledger, methods: Sequence[str], budget: int, criterion: str
     return summary, curves, facts
 
 
+def _write_report(out: Path, summary: list[dict], tests: list[dict], facts: dict,
+                  curves: dict, what: str, boot_seed: int, n_boot: int
+                  ) -> tuple[str, dict[str, Path]]:
+    """``methods.json``, ``methods.md`` and ``methods_hv.png`` in ``out``."""
+    files = {"json": out / "methods.json", "md": out / "methods.md",
+             "figure": out / "methods_hv.png"}
+    grid, crit = facts["grid"], facts["criterion"]
+    header = (f"Methods side by side: {what}, {facts['budget']} movements each, boundary "
+              f"'{crit}'. Reference per subject: a {grid} x {grid} grid "
+              f"({facts['grid_points_kept']} passive points kept, "
+              f"{facts['grid_points_dropped']} dropped) and {facts['long_run_movements']} "
+              "movements of constrained NSGA-II; every gain pair scored by the mean of "
+              f"{facts['repeats']} fresh movements. Hypervolume fraction: median over subjects "
+              "[95 % bootstrap CI].")
+    md = scoring.markdown(summary, tests, header)
+    files["json"].write_text(json.dumps({"summary": summary, "paired_tests": tests,
+                                         "reference": facts}, indent=2) + "\n")
+    files["md"].write_text(md + "\n")
+    scoring.figure(curves, files["figure"], np.random.default_rng(boot_seed + 1), n_boot,
+                   f"{what}, {facts['budget']} movements, boundary '{crit}'\n"
+                   "median over subjects, 95 % bootstrap band")
+    return md, files
+
+
 def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subjects: int = 4,
                        budget: int = 50, population: str = "healthy", subject_seed: int = 1,
                        grid: int = 24, criterion: str | None = None, *, seeds: int = 1,
@@ -244,23 +268,10 @@ def methods_comparison(cfg: Config, out: Path, methods: Sequence[str], n_subject
                                               long_picks, repeats, rng, n_boot)
             facts["reference_rescored"] = _rescored(ledger, population, n_subjects, (B, K),
                                                     long_picks, repeats)
-    tests = scoring.paired_tests(curves)
     facts = {**facts, "grid": grid, "grid_points_dropped": dropped,
              "grid_points_kept": int(B.size), "long_run_movements": long, "repeats": repeats,
              "criterion": criterion, "budget": budget, "seeds": seeds}
-    files = {"json": out / "methods.json", "md": out / "methods.md",
-             "figure": out / "methods_hv.png"}
-    header = (f"Methods side by side: {n_subjects} {population} subjects x {seeds} optimizer "
-              f"seed(s), {budget} movements each, boundary '{criterion}'. Reference per "
-              f"subject: a {grid} x {grid} grid ({B.size} passive points kept, {dropped} "
-              f"dropped) and {long} movements of constrained NSGA-II; every gain pair scored by "
-              f"the mean of {repeats} fresh movements. Hypervolume fraction: median over "
-              "subjects [95 % bootstrap CI].")
-    md = scoring.markdown(summary, tests, header)
-    files["json"].write_text(json.dumps({"summary": summary, "paired_tests": tests,
-                                         "reference": facts}, indent=2) + "\n")
-    files["md"].write_text(md + "\n")
-    scoring.figure(curves, files["figure"], np.random.default_rng(boot_seed + 1), n_boot,
-                   f"{n_subjects} {population} subjects x {seeds} seed(s), {budget} movements, "
-                   f"boundary '{criterion}'\nmedian over subjects, 95 % bootstrap band")
+    tests = scoring.paired_tests(curves)
+    what = f"{n_subjects} {population} subjects x {seeds} optimizer seed(s)"
+    md, files = _write_report(out, summary, tests, facts, curves, what, boot_seed, n_boot)
     return MethodsResult(summary, md, files, tests, facts)
