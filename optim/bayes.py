@@ -34,15 +34,13 @@ import warnings
 from typing import Any
 
 import numpy as np
-from pymoo.core.evaluator import Evaluator as PymooEvaluator
 from pymoo.core.population import Population
 
+from optim.optimizers import _AskTell
 from optim.problem import AdmittanceProblem
 from optim.repair import NoPassivePoint
-from optim.space import GainSpace
 from wristsim.config import Config
 from wristsim.errors import InputError
-from wristsim.passivity import margin
 
 __all__ = ["CANDIDATES", "MC_SAMPLES", "BayesianSearch", "MissingExtra", "make_bo"]
 
@@ -80,7 +78,7 @@ def _botorch() -> dict[str, Any]:
                 NumericalWarning=NumericalWarning)
 
 
-class BayesianSearch:
+class BayesianSearch(_AskTell):
     """Multi-objective Bayesian optimization over the feasible candidates (module docstring).
 
     Parameters
@@ -107,20 +105,14 @@ class BayesianSearch:
     refused = 0
 
     def __init__(self, cfg: Config, criterion: str, seed: int) -> None:
-        self.space = GainSpace.from_config(cfg)
-        self.problem = AdmittanceProblem(self.space)
-        self.evaluator = PymooEvaluator()
-        self.random_state = np.random.default_rng(seed)
-        self.repair = None
-        self.cfg, self.criterion, self.seed = cfg, criterion, int(seed)
-        self.pop_size = cfg.optim.pop_size
+        super().__init__(cfg, criterion, seed)
+        self.seed = int(seed)
         from scipy.stats import qmc
 
         unit = qmc.Sobol(2, scramble=True, seed=np.random.default_rng((self.seed, 0))
                          ).random(CANDIDATES)
         X = self.space.xl + (self.space.xu - self.space.xl) * unit
-        B, K = self.space.decode(X)
-        self.candidates = X[margin(cfg, B, K, criterion) >= 0.0]
+        self.candidates = X[self._margin(X) >= 0.0]
         if len(self.candidates) < self.pop_size:
             raise NoPassivePoint(f"bo: {len(self.candidates)} of {CANDIDATES} candidates pass "
                                  f"the {criterion} criterion, fewer than a generation")
