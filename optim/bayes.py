@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from pymoo.core.population import Population
 
-from optim.optimizers import _AskTell
+from optim.asktell import AskTell
 from optim.problem import AdmittanceProblem
 from optim.repair import NoPassivePoint
 from wristsim.config import Config
@@ -78,7 +78,7 @@ def _botorch() -> dict[str, Any]:
                 NumericalWarning=NumericalWarning)
 
 
-class BayesianSearch(_AskTell):
+class BayesianSearch(AskTell):
     """Multi-objective Bayesian optimization over the feasible candidates (module docstring).
 
     Parameters

@@ -37,17 +37,15 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from pymoo.core.evaluator import Evaluator as PymooEvaluator
 from pymoo.core.population import Population
 
 from optim.algorithm import constraint_values, make_algorithm
+from optim.asktell import AskTell
 from optim.problem import AdmittanceProblem
 from optim.repair import NoPassivePoint
 from optim.runner import AlgorithmFactory
-from optim.space import GainSpace
 from wristsim.config import MODES, Config
 from wristsim.errors import InputError
-from wristsim.passivity import margin
 
 __all__ = ["OPTIMIZERS", "OPTIMIZER_MODES", "OptunaSearch", "PassiveRandomSearch",
            "UnknownOptimizer", "expand_optimizers", "factory"]
@@ -90,24 +88,7 @@ def expand_optimizers(names: Sequence[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
-class _AskTell:
-    """What the runner needs of an algorithm, for optimizers that are not pymoo's."""
-
-    def __init__(self, cfg: Config, criterion: str, seed: int) -> None:
-        self.space = GainSpace.from_config(cfg)
-        self.problem = AdmittanceProblem(self.space)
-        self.evaluator = PymooEvaluator()
-        self.random_state = np.random.default_rng(seed)
-        self.repair = None
-        self.cfg, self.criterion, self.pop_size = cfg, criterion, cfg.optim.pop_size
-        self.proposals = 0          #: proposals drawn so far (passive or not)
-
-    def _margin(self, X: np.ndarray) -> np.ndarray:
-        B, K = self.space.decode(X)
-        return margin(self.cfg, B, K, self.criterion)
-
-
-class PassiveRandomSearch(_AskTell):
+class PassiveRandomSearch(AskTell):
     """Random search in the passive region: uniform in the box, non-passive draws rejected.
 
     Draws come only from ``default_rng(seed)``; nothing is learnt from the told objectives.
@@ -127,7 +108,7 @@ class PassiveRandomSearch(_AskTell):
         """Random search learns nothing."""
 
 
-class OptunaSearch(_AskTell):
+class OptunaSearch(AskTell):
     """Optuna's NSGA-II or TPE sampler over the search variables, passivity as a constraint.
 
     Each trial carries the constraint ``G = -tanh(margin / scale) <= 0`` (Optuna's
