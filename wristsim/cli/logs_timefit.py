@@ -4,8 +4,11 @@ Registered under ``logs`` by :func:`wristsim.cli.logs.register`; the fit, eq. (T
 rows that enter it are :mod:`wristsim.riglogs.timefit`'s. With ``--predicted FILE`` (written by
 ``wristsim predict DIR --json > FILE`` on the same folder) the same fit runs on the simulated
 ``T_total_sim`` of the same movements, matched by path, beside the logged one, with the
-rank correlations of ``T_total``. The logs are read from the folder given on the command line;
-nothing is copied from them.
+rank correlations of ``T_total``. With ``--robustness``, how firm each fit's slopes are
+(:mod:`wristsim.riglogs.timefit_robust`: the movements that carry them, eq. (T2)'s jackknife
+SEs, the fit without the most influential movements, the fit on the stiffness range both modes
+cover), and with ``--influence-figure`` its picture. The logs are read from the folder given
+on the command line; nothing is copied from them.
 """
 
 from __future__ import annotations
@@ -96,6 +99,76 @@ def _fits(rows: list[dict], response: str, with_generation: bool) -> dict:
                                                        for s, f in by_subject.items()}}
 
 
+#: Movements dropped at most by ``--robustness`` (the k of ``without_most_influential``).
+_K_DROP = 5
+
+
+def _robustness(rows: list[dict], response: str, with_generation: bool,
+                split_K: float | None) -> dict:
+    """``--robustness`` for one response (errors as UsageError)."""
+    from wristsim.riglogs.timefit import gains_si
+    from wristsim.riglogs.timefit_robust import (
+        default_split,
+        leave_one_out,
+        split_fit,
+        without_most_influential,
+    )
+
+    try:
+        loo = leave_one_out(rows, response, with_generation=with_generation)
+        threshold = split_K if split_K is not None else default_split(rows, response)
+        split = (split_fit(rows, threshold, "K_y", response, with_generation=with_generation)
+                 if threshold is not None else None)
+        dropped = {t: without_most_influential(rows, t, _K_DROP, response,
+                                               with_generation=with_generation, loo=loo)
+                   for t in ("K_y", "B_y")}
+    except ValueError as exc:
+        raise UsageError(f"--robustness: cannot refit {response}: {exc}") from None
+
+    def movement(r: dict, d: float) -> dict:
+        B, K = gains_si(r)
+        return {"path": r["path"], "subject": r["subject"], "mode": r["mode"],
+                "generation": r["generation"], "K_y": K, "B_y": B, response: r[response],
+                "influence": d}
+
+    return {"response": response, "jackknife_se": loo.jackknife_se,
+            "most_influential": {t: [movement(r, d) for r, d in loo.largest(t)]
+                                 for t in ("K_y", "B_y")},
+            "without_most_influential": {
+                t: [{"k": k, **{key: f.slopes[t].__dict__[key]
+                                for key in ("estimate", "ci_low", "ci_high")}}
+                    for k, f in fits] for t, fits in dropped.items()},
+            "split": None if split is None else {
+                "term": "K_y", "threshold": threshold, "n_above": split[1],
+                "default": split_K is None, "fit": split[0].as_dict()}}
+
+
+def _print_robustness(rob: dict, classical: dict) -> None:
+    resp = rob["response"]
+    print(f"\n{resp}: how firm the pooled slopes are (eq. T2)")
+    for t, se in rob["jackknife_se"].items():
+        print(f"  {t:11} classical SE {classical[t]['se']:.4f}, jackknife SE {se:.4f} "
+              f"{classical[t]['unit']}")
+    for t, rows in rob["without_most_influential"].items():
+        print(f"  {t} slope without the k movements that raise it most: " + "; ".join(
+            f"k={r['k']} {r['estimate']:+.2f} [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]"
+            for r in rows))
+    for t, ms in rob["most_influential"].items():
+        print(f"  largest influences on the {t} slope (slope less the slope without it):")
+        for m in ms:
+            print(f"    {m['influence']:+.3f}  {m['subject']} {m['mode']:13} "
+                  f"gen {m['generation']:2} K_y {m['K_y']:.3f} B_y {m['B_y']:.3f} "
+                  f"{resp} {m[resp]:.2f} s  {Path(m['path']).name}")
+    sp = rob["split"]
+    if sp is not None:
+        f = sp["fit"]
+        where = " (the constrained movements' largest)" if sp["default"] else ""
+        print(f"  over K_y <= {sp['threshold']:.3f} Nm/rad{where}: {f['n']} movements, "
+              f"{sp['n_above']} above left out: " + ", ".join(
+                  f"{t} {c['estimate']:+.2f} [{c['ci_low']:+.2f}, {c['ci_high']:+.2f}]"
+                  for t, c in f["slopes"].items()))
+
+
 def _slope_text(c: dict | None) -> str:
     if c is None:
         return ""
@@ -149,6 +222,9 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
     from wristsim.riglogs.timefit import fit_rows, rank_agreement
 
     figure = check_out_file(args.figure, (".png",), "--figure")
+    influence_figure = check_out_file(args.influence_figure, (".png",), "--influence-figure")
+    if args.split_K is not None and not (math.isfinite(args.split_K) and args.split_K > 0):
+        raise UsageError(f"--split-K {args.split_K}: must be a positive number of Nm/rad")
     predicted = read_predicted(args.predicted) if args.predicted is not None else None
     root, logs = read_folder(args.dir, args.skip_bad)
     candidates = fit_rows(logged_rows(root, logs))
@@ -165,6 +241,20 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         rows = _with_predicted(rows, predicted, args.predicted)
         report["simulated"] = _fits(rows, "T_total_sim", with_gen)
         report["spearman"] = rank_agreement(rows, "T_total")
+    if args.robustness or influence_figure is not None:
+        report["robustness"] = {s: _robustness(rows, resp, with_gen, args.split_K)
+                                for s, resp in (("logged", "T_total"),
+                                                ("simulated", "T_total_sim"))
+                                if s in report}
+    if influence_figure is not None:
+        from wristsim.plots.timefit import plot_influence
+        from wristsim.riglogs.timefit_robust import partial_residuals
+
+        K, residual = partial_residuals(rows, "K_y", with_generation=with_gen)
+        prepare_out_file(influence_figure, (".png",), "--influence-figure")
+        plot_influence(K, residual, [(r["subject"], r["mode"]) for r in fit_rows(rows)],
+                       report["logged"]["pooled"], report["robustness"]["logged"],
+                       influence_figure)
     if figure is not None:
         from wristsim.plots.timefit import plot_slopes
 
@@ -175,8 +265,11 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=1))
     else:
         _print_text(report)
-    if figure is not None:
-        print(f"wrote {figure}", file=sys.stderr)
+        for src, rob in report.get("robustness", {}).items():
+            _print_robustness(rob, report[src]["pooled"]["slopes"])
+    for f in (figure, influence_figure):
+        if f is not None:
+            print(f"wrote {f}", file=sys.stderr)
     return 0
 
 
@@ -193,6 +286,17 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
     q.add_argument("--predicted", metavar="PREDICT.json",
                    help="`wristsim predict DIR --json` output of the same folder: also fit "
                         "T_total_sim at the same movements")
+    q.add_argument("--robustness", action="store_true",
+                   help="how firm the pooled slopes are: the movements that carry them, "
+                        "jackknife SEs, the fit without the most influential movements and "
+                        "on the stiffness range both modes cover")
+    q.add_argument("--split-K", type=float, metavar="NM_PER_RAD",
+                   help="with --robustness: fit over K_y at most this [Nm/rad] (default: "
+                        "the constrained movements' largest K_y)")
+    q.add_argument("--influence-figure", metavar="FILE.png",
+                   help="the logged time against K_y with the other terms removed, and the "
+                        "K_y slope without the most influential movements (implies "
+                        "--robustness)")
     q.add_argument("--no-generation", action="store_true",
                    help="leave the generation term out of the fit")
     q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)

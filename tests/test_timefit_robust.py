@@ -1,0 +1,141 @@
+"""How firm the movement-time fit's slopes are (:mod:`wristsim.riglogs.timefit_robust`) and
+``wristsim logs timefit --robustness``, on synthetic rows with known truth.
+
+References: the leave-one-out change of an OLS coefficient has the closed form
+``b - b_(i) = (X'X)^-1 x_i e_i / (1 - h_i)`` (``e_i`` the residual, ``h_i`` the leverage), so the
+influences and eq. (T2)'s jackknife SE are checked against it to rounding; the partial
+residuals' own least-squares slope is the fitted slope exactly (the residuals are orthogonal
+to every column of the design, the group intercepts span the constant). Planted effects are
+found within 4 of the standard errors the known noise SD and the design give.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_timefit import TRUE, _design_se, _rows, _write_folder, run
+
+from wristsim.riglogs.timefit import design, fit_rows, fit_time
+from wristsim.riglogs.timefit_robust import (
+    default_split,
+    leave_one_out,
+    partial_residuals,
+    split_fit,
+    without_most_influential,
+)
+
+
+def _closed_form_influence(rows: list[dict]) -> np.ndarray:
+    X, names, _ = design(fit_rows(rows), ("subject", "mode"))
+    y = np.array([r["T_total"] for r in fit_rows(rows)])
+    inv = np.linalg.inv(X.T @ X)
+    e = y - X @ (inv @ X.T @ y)
+    h = np.einsum("ij,jk,ik->i", X, inv, X)
+    return ((inv @ X.T) * (e / (1.0 - h))).T[:, :len(names)]
+
+
+def test_influence_and_jackknife_se_match_the_closed_form():
+    rows = _rows(np.random.default_rng(3), n_per_group=20)
+    loo = leave_one_out(rows)
+    d = _closed_form_influence(rows)
+    for j, term in enumerate(("K_y", "B_y", "generation")):
+        np.testing.assert_allclose(loo.influence[term], d[:, j], rtol=1e-8, atol=1e-12)
+        n = len(rows)
+        b_i = -d[:, j]                            # b_(i) - b
+        want = np.sqrt((n - 1) / n * np.sum((b_i - b_i.mean()) ** 2))
+        assert loo.jackknife_se[term] == pytest.approx(want, rel=1e-8)
+
+
+def _planted(seed: int) -> tuple[list[dict], int]:
+    """No K_y effect, except one movement at the largest K_y that took 20 s longer (the
+    logs' longest optimization movement is 9 s against a 5 s mean; 20 s makes the one
+    movement's pull on the slope about 4 design SEs here)."""
+    rows = _rows(np.random.default_rng(seed), slopes={s: {**TRUE, "K_y": 0.0}
+                                                     for s in ("Sa", "Sb")})
+    i = int(np.argmax([r["K_y"] for r in rows]))
+    rows[i] = {**rows[i], "T_total": rows[i]["T_total"] + 20.0}
+    return rows, i
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_planted_long_movement_is_found_and_dropping_it_recovers_the_truth(seed):
+    rows, planted = _planted(seed)
+    se = _design_se(rows)[0]
+    full = fit_time(rows)
+    assert full.slopes["K_y"].estimate > 2.0 * se            # the one movement raises it
+    loo = leave_one_out(rows)
+    top, d = loo.largest("K_y", 1)[0]
+    assert top["path"] == rows[planted]["path"] and d > 0
+    # its jackknife SE shows what the classical one hides
+    assert loo.jackknife_se["K_y"] > full.slopes["K_y"].se
+    fits = dict(without_most_influential(rows, "K_y", 3, loo=loo))
+    assert sorted(fits) == [0, 1, 2, 3] and fits[0].n == len(rows) and fits[3].n == len(rows) - 3
+    assert abs(fits[1].slopes["K_y"].estimate) < 4.0 * se
+    assert fits[1].slopes["K_y"].estimate < full.slopes["K_y"].estimate
+
+
+def test_split_fit_recovers_the_slope_below_a_step_and_counts_the_rest():
+    rng = np.random.default_rng(5)
+    rows = _rows(rng)
+    for i, r in enumerate(rows):                 # a step of +3 s above K_y 1.0, one mode only
+        if r["K_y"] > 1.0 and r["mode"] == "unconstrained":
+            rows[i] = {**r, "T_total": r["T_total"] + 3.0}
+    below = [r for r in rows if r["K_y"] <= 1.0]
+    fit, n_above = split_fit(rows, 1.0)
+    assert n_above == len(rows) - len(below) and fit.n == len(below)
+    se = _design_se(below)
+    for j, term in enumerate(("K_y", "B_y", "generation")):
+        assert abs(fit.slopes[term].estimate - TRUE[term]) < 4.0 * se[j], term
+    # the step biases the pooled fit above the truth
+    assert fit_time(rows).slopes["K_y"].estimate - TRUE["K_y"] > 4.0 * _design_se(rows)[0]
+    constrained_K = [r["K_y"] for r in rows if r["mode"] == "constrained"]
+    assert default_split(rows) == max(constrained_K)
+    with pytest.raises(ValueError, match="K_y or B_y"):
+        split_fit(rows, 1.0, term="generation")
+    with pytest.raises(ValueError):
+        split_fit(rows, 0.01)                    # too few movements below it
+
+
+def test_partial_residuals_have_the_fitted_slope():
+    rows = _rows(np.random.default_rng(7))
+    fit = fit_time(rows)
+    for term in ("K_y", "B_y"):
+        x, r = partial_residuals(rows, term)
+        slope = np.polyfit(x, r, 1)[0]
+        assert slope == pytest.approx(fit.slopes[term].estimate, rel=1e-9)
+    # with no noise, every other term removed leaves the term's own line
+    exact = _rows(np.random.default_rng(7), sigma=0.0)
+    x, r = partial_residuals(exact, "K_y")
+    np.testing.assert_allclose(r, TRUE["K_y"] * x, atol=1e-9)
+
+
+def test_cli_robustness_reports_figure_and_bad_input(tmp_path, capsys):
+    root = tmp_path / "rig"
+    truth = _write_folder(root, np.random.default_rng(11))
+    fig = tmp_path / "figs" / "influence.png"
+    code, out, err = run(capsys, "logs", "timefit", str(root), "--json", "--controller", "all",
+                         "--influence-figure", str(fig))
+    assert code == 0, err
+    rob = json.loads(out)["robustness"]["logged"]
+    loo = leave_one_out(truth)
+    for term in ("K_y", "B_y", "generation"):
+        assert rob["jackknife_se"][term] == pytest.approx(loo.jackknife_se[term], rel=1e-6)
+    assert [r["k"] for r in rob["without_most_influential"]["K_y"]] == list(range(6))
+    top = rob["most_influential"]["K_y"][0]
+    assert top["subject"] not in ("alice", "bob")                # neutral labels
+    sp = rob["split"]
+    assert sp["default"] and sp["threshold"] == pytest.approx(default_split(truth))
+    assert sp["n_above"] + sp["fit"]["n"] == len(truth)
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, text, _ = run(capsys, "logs", "timefit", str(root), "--controller", "all",
+                        "--robustness", "--split-K", "1.2")
+    assert code == 0 and "jackknife SE" in text and "K_y <= 1.200" in text
+    assert "alice" not in text and "bob" not in text          # file names, not folders
+    for bad, what in ((["--split-K", "-1"], "--split-K"), (["--split-K", "0.02"], "cannot refit"),
+                      (["--influence-figure", str(tmp_path / "f.txt")], "--influence-figure")):
+        code, out, err = run(capsys, "logs", "timefit", str(root), "--controller", "all",
+                             "--robustness", "--figure", str(tmp_path / "never" / "f.png"), *bad)
+        assert code == 2 and out == "" and what in err, err
+    assert not (tmp_path / "never").exists()

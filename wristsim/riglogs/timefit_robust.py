@@ -1,0 +1,149 @@
+r"""How firm eq. (T1)'s slopes are: which movements carry them, and whether they hold on a
+part of the gain range.
+
+Three checks of a fit of :func:`wristsim.riglogs.timefit.fit_time`, each on the rows
+:func:`~wristsim.riglogs.timefit.fit_rows` keeps:
+
+* **Leave one out** (:func:`leave_one_out`). For every movement ``i``, the fit without it:
+  the influence ``d_i = b - b_(i)`` of the movement on each slope (> 0: the movement raises
+  the slope), and the jackknife standard error
+
+  .. math::
+
+      SE_J = \sqrt{\tfrac{n-1}{n} \textstyle\sum_i (b_{(i)} - \bar b_{(\cdot)})^2},   (T2)
+
+  which, unlike the classical SE of (T1), does not assume one noise variance for every
+  movement: a slope carried by a few long movements has ``SE_J`` well above the classical
+  SE.
+* **Without the most influential** (:func:`without_most_influential`): the slope refitted
+  after dropping the ``k`` movements that raise it most (largest ``d_i`` towards the
+  estimate's sign), for ``k = 1..k_max``: how many movements the slope's sign rests on.
+* **On part of the range** (:func:`split_fit`): the fit over the movements with a gain below a
+  threshold; by default, on ``K_y``, the largest ``K_y`` of the constrained movements, so
+  that both modes cover the range fitted (the passivity constraint kept the constrained
+  optimizer's stiffness low, and the unconstrained movements above it are one mode only).
+
+Units are those of (T1): seconds per unit of the term.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wristsim.riglogs.timefit import TimeFit, design, fit_rows, fit_time, gains_si
+
+__all__ = ["LeaveOneOut", "default_split", "leave_one_out", "partial_residuals", "split_fit",
+           "without_most_influential"]
+
+
+@dataclass(frozen=True)
+class LeaveOneOut:
+    """Eq. (T2) for one fit.
+
+    Attributes
+    ----------
+    rows : list of mapping
+        The movements fitted, in order.
+    influence : dict of str to ndarray
+        Per slope term, ``d_i = b - b_(i)`` per movement [s per unit of the term].
+    jackknife_se : dict of str to float
+        ``SE_J`` per slope term.
+    """
+
+    rows: list[Mapping]
+    influence: dict[str, np.ndarray]
+    jackknife_se: dict[str, float]
+
+    def largest(self, term: str, k: int = 5) -> list[tuple[Mapping, float]]:
+        """The ``k`` movements whose influence on ``term`` is largest in magnitude."""
+        d = self.influence[term]
+        return [(self.rows[i], float(d[i])) for i in np.argsort(-np.abs(d))[:k]]
+
+
+def leave_one_out(rows: Sequence[Mapping], response: str = "T_total", *,
+                  with_generation: bool = True) -> LeaveOneOut:
+    """Every movement's influence on the slopes and their jackknife SEs, eq. (T2).
+
+    Raises ValueError as :func:`~wristsim.riglogs.timefit.fit_time` does, also when leaving
+    one movement out leaves a slope unidentified (a group of two, say).
+    """
+    kept = fit_rows(rows, response)
+    full = fit_time(kept, response, with_generation=with_generation)
+    terms = list(full.slopes)
+    loo = np.array([[f.slopes[t].estimate for t in terms]
+                     for f in (fit_time(kept[:i] + kept[i + 1:], response,
+                                        with_generation=with_generation)
+                               for i in range(len(kept)))])
+    n = len(kept)
+    b = np.array([full.slopes[t].estimate for t in terms])
+    se = np.sqrt((n - 1) / n * np.sum((loo - loo.mean(axis=0)) ** 2, axis=0))
+    return LeaveOneOut(rows=list(kept),
+                       influence={t: b[j] - loo[:, j] for j, t in enumerate(terms)},
+                       jackknife_se={t: float(se[j]) for j, t in enumerate(terms)})
+
+
+def without_most_influential(rows: Sequence[Mapping], term: str = "K_y", k_max: int = 5,
+                             response: str = "T_total", *, with_generation: bool = True,
+                             loo: LeaveOneOut | None = None) -> list[tuple[int, TimeFit]]:
+    """``(k, fit)`` for ``k = 0..k_max``: the fit without the ``k`` movements that push
+    ``term``'s slope furthest in its own direction (the largest ``d_i sign(b)`` of eq. (T2)).
+
+    ``loo`` (from :func:`leave_one_out` on the same rows) saves recomputing the influences.
+    """
+    loo = loo if loo is not None else leave_one_out(rows, response,
+                                                    with_generation=with_generation)
+    full = fit_time(loo.rows, response, with_generation=with_generation)
+    sign = math.copysign(1.0, full.slopes[term].estimate)
+    order = np.argsort(-sign * loo.influence[term])
+    out = [(0, full)]
+    for k in range(1, k_max + 1):
+        drop = set(order[:k].tolist())
+        out.append((k, fit_time([r for i, r in enumerate(loo.rows) if i not in drop],
+                                response, with_generation=with_generation)))
+    return out
+
+
+def default_split(rows: Sequence[Mapping], response: str = "T_total") -> float | None:
+    """The largest ``K_y`` [Nm/rad] of the constrained movements (None if there are none)."""
+    ks = [gains_si(r)[1] for r in fit_rows(rows, response) if r["mode"] == "constrained"]
+    return max(ks) if ks else None
+
+
+def split_fit(rows: Sequence[Mapping], threshold: float, term: str = "K_y",
+              response: str = "T_total", *, with_generation: bool = True
+              ) -> tuple[TimeFit, int]:
+    """Eq. (T1) over the movements whose ``term`` (``"K_y"`` [Nm/rad] or ``"B_y"``
+    [Nms/rad]) is at most ``threshold``, and the number of movements above it.
+
+    Raises
+    ------
+    ValueError
+        ``term`` not a gain, or the movements at most ``threshold`` cannot be fitted (as
+        :func:`~wristsim.riglogs.timefit.fit_time`).
+    """
+    if term not in ("K_y", "B_y"):
+        raise ValueError(f"term {term!r}: split on K_y or B_y")
+    j = 1 if term == "K_y" else 0
+    kept = fit_rows(rows, response)
+    below = [r for r in kept if gains_si(r)[j] <= threshold]
+    return (fit_time(below, response, with_generation=with_generation),
+            len(kept) - len(below))
+
+
+def partial_residuals(rows: Sequence[Mapping], term: str = "K_y", response: str = "T_total",
+                      *, with_generation: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, r)``: the term's values and ``r_i = e_i + b x_i``, the response with every other
+    term of (T1) and the intercepts removed (``e`` the residuals): a plot of ``r`` on ``x``
+    has slope ``b`` and shows which movements make it."""
+    kept = fit_rows(rows, response)
+    fit = fit_time(kept, response, with_generation=with_generation)
+    X, names, groups = design(kept, ("subject", "mode"), with_generation)
+    coef = np.array([fit.slopes[t].estimate for t in names]
+                    + [fit.intercepts[g] for g in groups])
+    y = np.array([float(r[response]) for r in kept])
+    j = names.index(term)
+    return X[:, j], y - X @ coef + coef[j] * X[:, j]
