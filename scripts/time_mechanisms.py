@@ -4,15 +4,20 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
 Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid] [--only TEXT]
-[--json]`` (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder). A cheap
-evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a full
-``wristsim predict``); ``--only`` runs the settings whose label contains the text. The
-settings are explicit below; the game's task is the preset
-``models/params/presets/game-task.toml``; under it the populations' aim scatter is set to 0
-(the game's targets carry the scatter). With ``--grid`` the settings are instead the impedance
-adaptation's grid under the game's task (``settled_cocontraction`` x ``relax_time``, alarm at
-0.3 rad/s), and the run ends with a cross-validation by subject: the grid point closest to one
-subject's logged slopes (chi-square in the logged standard errors), scored on the other's.
+[--by-range] [--json]`` (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder).
+A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
+full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
+else those whose label contains it. The settings are explicit below; the game's task is the
+preset ``models/params/presets/game-task.toml``; under it the populations' aim scatter is set
+to 0 (the game's targets carry the scatter). With ``--grid`` the settings are instead the
+impedance adaptation's grid under the game's task (``settled_cocontraction`` x ``relax_time``,
+alarm at 0.3 rad/s), and the run ends with a cross-validation by subject: the grid point
+closest to one subject's logged slopes (chi-square in the logged standard errors), scored on
+the other's.
+With ``--by-range`` each setting also gets the fit over the stiffness range both modes cover
+(``K_y`` up to the constrained movements' largest,
+:func:`wristsim.riglogs.timefit_robust.split_fit`), logged and simulated: the pooled slopes
+alone are made by the unconstrained movements above it.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from wristsim.cli.logs_timefit import logged_rows
 from wristsim.config import MODELS_DIR, load_config
 from wristsim.riglogs.predict import predict_gains
 from wristsim.riglogs.timefit import fit_by_subject, fit_rows, fit_time, gains_si
+from wristsim.riglogs.timefit_robust import default_split, split_fit
 
 GAME = MODELS_DIR / "params" / "presets" / "game-task.toml"
 #: (label, task preset or None, human.* overrides, population parameters set to constants)
@@ -90,6 +96,16 @@ def slopes(fit) -> dict[str, float]:
     return {k: fit.slopes[k].estimate for k in ("K_y", "B_y")}
 
 
+def slopes_ci(fit) -> dict[str, list[float]]:
+    """``term -> [estimate, CI low, CI high]`` for K_y and B_y."""
+    return {k: [fit.slopes[k].estimate, fit.slopes[k].ci_low, fit.slopes[k].ci_high]
+            for k in ("K_y", "B_y")}
+
+
+def _range_text(s: dict[str, list[float]]) -> str:
+    return ", ".join(f"{k} {v[0]:+.2f} [{v[1]:+.2f}, {v[2]:+.2f}]" for k, v in s.items())
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
@@ -97,10 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grid", action="store_true",
                     help="the impedance adaptation's grid and the cross-validation by subject")
     ap.add_argument("--only", metavar="TEXT", help="only the settings whose label contains TEXT")
+    ap.add_argument("--by-range", action="store_true",
+                    help="also fit over K_y up to the constrained movements' largest")
     ap.add_argument("--json", action="store_true", help="print JSON lines")
     args = ap.parse_args(argv)
     settings = [st for st in (GRID if args.grid else SETTINGS)
                 if args.only is None or args.only in st[0]]
+    exact = [st for st in settings if st[0] == args.only]
+    settings = exact or settings
     if not settings:
         print(f"--only {args.only!r}: no setting's label contains it", file=sys.stderr)
         return 2
@@ -119,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
           " s per Nm/rad, Nms/rad; by subject "
           + ", ".join(f"{s} {slopes(f)['K_y']:+.2f}/{slopes(f)['B_y']:+.2f}"
                       for s, f in logged_by.items()), file=sys.stderr)
+    split = default_split(rows) if args.by_range else None
+    if split is not None:
+        below, n_above = split_fit(rows, split)
+        print(f"logged over K_y <= {split:.3f} Nm/rad ({below.n} movements, {n_above} above): "
+              + _range_text(slopes_ci(below)), file=sys.stderr)
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, preset, human, constants in settings:
@@ -138,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
                    "pooled_inside_logged_ci": {k: bool(ci[k][0] <= v <= ci[k][1])
                                                for k, v in pooled.items()},
                    "seconds": round(time.perf_counter() - t0, 1)}
+            if split is not None:
+                out["below_split"] = {"K_y_max": split,
+                                      "slopes": slopes_ci(split_fit(sim, split, "K_y",
+                                                                    "T_total_sim")[0])}
             results.append(out)
             if args.json:
                 print(json.dumps(out), flush=True)
@@ -147,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
                       f" Nm: K_y {pooled['K_y']:+.2f} B_y {pooled['B_y']:+.2f}; by subject "
                       + ", ".join(f"{s} {v['K_y']:+.2f}/{v['B_y']:+.2f}" for s, v in by.items())
                       + f" ({out['seconds']:.0f} s)", flush=True)
+                if split is not None:
+                    print(f"{'':40}   over K_y <= {split:.3f}: "
+                          + _range_text(out["below_split"]["slopes"]), flush=True)
     if args.grid:
         cross_validate(results, logged_by)
     return 0
