@@ -49,13 +49,13 @@ def test_influence_and_jackknife_se_match_the_closed_form():
 
 
 def _planted(seed: int) -> tuple[list[dict], int]:
-    """No K_y effect, except one movement at the largest K_y that took 20 s longer (the
-    logs' longest optimization movement is 9 s against a 5 s mean; 20 s makes the one
-    movement's pull on the slope about 4 design SEs here)."""
+    """No K_y effect, except one movement at the largest K_y that took 30 s longer (far beyond
+    the logs' longest, so that the one movement's pull on the slope, about 6 design SEs here,
+    is unmistakable whatever the seed's noise)."""
     rows = _rows(np.random.default_rng(seed), slopes={s: {**TRUE, "K_y": 0.0}
                                                      for s in ("Sa", "Sb")})
     i = int(np.argmax([r["K_y"] for r in rows]))
-    rows[i] = {**rows[i], "T_total": rows[i]["T_total"] + 20.0}
+    rows[i] = {**rows[i], "T_total": rows[i]["T_total"] + 30.0}
     return rows, i
 
 
@@ -64,7 +64,7 @@ def test_a_planted_long_movement_is_found_and_dropping_it_recovers_the_truth(see
     rows, planted = _planted(seed)
     se = _design_se(rows)[0]
     full = fit_time(rows)
-    assert full.slopes["K_y"].estimate > 2.0 * se            # the one movement raises it
+    assert full.slopes["K_y"].estimate > 4.0 * se            # the one movement raises it
     loo = leave_one_out(rows)
     top, d = loo.largest("K_y", 1)[0]
     assert top["path"] == rows[planted]["path"] and d > 0
@@ -74,6 +74,29 @@ def test_a_planted_long_movement_is_found_and_dropping_it_recovers_the_truth(see
     assert sorted(fits) == [0, 1, 2, 3] and fits[0].n == len(rows) and fits[3].n == len(rows) - 3
     assert abs(fits[1].slopes["K_y"].estimate) < 4.0 * se
     assert fits[1].slopes["K_y"].estimate < full.slopes["K_y"].estimate
+
+
+def test_a_negative_slope_drops_the_movements_that_lower_it():
+    rows, planted = _planted(4)
+    rows = [{**r, "T_total": -r["T_total"]} for r in rows]     # the mirror image
+    # and one movement pulling the other way, less than the planted one but more than noise
+    second = int(np.argsort([r["K_y"] for r in rows])[-2])
+    rows[second] = {**rows[second], "T_total": rows[second]["T_total"] + 15.0}
+    full = fit_time(rows)
+    assert full.slopes["K_y"].estimate < 0
+    fits = dict(without_most_influential(rows, "K_y", 2))
+    assert fits[1].slopes["K_y"].estimate > full.slopes["K_y"].estimate   # towards 0
+    # the second drop is again one that lowers it, not the one that raises it most
+    assert fits[2].slopes["K_y"].estimate > fits[1].slopes["K_y"].estimate
+    top, d = leave_one_out(rows).largest("K_y", 1)[0]
+    assert top["path"] == rows[planted]["path"] and d < 0
+
+
+def test_without_most_influential_stops_where_the_slopes_are_no_longer_identified():
+    rows = _rows(np.random.default_rng(9), n_per_group=3)   # 12 movements, 7 coefficients
+    fits = without_most_influential(rows, "K_y", 8)
+    assert [k for k, _ in fits] == list(range(len(fits))) and 1 <= len(fits) <= 6
+    assert fits[-1][1].dof >= 1
 
 
 def test_split_fit_recovers_the_slope_below_a_step_and_counts_the_rest():
@@ -90,8 +113,13 @@ def test_split_fit_recovers_the_slope_below_a_step_and_counts_the_rest():
         assert abs(fit.slopes[term].estimate - TRUE[term]) < 4.0 * se[j], term
     # the step biases the pooled fit above the truth
     assert fit_time(rows).slopes["K_y"].estimate - TRUE["K_y"] > 4.0 * _design_se(rows)[0]
-    constrained_K = [r["K_y"] for r in rows if r["mode"] == "constrained"]
-    assert default_split(rows) == max(constrained_K)
+    # the split point: the constrained movements' largest K_y, here below the others'
+    capped = [{**r, "K_y": 0.4 * r["K_y"]} if r["mode"] == "constrained" else r for r in rows]
+    constrained_K = [r["K_y"] for r in capped if r["mode"] == "constrained"]
+    assert default_split(capped) == max(constrained_K) < max(r["K_y"] for r in capped)
+    # a movement at the threshold is inside it
+    at = sorted(r["K_y"] for r in rows)[100]
+    assert split_fit(rows, at)[0].n == 101
     with pytest.raises(ValueError, match="K_y or B_y"):
         split_fit(rows, 1.0, term="generation")
     with pytest.raises(ValueError):
@@ -130,10 +158,11 @@ def test_cli_robustness_reports_figure_and_bad_input(tmp_path, capsys):
     assert sp["n_above"] + sp["fit"]["n"] == len(truth)
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     code, text, _ = run(capsys, "logs", "timefit", str(root), "--controller", "all",
-                        "--robustness", "--split-K", "1.2")
+                        "--split-K", "1.2")                    # implies --robustness
     assert code == 0 and "jackknife SE" in text and "K_y <= 1.200" in text
     assert "alice" not in text and "bob" not in text          # file names, not folders
-    for bad, what in ((["--split-K", "-1"], "--split-K"), (["--split-K", "0.02"], "cannot refit"),
+    for bad, what in ((["--split-K", "-1"], "--split-K"),
+                      (["--split-K", "0.02"], "--split-K 0.02: cannot fit"),
                       (["--influence-figure", str(tmp_path / "f.txt")], "--influence-figure")):
         code, out, err = run(capsys, "logs", "timefit", str(root), "--controller", "all",
                              "--robustness", "--figure", str(tmp_path / "never" / "f.png"), *bad)

@@ -116,14 +116,20 @@ def _robustness(rows: list[dict], response: str, with_generation: bool,
 
     try:
         loo = leave_one_out(rows, response, with_generation=with_generation)
-        threshold = split_K if split_K is not None else default_split(rows, response)
+    except ValueError as exc:
+        raise UsageError(f"--robustness: cannot refit {response} without one movement: "
+                         f"{exc}") from None
+    dropped = {t: without_most_influential(rows, t, _K_DROP, response,
+                                           with_generation=with_generation, loo=loo)
+               for t in ("K_y", "B_y")}
+    threshold = split_K if split_K is not None else default_split(rows, response)
+    try:
         split = (split_fit(rows, threshold, "K_y", response, with_generation=with_generation)
                  if threshold is not None else None)
-        dropped = {t: without_most_influential(rows, t, _K_DROP, response,
-                                               with_generation=with_generation, loo=loo)
-                   for t in ("K_y", "B_y")}
     except ValueError as exc:
-        raise UsageError(f"--robustness: cannot refit {response}: {exc}") from None
+        flag = f"--split-K {split_K:g}" if split_K is not None else "--robustness"
+        raise UsageError(f"{flag}: cannot fit {response} over K_y <= {threshold:g} Nm/rad: "
+                         f"{exc}") from None
 
     def movement(r: dict, d: float) -> dict:
         B, K = gains_si(r)
@@ -150,7 +156,7 @@ def _print_robustness(rob: dict, classical: dict) -> None:
         print(f"  {t:11} classical SE {classical[t]['se']:.4f}, jackknife SE {se:.4f} "
               f"{classical[t]['unit']}")
     for t, rows in rob["without_most_influential"].items():
-        print(f"  {t} slope without the k movements that raise it most: " + "; ".join(
+        print(f"  {t} slope without the k movements that pull it furthest from 0: " + "; ".join(
             f"k={r['k']} {r['estimate']:+.2f} [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]"
             for r in rows))
     for t, ms in rob["most_influential"].items():
@@ -241,7 +247,7 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         rows = _with_predicted(rows, predicted, args.predicted)
         report["simulated"] = _fits(rows, "T_total_sim", with_gen)
         report["spearman"] = rank_agreement(rows, "T_total")
-    if args.robustness or influence_figure is not None:
+    if args.robustness or args.split_K is not None or influence_figure is not None:
         report["robustness"] = {s: _robustness(rows, resp, with_gen, args.split_K)
                                 for s, resp in (("logged", "T_total"),
                                                 ("simulated", "T_total_sim"))
@@ -291,7 +297,7 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
                         "jackknife SEs, the fit without the most influential movements and "
                         "on the stiffness range both modes cover")
     q.add_argument("--split-K", type=float, metavar="NM_PER_RAD",
-                   help="with --robustness: fit over K_y at most this [Nm/rad] (default: "
+                   help="fit over K_y at most this [Nm/rad] (implies --robustness; default: "
                         "the constrained movements' largest K_y)")
     q.add_argument("--influence-figure", metavar="FILE.png",
                    help="the logged time against K_y with the other terms removed, and the "

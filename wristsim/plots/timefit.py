@@ -66,8 +66,8 @@ def plot_influence(K: np.ndarray, residual: np.ndarray, groups: Sequence[tuple[s
 
     Left: ``T_total`` less every other term of eq. (T1) (partial residuals) against ``K_y``,
     per subject and mode, with the pooled slope and the slope over the split range. Right:
-    the ``K_y`` and ``B_y`` slopes with their CIs after dropping the ``k`` movements that raise
-    each most.
+    the ``K_y`` and ``B_y`` slopes with their CIs after dropping the ``k`` movements that pull
+    each furthest from 0.
 
     Parameters
     ----------
@@ -119,7 +119,7 @@ def plot_influence(K: np.ndarray, residual: np.ndarray, groups: Sequence[tuple[s
         bx.errorbar(k, est, yerr=err, fmt="o", color=f"C{j + 2}", capsize=3,
                     label=f"{term} [{pooled['slopes'][term]['unit']}]")
     bx.axhline(0.0, color="k", lw=0.8)
-    bx.set_xlabel("movements dropped (those that raise the slope most)")
+    bx.set_xlabel("movements dropped (those that pull the slope furthest from 0)")
     bx.set_title(f"the slopes without them ({pooled['level']:.0%} CIs)", fontsize=10)
     bx.legend(fontsize=8)
     bx.grid(alpha=0.3)

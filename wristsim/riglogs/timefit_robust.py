@@ -16,8 +16,11 @@ Three checks of a fit of :func:`wristsim.riglogs.timefit.fit_time`, each on the 
   movement: a slope carried by a few long movements has ``SE_J`` well above the classical
   SE.
 * **Without the most influential** (:func:`without_most_influential`): the slope refitted
-  after dropping the ``k`` movements that raise it most (largest ``d_i`` towards the
-  estimate's sign), for ``k = 1..k_max``: how many movements the slope's sign rests on.
+  after dropping the ``k`` movements that pull it furthest from 0 (the largest ``d_i``
+  towards the estimate's sign: for a positive slope those that raise it), for
+  ``k = 1..k_max``: how many movements the slope's sign rests on. The ``k`` are ranked by
+  their single-deletion influences, not by refitting after each drop, so a movement whose
+  pull another one masks may rank lower than it would alone.
 * **On part of the range** (:func:`split_fit`): the fit over the movements with a gain below a
   threshold; by default, on ``K_y``, the largest ``K_y`` of the constrained movements, so
   that both modes cover the range fitted (the passivity constraint kept the constrained
@@ -89,10 +92,12 @@ def leave_one_out(rows: Sequence[Mapping], response: str = "T_total", *,
 def without_most_influential(rows: Sequence[Mapping], term: str = "K_y", k_max: int = 5,
                              response: str = "T_total", *, with_generation: bool = True,
                              loo: LeaveOneOut | None = None) -> list[tuple[int, TimeFit]]:
-    """``(k, fit)`` for ``k = 0..k_max``: the fit without the ``k`` movements that push
-    ``term``'s slope furthest in its own direction (the largest ``d_i sign(b)`` of eq. (T2)).
+    """``(k, fit)`` for ``k = 0..k_max``: the fit without the ``k`` movements that pull
+    ``term``'s slope furthest from 0 (the largest ``d_i sign(b)`` of eq. (T2)).
 
     ``loo`` (from :func:`leave_one_out` on the same rows) saves recomputing the influences.
+    The list stops before the first ``k`` whose rows no longer identify the slopes (a small
+    group emptied), so it can be shorter than ``k_max + 1``.
     """
     loo = loo if loo is not None else leave_one_out(rows, response,
                                                     with_generation=with_generation)
@@ -102,8 +107,11 @@ def without_most_influential(rows: Sequence[Mapping], term: str = "K_y", k_max: 
     out = [(0, full)]
     for k in range(1, k_max + 1):
         drop = set(order[:k].tolist())
-        out.append((k, fit_time([r for i, r in enumerate(loo.rows) if i not in drop],
-                                response, with_generation=with_generation)))
+        try:
+            out.append((k, fit_time([r for i, r in enumerate(loo.rows) if i not in drop],
+                                    response, with_generation=with_generation)))
+        except ValueError:
+            break
     return out
 
 
