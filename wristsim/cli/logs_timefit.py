@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from wristsim.cli.common import UsageError, check_out_file, prepare_out_file
+from wristsim.cli.common import UsageError, check_out_file, finite_float, prepare_out_file
 from wristsim.cli.logs_common import LOG_DIR_HELP, SKIP_BAD_HELP, num, read_folder
 
 if TYPE_CHECKING:
@@ -229,7 +229,7 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
 
     figure = check_out_file(args.figure, (".png",), "--figure")
     influence_figure = check_out_file(args.influence_figure, (".png",), "--influence-figure")
-    if args.split_K is not None and not (math.isfinite(args.split_K) and args.split_K > 0):
+    if args.split_K is not None and args.split_K <= 0:
         raise UsageError(f"--split-K {args.split_K}: must be a positive number of Nm/rad")
     predicted = read_predicted(args.predicted) if args.predicted is not None else None
     root, logs = read_folder(args.dir, args.skip_bad)
@@ -296,7 +296,7 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
                    help="how firm the pooled slopes are: the movements that carry them, "
                         "jackknife SEs, the fit without the most influential movements and "
                         "on the stiffness range both modes cover")
-    q.add_argument("--split-K", type=float, metavar="NM_PER_RAD",
+    q.add_argument("--split-K", type=finite_float, metavar="NM_PER_RAD",
                    help="fit over K_y at most this [Nm/rad] (implies --robustness; default: "
                         "the constrained movements' largest K_y)")
     q.add_argument("--influence-figure", metavar="FILE.png",
