@@ -51,6 +51,8 @@ class LeaveOneOut:
     ----------
     rows : list of mapping
         The movements fitted, in order.
+    fit : TimeFit
+        The fit of all of them.
     influence : dict of str to ndarray
         Per slope term, ``d_i = b - b_(i)`` per movement [s per unit of the term].
     jackknife_se : dict of str to float
@@ -58,6 +60,7 @@ class LeaveOneOut:
     """
 
     rows: list[Mapping]
+    fit: TimeFit
     influence: dict[str, np.ndarray]
     jackknife_se: dict[str, float]
 
@@ -84,7 +87,7 @@ def leave_one_out(rows: Sequence[Mapping], response: str = "T_total", *,
     n = len(kept)
     b = np.array([full.slopes[t].estimate for t in terms])
     se = np.sqrt((n - 1) / n * np.sum((loo - loo.mean(axis=0)) ** 2, axis=0))
-    return LeaveOneOut(rows=list(kept),
+    return LeaveOneOut(rows=list(kept), fit=full,
                        influence={t: b[j] - loo[:, j] for j, t in enumerate(terms)},
                        jackknife_se={t: float(se[j]) for j, t in enumerate(terms)})
 
@@ -101,7 +104,7 @@ def without_most_influential(rows: Sequence[Mapping], term: str = "K_y", k_max: 
     """
     loo = loo if loo is not None else leave_one_out(rows, response,
                                                     with_generation=with_generation)
-    full = fit_time(loo.rows, response, with_generation=with_generation)
+    full = loo.fit
     sign = math.copysign(1.0, full.slopes[term].estimate)
     order = np.argsort(-sign * loo.influence[term])
     out = [(0, full)]
