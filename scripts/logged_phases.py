@@ -2,27 +2,32 @@
 slopes (eq. (T1) of :mod:`wristsim.riglogs.timefit`, without the generation term) of each
 phase's duration and of the plateau angles on ``K_y`` and ``B_y``.
 
-Run: ``python scripts/logged_phases.py LOGDIR [--setting LABEL [--subjects 20]]``. Per distinct
-optimization movement (the rows ``wristsim logs timefit`` fits): the flexion peak (the largest
-angle); the extension plateau's arrival (the first moment after the peak, below -0.05 rad, from
-which the angle stays within 0.01 rad for 0.2 s) and its angle (median over those 0.2 s); the
-final angle (median over the last 1 s, the hold that completed the target, so within the game's
-band of it); ``arrival_short`` = arrival - final angle (> 0: the hand stopped short of where it
-ended on the extension side), ``arrival_miss`` its magnitude. Phases: ``t_arrival`` (file start
-to the arrival, s), ``t_after`` (arrival to the file's end, s; ``T_total`` is their sum) and
-``t_last_hold`` (from the last entry into +-0.0123 rad of the final angle, the game's band
-about its best estimate, to the file's end: the game's 1.25 s gauge plus whatever interrupted
-it); after the arrival, ``exits_after`` (exits from that band, count) and ``outside_after``
-(time outside it, s); ``hold_sd``, the angle's sd over the last 1 s [rad]. The game's own
-band is about the target, which the logs do not hold: an exit from it that stays inside the
-band about the final angle is not seen. Movements without such an arrival are left out (and
-counted).
+Run: ``python scripts/logged_phases.py LOGDIR [--setting LABEL [--subjects 20]] [--by-range]``.
+Per distinct optimization movement (the rows ``wristsim logs timefit`` fits): the flexion peak
+(the largest angle); the extension plateau's arrival (the first moment after the peak, below
+-0.05 rad, from which the angle stays within 0.01 rad for 0.2 s) and its angle (median over
+those 0.2 s); the final angle (median over the last 1 s, the hold that completed the target, so
+within the game's band of it); ``arrival_short`` = arrival - final angle (> 0: the hand stopped
+short of where it ended on the extension side), ``arrival_miss`` its magnitude. Phases:
+``t_arrival`` (file start to the arrival, s), ``t_after`` (arrival to the file's end, s;
+``T_total`` is their sum) and ``t_last_hold`` (from the last entry into +-0.0123 rad of the
+final angle, the game's band about its best estimate, to the file's end: the game's 1.25 s
+gauge plus whatever interrupted it); after the arrival, ``exits_after`` (exits from that band,
+count) and ``outside_after`` (time outside it, s); ``hold_sd``, the angle's sd over the last 1
+s [rad]. The game's own band is about the target, which the logs do not hold: an exit from it
+that stays inside the band about the final angle is not seen. Movements without such an arrival
+are left out (and counted).
 
 With ``--setting LABEL`` (a label of ``scripts/time_mechanisms.py``'s settings or grid) the
 same decomposition runs on simulated movements instead: ``--subjects`` simulated subjects at
 every logged gain pair under that setting (recorded traces, the same seeds as
 ``time_mechanisms``), each phase averaged over the subjects of a pair, then the same fit: the
 check of where a mechanism spends its time, beside where the logged subjects spent theirs.
+
+With ``--by-range`` the run ends with the phases' means per subject and mode below and above
+the stiffness range both modes cover (``K_y`` up to the constrained movements' largest,
+:func:`wristsim.riglogs.timefit_robust.default_split`): the pooled slopes are made by the
+unconstrained movements above it, and this says in which phase and for which subject.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_timefit import logged_rows
 from wristsim.config import load_config
 from wristsim.riglogs.timefit import fit_rows, fit_time, gains_si
+from wristsim.riglogs.timefit_robust import default_split
 from wristsim.sim.movements import run_movements
 from wristsim.sim.populations import sample_subjects
 
@@ -98,12 +104,29 @@ def simulated_phases(rows: list[dict], setting: tuple, n_subjects: int
             for p, fs in zip(pairs, found, strict=True)}
 
 
+def by_range(out: list[dict], split: float) -> None:
+    """Per (subject, mode), the mean phases at ``K_y`` <= ``split`` and above it."""
+    keys = ("T_total", "t_arrival", "t_after", "t_last_hold", "exits_after", "outside_after")
+    print(f"means per subject and mode, K_y <= {split:.3f} Nm/rad | above")
+    for group in sorted({(o["subject"], o["mode"]) for o in out}):
+        parts = []
+        for above in (False, True):
+            sel = [o for o in out if (o["subject"], o["mode"]) == group
+                   and (gains_si(o)[1] > split) == above]
+            parts.append(f"n {len(sel):2}" + "".join(
+                f" {k} {np.mean([o[k] for o in sel]):.2f}" for k in keys) if sel else "n  0")
+        print(f"{group[0]} {group[1]:13} " + " | ".join(parts))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
     ap.add_argument("--setting", metavar="LABEL",
                     help="simulate this setting of scripts/time_mechanisms.py at the logged gains")
     ap.add_argument("--subjects", type=int, default=20, help="simulated subjects per gain pair")
+    ap.add_argument("--by-range", action="store_true",
+                    help="the phases' means per subject and mode below and above the "
+                         "constrained movements' largest K_y")
     args = ap.parse_args(argv)
     root, logs = read_folder(args.dir, True)
     every = logged_rows(root, logs)
@@ -142,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         mean = np.mean([o[key] for o in out])
         print(f"{key:14} mean {mean:+.3f} {unit:3}  K_y {k.estimate:+.3f} +- {k.se:.3f}  "
               f"B_y {b.estimate:+.3f} +- {b.se:.3f}")
+    if args.by_range:
+        by_range(out, default_split(rows))
     return 0
 
 
