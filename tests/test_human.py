@@ -442,13 +442,14 @@ def test_hand_impedance_is_continuous_on_a_fixed_handler(timestep, form):
 
 # -- impedance adaptation (3b.) ------------------------------------------------------------
 
-def _adapting(g_s=0.2, alarm=0.5, relax=0.4):
+def _adapting(g_s=0.2, alarm=0.5, relax=0.4, v_corr=1e3):
     from dataclasses import replace
 
     s = sample_subjects(np.random.default_rng(0), 1, "healthy")
     one = np.ones(1)
     s = replace(s, settled_cocontraction=g_s * one, alarm_speed=alarm * one,
-                relax_time=relax * one, noise_coefficient=0.0 * one, aim_gain=one,
+                relax_time=relax * one, correction_speed=v_corr * one,
+                noise_coefficient=0.0 * one, aim_gain=one,
                 aim_scatter=0.0 * one, reaction_scatter=0.0 * one, duration_scatter=0.0 * one)
     return HumanModel(s, np.random.default_rng(1))
 
@@ -492,6 +493,69 @@ def test_slow_drift_below_the_alarm_speed_does_not_stiffen():
     for j in range(50):
         cmd = h((len(levels) + j) * dt, q + 0.003 * j, target, True)
     assert cmd.activation[0] == pytest.approx(0.2)
+
+
+def test_an_error_restiffens_a_relaxed_hand():
+    """Eq. (H4)'s error alarm: the wrist still (no speed alarm) and the marker out of the band,
+    creeping at 0.05 rad/s (faster than correction_speed: no correction), the settled hand
+    stays at g_s for one visual delay, then holds full co-contraction while the marker stays
+    out; back in the band it relaxes as g_s + (1 - g_s) exp(-t / T_relax) exactly."""
+    h, dt, target = _adapting(v_corr=0.01), 0.01, 0.3
+    q, levels = _reach_and_settle(h, dt, target)
+    k0, delay = len(levels), float(h.subjects.visual_delay[0])
+    assert levels[-1] == pytest.approx(0.2)
+    out = []
+    for j in range(40):
+        cmd = h((k0 + j) * dt, q, target, False, marker=q + 0.02 + 0.0005 * j)
+        out.append(float(cmd.activation[0]))
+    late = [lv for j, lv in enumerate(out) if j * dt >= delay + 1e-9]
+    early = [lv for j, lv in enumerate(out) if j * dt < delay - 1e-9]
+    assert early and np.allclose(early, 0.2, rtol=1e-6)
+    assert late and np.all(np.array(late) == 1.0)
+    assert h.corrections[0] == 0
+    for j in range(1, 60):
+        cmd = h((k0 + 39 + j) * dt, q, target, True, marker=q)
+        assert cmd.activation[0] == pytest.approx(0.2 + 0.8 * np.exp(-j * dt / 0.4), rel=1e-9)
+
+
+def test_a_correction_waits_for_a_marker_at_rest_not_a_turning_point():
+    """4.'s ``correction_speed`` (0.02 rad/s): a marker out of the band that moves at
+    0.1 rad/s, stops for one tick (a bounce's turning point) and comes back gets no
+    correction; held still, it gets one at the first tick it has been slower than
+    correction_speed for a visual delay, moving the plan's endpoint by the error there."""
+    h, dt, target = _adapting(v_corr=0.02), 0.01, 0.3
+    q, levels = _reach_and_settle(h, dt, target)
+    k0, delay = len(levels), float(h.subjects.visual_delay[0])
+    path = ([0.02 + 0.001 * j for j in range(31)] + [0.05]
+            + [0.05 - 0.001 * j for j in range(1, 21)])       # out, a still tick, back to 0.03
+    still_from = len(path) - 1                             # the last moving tick
+    path += [0.03] * 60
+    xe = float(h._xe[0])
+    for j, dm in enumerate(path):
+        h((k0 + j) * dt, q, target, False, marker=q + dm)
+        due = (j - still_from) * dt >= delay - 1e-9
+        assert h.corrections[0] == int(due), (j, dm)
+        if due:
+            break
+    assert due
+    gain = float(h.subjects.correction_gain[0])
+    assert float(h._xe[0]) == pytest.approx(xe + gain * (target - (q + 0.03)), abs=1e-12)
+
+
+def _far_exits(r, cfg, n: int) -> np.ndarray:
+    """Per world of ``r`` (a run_movements result), the exits from the final band through its
+    far edge (past it, seen from the side the hand came from) between the entry and the end."""
+    counts = []
+    for i in range(n):
+        m = r.trace.movement(i)
+        final = m["target"] == r.targets[i, 1]
+        err = m["q"][final] - r.targets[i, 1]
+        approach = np.sign(err[0])                       # the side the hand comes from
+        inside = np.abs(err) <= cfg.task.tolerance
+        after = np.flatnonzero(inside)[0]
+        leave = np.flatnonzero(inside[after:-1] & ~inside[after + 1:]) + after + 1
+        counts.append(int(np.sum(approach * err[leave] < 0)))
+    return np.array(counts)
 
 
 def _game_subjects(n: int) -> tuple[Subjects, np.ndarray]:
@@ -584,19 +648,37 @@ def test_undershooting_corrections_leave_the_band_less_on_a_damped_handler():
         r = run_movements(cfg, np.full(n, 1.0), np.full(n, 0.3),
                           replace(base, correction_gain=c * one), [(3, i) for i in range(n)])
         assert np.all(r.metrics.completed)
-        counts = []
-        for i in range(n):
-            m = r.trace.movement(i)
-            final = m["target"] == r.targets[i, 1]
-            err = m["q"][final] - r.targets[i, 1]
-            approach = np.sign(err[0])                       # the side the hand comes from
-            inside = np.abs(err) <= cfg.task.tolerance
-            after = np.flatnonzero(inside)[0]
-            leave = np.flatnonzero(inside[after:-1] & ~inside[after + 1:]) + after + 1
-            counts.append(int(np.sum(approach * err[leave] < 0)))   # the far edge: past it
-        far[c] = np.array(counts)
+        far[c] = _far_exits(r, cfg, n)
     d = far[1.0] - far[0.6]
     assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), (far[1.0], far[0.6])
+
+
+def test_a_relaxed_hand_holds_a_soft_damped_handler_when_corrections_wait_for_rest():
+    """4.'s ``correction_speed`` with 3b. in MuJoCo on the game's task. On a soft, damped
+    handler (B_y 0.6 Nms/rad, K_y 0.05 Nm/rad) a relaxed hand (g_s 0.3) lets the marker creep
+    towards the plan slowly; a correction planned on the creeping marker adds the rest of the
+    creep to the plan and carries the marker out through the band's far edge. The same 40
+    subjects and seeds (corrections of 0.6 times the error) whose corrections wait for the
+    marker to rest (slower than 0.02 rad/s for a visual delay) leave through the far edge less
+    often: the paired mean difference is positive by more than three of its standard errors
+    (0.55 against 0.03 exits per movement; the unit tests above pin the waiting rule itself)."""
+    from dataclasses import replace
+
+    from wristsim.sim.movements import run_movements
+
+    cfg = load_config(GAME_TASK)
+    n = 40
+    base, one = _game_subjects(n)
+    base = replace(base, correction_gain=0.6 * one, settled_cocontraction=0.3 * one,
+                   alarm_speed=0.3 * one, relax_time=one)
+    far = {}
+    for v in (1e3, 0.02):
+        r = run_movements(cfg, np.full(n, 0.6), np.full(n, 0.05),
+                          replace(base, correction_speed=v * one), [(5, i) for i in range(n)])
+        assert np.all(r.metrics.completed)
+        far[v] = _far_exits(r, cfg, n)
+    d = far[1e3] - far[0.02]
+    assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), (far[1e3], far[0.02])
 
 
 # -- the felt stiffness (3c.) ----------------------------------------------------------------

@@ -53,8 +53,10 @@ Model
    raised where the task is unstable and relaxed where it is not). ``g = 1`` while a movement
    or a correction runs; once settled, ``g = g_s + (1 - g_s) h`` (eq. (H4)) with the subject's
    ``settled_cocontraction`` ``g_s``: ``h`` jumps to 1 when the wrist moves faster than
-   ``alarm_speed`` (the handler oscillates) and relaxes as ``exp(-t / relax_time)``. The
-   defaults (``g_s = 1``) keep full co-contraction throughout.
+   ``alarm_speed`` (the handler oscillates) or the marker has been out of the band for a
+   ``visual_delay`` (an error: co-activation rises with the error, Franklin et al. 2008), and
+   relaxes as ``exp(-t / relax_time)``. The defaults (``g_s = 1``) keep full co-contraction
+   throughout.
 3c. **The felt handler** (:mod:`wristsim.sim.felt`): having held the handler before it moves,
    the subject's feedforward expects a share of its spring and slow damping, ``k_exp`` and
    ``b_exp`` of eqs. (H5)-(H6), set by :meth:`HumanModel.feel` (none by default).
@@ -65,12 +67,13 @@ Model
    the hand differs from it by the grip's deflection, 0.015 rad at 0.17 Nm through a soft
    grip, more than the game's band), so repeated corrections integrate the visual error: this
    is how the subject overcomes a resisting robot. A subject with a ``correction_speed``
-   waits until the marker moves slower than it: the correction is planned on the error where
-   the marker has come to rest (Meyer et al. 1988), not on one a lagging handler is still
-   closing. A subject's ``correction_gain`` ``c_corr`` (default 1) scales the move, and the
-   amplitude its duration is planned on (H2), to ``c_corr`` times the error: below 1 it
-   undershoots, as primary submovements do to avoid the costlier reversal of an overshoot
-   (Elliott et al. 2010, 2017; Roberts 2020; for corrections it is this model's assumption).
+   waits until the marker has moved slower than it for a ``visual_delay`` (at rest, not at
+   the turning point of a bounce): the correction is planned on the error where the marker
+   has come to rest (Meyer et al. 1988), not on one a lagging handler is still closing. A
+   subject's ``correction_gain`` ``c_corr`` (default 1) scales the move, and the amplitude
+   its duration is planned on (H2), to ``c_corr`` times the error: below 1 it undershoots,
+   as primary submovements do to avoid the costlier reversal of an overshoot (Elliott et al.
+   2010, 2017; Roberts 2020; for corrections it is this model's assumption).
 5. **Noise.** Signal-dependent [3]_: ``tau <- tau (1 + c n)``, ``n`` a unit-variance AR(1)
    process with correlation time ``noise_time_constant``, from the injected generator, drawn at
    the tick and held over it. It scales the whole torque, the co-contraction's impedance with
@@ -106,13 +109,12 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from wristsim.config import Config
 from wristsim.noise import WorldNoise
 from wristsim.sim.felt import felt_impedance
+from wristsim.sim.human_options import DURATION_EXPONENT, HumanOptions
 from wristsim.sim.muscle import MuscleCommand
 from wristsim.sim.subjects import Subjects
 from wristsim.sim.trajectory import minimum_jerk
@@ -124,56 +126,12 @@ __all__ = ["DURATION_EXPONENT", "MIN_REACTION_TIME", "REFERENCE_AMPLITUDE", "SCA
 #: Amplitude whose planned duration is the subject's ``movement_duration`` [rad] (the paper's
 #: 0.8 rad flexion target reached from the neutral position).
 REFERENCE_AMPLITUDE: float = 0.8
-#: ``p`` of eq. (H2), the default :attr:`HumanOptions.duration_exponent` [-].
-DURATION_EXPONENT: float = 0.5
 #: Shortest reaction time a scattered draw may give [s] (a visual reaction faster than this
 #: is an anticipation, not a reaction).
 MIN_REACTION_TIME: float = 0.05
 #: Primary movements per world whose scatter is drawn at reset; the draws repeat after that
 #: (a movement of the task makes two).
 SCATTER_DRAWS: int = 16
-
-
-@dataclass(frozen=True)
-class HumanOptions:
-    """Constants of the human motor model shared by all subjects.
-
-    Attributes
-    ----------
-    duration_exponent : float
-        ``p`` of eq. (H2), ``T(A) = T_move (A / A_ref)^p`` [-]. 0.5 approximates Fitts-type growth
-        of duration with amplitude over the 0.1-2 rad range of this task.
-    min_duration : float
-        ``T_min`` of eq. (H2), shortest (corrective) submovement [s].
-    rest_cocontraction : float
-        Fraction of the co-contraction impedance before the first movement and while no
-        target is shown [-].
-    noise_time_constant : float
-        Correlation time of the motor noise [s] (muscle force fluctuations are low-pass, on
-        the order of a twitch contraction time).
-    load_inertia : float
-        Inertia the subject's internal model expects beyond its own hand [kg m^2]; 0 for a
-        subject who has not adapted to the robot.
-    vigor : bool
-        Primary movements take the duration that weighs time against the effort expected
-        through the felt impedance (:mod:`wristsim.sim.vigor`, eq. (V1)) instead of eq. (H2);
-        needs a :class:`~wristsim.sim.vigor.VigorPlanner` (:meth:`HumanModel.feel`). Off by
-        default: on the identified rig it makes the duration grow with ``B_y`` but not with
-        ``K_y``, where the logged subjects' grew with ``K_y`` (docs/simulator.md).
-    time_cost_exponent : float
-        ``nu`` of eq. (V1), the curvature of the cost of time [-].
-    band : float
-        The task's band half-width [rad] (``task.tolerance``), for the ``edge_aim`` of 1b.
-    """
-
-    duration_exponent: float = DURATION_EXPONENT
-    min_duration: float = 0.15
-    rest_cocontraction: float = 0.25
-    noise_time_constant: float = 0.04
-    load_inertia: float = 0.0
-    vigor: bool = False
-    time_cost_exponent: float = 3.0
-    band: float = 0.0
 
 
 class HumanModel:
@@ -256,6 +214,7 @@ class HumanModel:
         self._t_level = np.full(n, np.nan)               # 3b.: last tick's time and angle
         self._q_level = np.zeros(n)
         self._m_level = np.zeros(n)                      # 4.: last tick's marker angle
+        self._m_moving = np.full(n, -np.inf)             # 4.: marker last faster than v_corr
         self._alarm = np.zeros(n)                        # 3b.: h of eq. (H4)
         #: Corrective submovements made so far, per world.
         self.corrections = np.zeros(n, dtype=int)
@@ -345,6 +304,8 @@ class HumanModel:
         self._marker_speed = np.where(ok, np.abs(marker - self._m_level)
                                       / np.where(ok, dt, 1.0), 0.0)
         self._t_level, self._q_level, self._m_level = t.copy(), q.copy(), marker.copy()
+        self._m_moving = np.where(self._marker_speed > self.subjects.correction_speed, t,
+                                  self._m_moving)
         shown = self._react(t, target)                              # 1.
         self._start_primaries(t)                                    # 2.
         self._correct(t, marker, shown, in_band)                    # 4.
@@ -390,8 +351,8 @@ class HumanModel:
     def _correct(self, t: np.ndarray, marker: np.ndarray, shown: np.ndarray,
                  in_band: np.ndarray) -> None:
         """4. Visual corrections: a submovement by the visual error ``target - marker`` once
-        the marker has been out of the band, and the last movement over, for
-        ``visual_delay``."""
+        the marker has been out of the band, the last movement over, and the marker slower
+        than ``correction_speed``, each for ``visual_delay``."""
         s, o = self.subjects, self.options
         out = shown & ~in_band
         self._out_since = np.where(out, np.where(np.isnan(self._out_since), t,
@@ -400,7 +361,7 @@ class HumanModel:
         correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
                                  & (t - self._out_since >= s.visual_delay)
                                  & (t >= plan_end + s.visual_delay)
-                                 & (self._marker_speed <= s.correction_speed))
+                                 & (t - self._m_moving >= s.visual_delay))
         if correct.size:
             error = self._target[correct] - marker[correct]
             short = s.edge_aim[correct] * o.band * np.sign(error)          # 1b.
@@ -413,14 +374,17 @@ class HumanModel:
         """3b. The co-contraction level while a target is shown: full during a movement or a
         correction; once settled, ``g_s`` (``settled_cocontraction``) raised to full whenever
         the wrist moves faster than ``alarm_speed`` (the handler oscillates: the tick's
-        finite difference of ``q``) and relaxing back with time constant ``relax_time``,
-        eq. (H4): ``g = g_s + (1 - g_s) h``, ``h = 1`` on an alarm, else
+        finite difference of ``q``) or the marker has been out of the band for
+        ``visual_delay`` (after the first movement's onset), and relaxing back with time
+        constant ``relax_time``, eq. (H4): ``g = g_s + (1 - g_s) h``, ``h = 1`` on an alarm, else
         ``h <- h exp(-dt / T_relax)``."""
         s = self.subjects
         speed, dt = self._speed, self._dt
         settled = t >= self._t0 + self._T            # no movement or correction under way
         decay = np.exp(-dt / s.relax_time)
-        self._alarm = np.where(settled & (speed > s.alarm_speed), 1.0, self._alarm * decay)
+        erring = self._moved & (t - self._out_since >= s.visual_delay)   # NaN: in the band
+        self._alarm = np.where(settled & ((speed > s.alarm_speed) | erring), 1.0,
+                               self._alarm * decay)
         g_s = s.settled_cocontraction
         return np.where(settled, g_s + (1.0 - g_s) * self._alarm, 1.0)
 

@@ -101,7 +101,8 @@ class Subjects:
     ``settled_cocontraction``, ``alarm_speed`` and ``relax_time`` are the impedance adaptation
     of :mod:`wristsim.sim.human` (3b.); they default to 1, 1e3 rad/s and 1 s (full
     co-contraction throughout, as before they existed). ``correction_speed`` makes a visual
-    correction wait until the marker moves slower than it (4.; default 1e3 rad/s: no wait);
+    correction wait until the marker has moved slower than it for a visual delay (4.; default
+    1e3 rad/s: no wait);
     ``correction_gain`` is the share of the visual error a correction moves by (4.; default 1;
     0.1 to 1.5, above 1 an overshooting subject).
     ``stiffness_compensation`` is the fraction of the handler's felt stiffness the subject's
