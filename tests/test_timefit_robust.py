@@ -15,10 +15,11 @@ import json
 
 import numpy as np
 import pytest
-from test_timefit import TRUE, _design_se, _rows, _write_folder, run
+from test_timefit import OFFSET, TRUE, _design_se, _rows, _write_folder, run
 
 from wristsim.riglogs.timefit import design, fit_rows, fit_time
 from wristsim.riglogs.timefit_robust import (
+    benchmark_contrast,
     default_split,
     leave_one_out,
     partial_residuals,
@@ -139,6 +140,47 @@ def test_partial_residuals_have_the_fitted_slope():
     np.testing.assert_allclose(r, TRUE["K_y"] * x, atol=1e-9)
 
 
+def _with_benchmark(rows: list[dict], rng: np.random.Generator, cost: float) -> list[dict]:
+    """``rows`` and 25 benchmark movements of subject Sa at (B_y 0.5, K_y 1.0): its
+    constrained offset, ``cost`` s per Nm/rad of K_y, noise of SD 0.2 s."""
+    T = (OFFSET["Sa", "constrained"] + cost * 1.0 + 0.2 * rng.standard_normal(25))
+    return rows + [{"path": f"Sa/fixed/{i}.csv", "subject": "Sa", "mode": "fixed",
+                    "generation": 0, "kind": "movement", "copy_of": None, "stopped_by": None,
+                    "controller": "admittance", "K_y": 1.0, "B_y": 0.5, "T_total": float(t)}
+                   for i, t in enumerate(T)]
+
+
+def test_benchmark_contrast_against_the_subjects_own_movements():
+    """The means, SEs and counts of the benchmark and the optimization movements below and
+    above the threshold by hand; Sb, with no benchmark, is left out. With a planted cost of
+    6 s per Nm/rad (the benchmark's K_y 1.0 is 30 noise SDs beyond the movements below 0.3)
+    the two samples do not overlap, so U = n1 n2 and the rank test's p is the two-sided normal
+    tail at z = (n1 n2 / 2 - 1/2) / sqrt(n1 n2 (n1 + n2 + 1) / 12) (no ties; continuity
+    corrected, scipy's asymptotic method for these sample sizes)."""
+    from scipy.stats import norm
+
+    rng = np.random.default_rng(5)
+    rows = _with_benchmark(_rows(rng, slopes={s: {**TRUE, "K_y": 0.0} for s in ("Sa", "Sb")},
+                                 sigma=0.2), rng, cost=6.0)
+    (b,) = benchmark_contrast(rows, 0.3)
+    bench = np.array([r["T_total"] for r in rows if r["mode"] == "fixed"])
+    opt = [r for r in fit_rows(rows) if r["subject"] == "Sa"]
+    below = np.array([r["T_total"] for r in opt if r["K_y"] <= 0.3])
+    above = np.array([r["T_total"] for r in opt if r["K_y"] > 0.3])
+    assert b["subject"] == "Sa" and b["benchmark_gains"] == [[0.5, 1.0]]
+    for key, x in (("benchmark", bench), ("below", below), ("above", above)):
+        assert b[key]["n"] == x.size > 1
+        assert b[key]["mean"] == pytest.approx(x.mean(), rel=1e-12)
+        assert b[key]["se"] == pytest.approx(x.std(ddof=1) / np.sqrt(x.size), rel=1e-12)
+    assert b["below_K_y_mean"] == pytest.approx(np.mean([r["K_y"] for r in opt
+                                                         if r["K_y"] <= 0.3]))
+    assert bench.min() > below.max()
+    p = b["mann_whitney_p_benchmark_vs_below"]
+    n1, n2 = bench.size, below.size
+    z = (n1 * n2 / 2 - 0.5) / np.sqrt(n1 * n2 * (n1 + n2 + 1) / 12)
+    assert p == pytest.approx(2 * norm.sf(z), rel=1e-9) and p < 1e-4
+
+
 def test_cli_robustness_reports_figure_and_bad_input(tmp_path, capsys):
     root = tmp_path / "rig"
     truth = _write_folder(root, np.random.default_rng(11))
@@ -156,10 +198,15 @@ def test_cli_robustness_reports_figure_and_bad_input(tmp_path, capsys):
     sp = rob["split"]
     assert sp["default"] and sp["threshold"] == pytest.approx(default_split(truth))
     assert sp["n_above"] + sp["fit"]["n"] == len(truth)
+    # the benchmark sessions: 15-18 s each; the second subject's are byte-identical copies
+    (bench,) = rob["benchmark"]
+    assert bench["benchmark"]["n"] == 4 and bench["subject"] not in ("alice", "bob")
+    assert bench["benchmark"]["mean"] == pytest.approx(16.5, abs=0.02)
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     code, text, _ = run(capsys, "logs", "timefit", str(root), "--controller", "all",
                         "--split-K", "1.2")                    # implies --robustness
     assert code == 0 and "jackknife SE" in text and "K_y <= 1.200" in text
+    assert "own benchmark (B_y 0.5 K_y 1) against its optimization movements" in text
     assert "alice" not in text and "bob" not in text          # file names, not folders
     for bad, what in ((["--split-K", "-1"], "--split-K"),
                       (["--split-K", "0.02"], "--split-K 0.02: cannot fit"),

@@ -173,6 +173,19 @@ def _print_robustness(rob: dict, classical: dict) -> None:
               f"{sp['n_above']} above left out: " + ", ".join(
                   f"{t} {c['estimate']:+.2f} [{c['ci_low']:+.2f}, {c['ci_high']:+.2f}]"
                   for t, c in f["slopes"].items()))
+    b_K = classical["K_y"]["estimate"]
+    for b in rob.get("benchmark", []):
+        gains = "; ".join(f"B_y {g[0]:g} K_y {g[1]:g}" for g in b["benchmark_gains"])
+        cost = b_K * (max(g[1] for g in b["benchmark_gains"]) - b["below_K_y_mean"])
+        print(f"  {b['subject']}'s own benchmark ({gains}) against its optimization movements: "
+              + ", ".join(f"{lab} {b[k]['mean']:.2f} ± {b[k]['se']:.2f} s (n {b[k]['n']})"
+                          for k, lab in (("benchmark", "benchmark"),
+                                         ("below", f"K_y <= {b['threshold']:.3f}"),
+                                         ("above", "above")))
+              + f"; Mann-Whitney p, benchmark vs K_y <= {b['threshold']:.3f}: "
+              f"{b['mann_whitney_p_benchmark_vs_below']:.2f}; a cost of the pooled "
+              f"{b_K:+.2f} s per Nm/rad would make the benchmark {cost:+.2f} s slower than "
+              f"those (mean K_y {b['below_K_y_mean']:.3f})")
 
 
 def _slope_text(c: dict | None) -> str:
@@ -233,7 +246,8 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         raise UsageError(f"--split-K {args.split_K}: must be a positive number of Nm/rad")
     predicted = read_predicted(args.predicted) if args.predicted is not None else None
     root, logs = read_folder(args.dir, args.skip_bad)
-    candidates = fit_rows(logged_rows(root, logs))
+    everything = logged_rows(root, logs)
+    candidates = fit_rows(everything)
     if not candidates:
         raise UsageError(f"{args.dir}: no distinct optimization movement with known gains "
                          "(modes constrained, unconstrained)")
@@ -252,6 +266,13 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
                                 for s, resp in (("logged", "T_total"),
                                                 ("simulated", "T_total_sim"))
                                 if s in report}
+        logged_rob = report["robustness"]["logged"]
+        if logged_rob["split"] is not None:     # the benchmark under the same controllers
+            from wristsim.riglogs.timefit_robust import benchmark_contrast
+
+            kept = [r for r in everything
+                    if args.controller == "all" or r.get("controller") in KEPT]
+            logged_rob["benchmark"] = benchmark_contrast(kept, logged_rob["split"]["threshold"])
     if influence_figure is not None:
         from wristsim.plots.timefit import plot_influence
         from wristsim.riglogs.timefit_robust import partial_residuals

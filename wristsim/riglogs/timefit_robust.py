@@ -25,6 +25,12 @@ Three checks of a fit of :func:`wristsim.riglogs.timefit.fit_time`, each on the 
   threshold; by default, on ``K_y``, the largest ``K_y`` of the constrained movements, so
   that both modes cover the range fitted (the passivity constraint kept the constrained
   optimizer's stiffness low, and the unconstrained movements above it are one mode only).
+* **Against the subject's own benchmark** (:func:`benchmark_contrast`): for a subject who also
+  ran the fixed-gain benchmark, the benchmark's mean ``T_total`` beside its optimization
+  movements' below and above a ``K_y`` threshold, each with its standard error, and a rank
+  test (Mann-Whitney U, two-sided) of benchmark against optimization movements below it: a
+  stiffness cost common to the subject's movements would make a stiff benchmark slow. Not
+  a fit (the benchmark was run in other sessions, at one gain pair).
 
 Units are those of (T1): seconds per unit of the term.
 """
@@ -39,8 +45,8 @@ import numpy as np
 
 from wristsim.riglogs.timefit import TimeFit, design, fit_rows, fit_time, gains_si
 
-__all__ = ["LeaveOneOut", "default_split", "leave_one_out", "partial_residuals", "split_fit",
-           "without_most_influential"]
+__all__ = ["LeaveOneOut", "benchmark_contrast", "default_split", "leave_one_out",
+           "partial_residuals", "split_fit", "without_most_influential"]
 
 
 @dataclass(frozen=True)
@@ -158,3 +164,43 @@ def partial_residuals(rows: Sequence[Mapping], term: str = "K_y", response: str 
     y = np.array([float(r[response]) for r in kept])
     j = names.index(term)
     return X[:, j], y - X @ coef + coef[j] * X[:, j]
+
+
+def _mean_se(x: Sequence[float]) -> dict:
+    x = np.asarray(x, dtype=float)
+    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+    return {"n": int(x.size), "mean": float(x.mean()) if x.size else math.nan, "se": se}
+
+
+def benchmark_contrast(rows: Sequence[Mapping], threshold: float,
+                       response: str = "T_total") -> list[dict]:
+    """Per subject with both benchmark (mode ``"fixed"``) and optimization movements: the
+    benchmark's gains and mean ``response`` [s] beside its optimization movements' with
+    ``K_y`` at most and above ``threshold`` [Nm/rad] (``n``, ``mean``, ``se`` each; the mean
+    ``K_y`` of those at most it, ``below_K_y_mean`` [Nm/rad]), and the
+    two-sided Mann-Whitney U p-value of the benchmark against the movements at most
+    ``threshold``. The benchmark rows are selected as :func:`fit_rows` selects optimization
+    ones (distinct, finished movements with known gains); subjects sorted."""
+    from scipy.stats import mannwhitneyu
+
+    opt = fit_rows(rows, response)
+    fixed = [r for r in rows if r.get("kind") == "movement" and r.get("mode") == "fixed"
+             and r.get("copy_of") is None and not r.get("stopped_by") and r.get("subject")
+             and gains_si(r) is not None and isinstance(r.get(response), int | float)
+             and math.isfinite(r[response])]
+    out = []
+    for subject in sorted({r["subject"] for r in opt} & {r["subject"] for r in fixed}):
+        bench = [float(r[response]) for r in fixed if r["subject"] == subject]
+        mine = [(gains_si(r)[1], float(r[response])) for r in opt if r["subject"] == subject]
+        below = [t for k, t in mine if k <= threshold]
+        above = [t for k, t in mine if k > threshold]
+        gains = sorted({gains_si(r) for r in fixed if r["subject"] == subject})
+        p = (float(mannwhitneyu(bench, below, alternative="two-sided").pvalue)
+             if bench and below else math.nan)
+        out.append({"subject": subject, "benchmark_gains": [list(g) for g in gains],
+                    "below_K_y_mean": float(np.mean([k for k, _ in mine if k <= threshold]))
+                    if below else math.nan,
+                    "benchmark": _mean_se(bench), "below": _mean_se(below),
+                    "above": _mean_se(above), "threshold": threshold,
+                    "mann_whitney_p_benchmark_vs_below": p})
+    return out
