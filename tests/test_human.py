@@ -542,6 +542,38 @@ def test_a_correction_waits_for_a_marker_at_rest_not_a_turning_point():
     assert float(h._xe[0]) == pytest.approx(xe + gain * (target - (q + 0.03)), abs=1e-12)
 
 
+def test_a_lightly_damped_handler_costs_a_relaxed_hand_time():
+    """3b. in MuJoCo on the game's task, K_y 0.5 Nm/rad: a hand that relaxes to 20 % once
+    settled (alarm at 0.3 rad/s) overshoots on a lightly damped handler (B_y 0.05 Nms/rad),
+    restiffens on the speed and on the error, and corrects: the same 100 subjects and seeds
+    take longer than on a damped one (B_y 0.5), the paired mean difference of ``T_total``
+    positive by more than three of its standard errors. A fully co-contracted hand is not
+    slowed (the light handler only speeds it): the difference is negative. (Over 6 other
+    seeds of subjects and movements the relaxed hand's lies 4.0-5.0 standard errors above 0;
+    without the error alarm of eq. (H4) it was 1.6-2.0 standard errors in three draws.)"""
+    from dataclasses import replace
+
+    from wristsim.sim.movements import run_movements
+
+    cfg = load_config(GAME_TASK)
+    n = 100
+    base, one = _game_subjects(n)
+    relaxed = replace(base, settled_cocontraction=0.2 * one, alarm_speed=0.3 * one)
+    both = base.take(np.r_[np.arange(n), np.arange(n)])
+    both = replace(both, settled_cocontraction=np.r_[relaxed.settled_cocontraction, one],
+                   alarm_speed=np.r_[relaxed.alarm_speed, base.alarm_speed])
+    T = {}
+    for B in (0.05, 0.5):
+        r = run_movements(cfg, np.full(2 * n, B), np.full(2 * n, 0.5), both,
+                          [(7, i % n) for i in range(2 * n)], record=False)
+        assert np.all(r.metrics.completed)
+        T[B] = r.metrics.T_total
+    d = T[0.05] - T[0.5]
+    d_relaxed, d_full = d[:n], d[n:]
+    assert d_relaxed.mean() > 3 * d_relaxed.std(ddof=1) / np.sqrt(n), d_relaxed.mean()
+    assert d_full.mean() < 0, d_full.mean()
+
+
 def _far_exits(r, cfg, n: int) -> np.ndarray:
     """Per world of ``r`` (a run_movements result), the exits from the final band through its
     far edge (past it, seen from the side the hand came from) between the entry and the end."""
