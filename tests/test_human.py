@@ -590,6 +590,22 @@ def _far_exits(r, cfg, n: int) -> np.ndarray:
     return np.array(counts)
 
 
+def _paired_far_exits(cfg, B: float, K: float, first, second, seed: int) -> np.ndarray:
+    """Per world, the far-edge exits (:func:`_far_exits`) of subjects ``first`` less those of
+    ``second``, the same worlds' seeds ``(seed, i)``, at gains ``B`` [Nms/rad], ``K``
+    [Nm/rad]; every movement must complete."""
+    from wristsim.sim.movements import run_movements
+
+    counts = []
+    for subjects in (first, second):
+        n = len(subjects)
+        r = run_movements(cfg, np.full(n, B), np.full(n, K), subjects,
+                          [(seed, i) for i in range(n)])
+        assert np.all(r.metrics.completed)
+        counts.append(_far_exits(r, cfg, n))
+    return counts[0] - counts[1]
+
+
 def _game_subjects(n: int) -> tuple[Subjects, np.ndarray]:
     """``n`` subjects of the shipped population (seed 0) for the game's task, whose drawn
     targets carry the scatter (no aim scatter, aim gain 1), and a vector of ones."""
@@ -670,19 +686,12 @@ def test_undershooting_corrections_leave_the_band_less_on_a_damped_handler():
     3.1 to 8.1 standard errors above 0)."""
     from dataclasses import replace
 
-    from wristsim.sim.movements import run_movements
-
     cfg = load_config(GAME_TASK)
     n = 40
     base, one = _game_subjects(n)
-    far = {}
-    for c in (1.0, 0.6):
-        r = run_movements(cfg, np.full(n, 1.0), np.full(n, 0.3),
-                          replace(base, correction_gain=c * one), [(3, i) for i in range(n)])
-        assert np.all(r.metrics.completed)
-        far[c] = _far_exits(r, cfg, n)
-    d = far[1.0] - far[0.6]
-    assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), (far[1.0], far[0.6])
+    d = _paired_far_exits(cfg, 1.0, 0.3, replace(base, correction_gain=one),
+                          replace(base, correction_gain=0.6 * one), seed=3)
+    assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), d
 
 
 def test_a_relaxed_hand_holds_a_soft_damped_handler_when_corrections_wait_for_rest():
@@ -693,24 +702,18 @@ def test_a_relaxed_hand_holds_a_soft_damped_handler_when_corrections_wait_for_re
     subjects and seeds (corrections of 0.6 times the error) whose corrections wait for the
     marker to rest (slower than 0.02 rad/s for a visual delay) leave through the far edge less
     often: the paired mean difference is positive by more than three of its standard errors
-    (0.55 against 0.03 exits per movement; the unit tests above pin the waiting rule itself)."""
+    (0.55 against 0.03 exits per movement; over 6 other seeds of subjects and movements it
+    lies 6.0-10.1 standard errors above 0; the unit tests above pin the waiting rule itself)."""
     from dataclasses import replace
-
-    from wristsim.sim.movements import run_movements
 
     cfg = load_config(GAME_TASK)
     n = 40
     base, one = _game_subjects(n)
     base = replace(base, correction_gain=0.6 * one, settled_cocontraction=0.3 * one,
                    alarm_speed=0.3 * one, relax_time=one)
-    far = {}
-    for v in (1e3, 0.02):
-        r = run_movements(cfg, np.full(n, 0.6), np.full(n, 0.05),
-                          replace(base, correction_speed=v * one), [(5, i) for i in range(n)])
-        assert np.all(r.metrics.completed)
-        far[v] = _far_exits(r, cfg, n)
-    d = far[1e3] - far[0.02]
-    assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), (far[1e3], far[0.02])
+    d = _paired_far_exits(cfg, 0.6, 0.05, replace(base, correction_speed=1e3 * one),
+                          replace(base, correction_speed=0.02 * one), seed=5)
+    assert d.mean() > 3 * d.std(ddof=1) / np.sqrt(n), d
 
 
 # -- the felt stiffness (3c.) ----------------------------------------------------------------

@@ -174,6 +174,10 @@ def test_benchmark_contrast_against_the_subjects_own_movements():
         assert b[key]["se"] == pytest.approx(x.std(ddof=1) / np.sqrt(x.size), rel=1e-12)
     assert b["below_K_y_mean"] == pytest.approx(np.mean([r["K_y"] for r in opt
                                                          if r["K_y"] <= 0.3]))
+    assert b["benchmark_K_y_mean"] == 1.0
+    (none_below,) = benchmark_contrast(rows, 0.01)            # no movement that soft
+    assert none_below["below"] == {"n": 0, "mean": None, "se": None}
+    assert none_below["mann_whitney_p_benchmark_vs_below"] is None
     assert bench.min() > below.max()
     p = b["mann_whitney_p_benchmark_vs_below"]
     n1, n2 = bench.size, below.size

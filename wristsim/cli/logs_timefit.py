@@ -176,16 +176,18 @@ def _print_robustness(rob: dict, classical: dict) -> None:
     b_K = classical["K_y"]["estimate"]
     for b in rob.get("benchmark", []):
         gains = "; ".join(f"B_y {g[0]:g} K_y {g[1]:g}" for g in b["benchmark_gains"])
-        cost = b_K * (max(g[1] for g in b["benchmark_gains"]) - b["below_K_y_mean"])
+        k_below = b["below_K_y_mean"]
+        cost = None if k_below is None else b_K * (b["benchmark_K_y_mean"] - k_below)
         print(f"  {b['subject']}'s own benchmark ({gains}) against its optimization movements: "
-              + ", ".join(f"{lab} {b[k]['mean']:.2f} ± {b[k]['se']:.2f} s (n {b[k]['n']})"
+              + ", ".join(f"{lab} {num(b[k]['mean'], '.2f')} ± {num(b[k]['se'], '.2f')} s "
+                          f"(n {b[k]['n']})"
                           for k, lab in (("benchmark", "benchmark"),
                                          ("below", f"K_y <= {b['threshold']:.3f}"),
                                          ("above", "above")))
               + f"; Mann-Whitney p, benchmark vs K_y <= {b['threshold']:.3f}: "
-              f"{b['mann_whitney_p_benchmark_vs_below']:.2f}; a cost of the pooled "
-              f"{b_K:+.2f} s per Nm/rad would make the benchmark {cost:+.2f} s slower than "
-              f"those (mean K_y {b['below_K_y_mean']:.3f})")
+              f"{num(b['mann_whitney_p_benchmark_vs_below'], '.2g')}; a cost of the pooled "
+              f"{b_K:+.2f} s per Nm/rad would make the benchmark {num(cost, '+.2f')} s slower "
+              f"than those (mean K_y {num(k_below, '.3f')})")
 
 
 def _slope_text(c: dict | None) -> str:

@@ -124,7 +124,8 @@ class TimeFit:
                 "intercepts": dict(self.intercepts), "group_sizes": dict(self.group_sizes)}
 
 
-def _finite(x: object) -> bool:
+def finite_number(x: object) -> bool:
+    """``x`` is an int or float (not a bool) and finite."""
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
@@ -138,7 +139,7 @@ def gains_si(row: Mapping) -> tuple[float, float] | None:
         B, K = row["B_rig"] * RIG_GAIN_PERIOD_S, row["K_rig"] * RIG_GAIN_PERIOD_S
     else:
         return None
-    return (float(B), float(K)) if _finite(B) and _finite(K) else None
+    return (float(B), float(K)) if finite_number(B) and finite_number(K) else None
 
 
 def fit_rows(rows: Sequence[Mapping], response: str = "T_total",
@@ -148,7 +149,7 @@ def fit_rows(rows: Sequence[Mapping], response: str = "T_total",
             if r.get("kind") == "movement" and r.get("mode") in OPTIMIZATION_MODES
             and r.get("copy_of") is None and not r.get("stopped_by")
             and r.get("subject") and r.get("generation") is not None
-            and gains_si(r) is not None and _finite(r.get(response))
+            and gains_si(r) is not None and finite_number(r.get(response))
             and (controllers is None or r.get("controller") in controllers)]
 
 
@@ -255,7 +256,7 @@ def rank_agreement(rows: Sequence[Mapping], metric: str = "T_total") -> list[dic
     ``rows`` must carry ``tau_rms``, ``T_total`` and their ``_sim`` columns; only the rows
     :func:`fit_rows` keeps for ``metric + "_sim"`` enter.
     """
-    kept = [dict(r) for r in fit_rows(rows, f"{metric}_sim") if _finite(r.get(metric))]
+    kept = [dict(r) for r in fit_rows(rows, f"{metric}_sim") if finite_number(r.get(metric))]
     out = score(kept) + score([{**r, "subject": "all", "mode": "optimization"} for r in kept])
     return [{"subject": s["subject"], "mode": s["mode"], "n_movements": s["n_movements"],
              "spearman": s[f"{metric}_spearman"]} for s in out]

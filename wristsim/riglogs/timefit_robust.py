@@ -43,7 +43,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wristsim.riglogs.timefit import TimeFit, design, fit_rows, fit_time, gains_si
+from wristsim.riglogs.timefit import (
+    TimeFit,
+    design,
+    finite_number,
+    fit_rows,
+    fit_time,
+    gains_si,
+)
 
 __all__ = ["LeaveOneOut", "benchmark_contrast", "default_split", "leave_one_out",
            "partial_residuals", "split_fit", "without_most_influential"]
@@ -167,27 +174,28 @@ def partial_residuals(rows: Sequence[Mapping], term: str = "K_y", response: str 
 
 
 def _mean_se(x: Sequence[float]) -> dict:
+    """``n``, ``mean`` and its standard error ``se`` (None where undefined)."""
     x = np.asarray(x, dtype=float)
-    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-    return {"n": int(x.size), "mean": float(x.mean()) if x.size else math.nan, "se": se}
+    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else None
+    return {"n": int(x.size), "mean": float(x.mean()) if x.size else None, "se": se}
 
 
 def benchmark_contrast(rows: Sequence[Mapping], threshold: float,
                        response: str = "T_total") -> list[dict]:
     """Per subject with both benchmark (mode ``"fixed"``) and optimization movements: the
     benchmark's gains and mean ``response`` [s] beside its optimization movements' with
-    ``K_y`` at most and above ``threshold`` [Nm/rad] (``n``, ``mean``, ``se`` each; the mean
-    ``K_y`` of those at most it, ``below_K_y_mean`` [Nm/rad]), and the
-    two-sided Mann-Whitney U p-value of the benchmark against the movements at most
-    ``threshold``. The benchmark rows are selected as :func:`fit_rows` selects optimization
-    ones (distinct, finished movements with known gains); subjects sorted."""
+    ``K_y`` at most and above ``threshold`` [Nm/rad] (``n``, ``mean``, ``se`` each, None
+    where undefined), the mean ``K_y`` [Nm/rad] of the benchmark and of those at most the
+    threshold, and the two-sided Mann-Whitney U p-value of the benchmark against those
+    (None without both). Optimization rows are :func:`fit_rows`'; benchmark rows are the
+    distinct (``copy_of`` None), not stopped movements of mode ``"fixed"`` with a subject,
+    known gains and a finite ``response`` (no generation needed). Subjects sorted."""
     from scipy.stats import mannwhitneyu
 
     opt = fit_rows(rows, response)
     fixed = [r for r in rows if r.get("kind") == "movement" and r.get("mode") == "fixed"
              and r.get("copy_of") is None and not r.get("stopped_by") and r.get("subject")
-             and gains_si(r) is not None and isinstance(r.get(response), int | float)
-             and math.isfinite(r[response])]
+             and gains_si(r) is not None and finite_number(r.get(response))]
     out = []
     for subject in sorted({r["subject"] for r in opt} & {r["subject"] for r in fixed}):
         bench = [float(r[response]) for r in fixed if r["subject"] == subject]
@@ -196,10 +204,12 @@ def benchmark_contrast(rows: Sequence[Mapping], threshold: float,
         above = [t for k, t in mine if k > threshold]
         gains = sorted({gains_si(r) for r in fixed if r["subject"] == subject})
         p = (float(mannwhitneyu(bench, below, alternative="two-sided").pvalue)
-             if bench and below else math.nan)
+             if bench and below else None)
         out.append({"subject": subject, "benchmark_gains": [list(g) for g in gains],
+                    "benchmark_K_y_mean": float(np.mean([gains_si(r)[1] for r in fixed
+                                                         if r["subject"] == subject])),
                     "below_K_y_mean": float(np.mean([k for k, _ in mine if k <= threshold]))
-                    if below else math.nan,
+                    if below else None,
                     "benchmark": _mean_se(bench), "below": _mean_se(below),
                     "above": _mean_se(above), "threshold": threshold,
                     "mann_whitney_p_benchmark_vs_below": p})

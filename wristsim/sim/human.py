@@ -361,7 +361,8 @@ class HumanModel:
         correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
                                  & (t - self._out_since >= s.visual_delay)
                                  & (t >= plan_end + s.visual_delay)
-                                 & (t - self._m_moving >= s.visual_delay))
+                                 & (t - self._m_moving >= s.visual_delay)
+                                 & (self._marker_speed <= s.correction_speed))
         if correct.size:
             error = self._target[correct] - marker[correct]
             short = s.edge_aim[correct] * o.band * np.sign(error)          # 1b.
@@ -375,8 +376,9 @@ class HumanModel:
         correction; once settled, ``g_s`` (``settled_cocontraction``) raised to full whenever
         the wrist moves faster than ``alarm_speed`` (the handler oscillates: the tick's
         finite difference of ``q``) or the marker has been out of the band for
-        ``visual_delay`` (after the first movement's onset), and relaxing back with time
-        constant ``relax_time``, eq. (H4): ``g = g_s + (1 - g_s) h``, ``h = 1`` on an alarm, else
+        ``visual_delay`` (once a first movement has started; for a later target counted from
+        its change, so during its reaction too), and relaxing back with time constant
+        ``relax_time``, eq. (H4): ``g = g_s + (1 - g_s) h``, ``h = 1`` on an alarm, else
         ``h <- h exp(-dt / T_relax)``."""
         s = self.subjects
         speed, dt = self._speed, self._dt
