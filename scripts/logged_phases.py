@@ -38,7 +38,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from time_mechanisms import GRID, SETTINGS, population_with
+from time_mechanisms import BY_LABEL, population_with
 
 from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_timefit import logged_rows
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     by_path = {r["path"]: lg for r, lg in zip(every, logs, strict=True)}
     rows = fit_rows(every)
     if args.setting is not None:
-        known = {st[0]: st for st in SETTINGS + GRID}
+        known = BY_LABEL
         if args.setting not in known:
             print(f"--setting {args.setting!r}: not a setting of scripts/time_mechanisms.py "
                   f"({'; '.join(known)})", file=sys.stderr)

@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from time_mechanisms import GRID, SETTINGS, population_with
+from time_mechanisms import BY_LABEL, SETTINGS, population_with
 
 from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_targets import RESPONSES, fit_summary, infer_rows
@@ -49,7 +49,7 @@ def simulate(rows: list[dict], label: str, n_subjects: int, correction_gain: flo
              seed: int = 0) -> tuple[list[dict], np.ndarray]:
     """The rows with the simulated quantities (means over a pair's subjects), and every
     simulated movement's inferred centre less its drawn target [rad]."""
-    _, preset, human, constants = next(s for s in (*SETTINGS, *GRID) if s[0] == label)
+    _, preset, human, constants = BY_LABEL[label]
     cfg = load_config(preset, overrides=human)
     if correction_gain is not None:
         constants = {**constants, "correction_gain": correction_gain}
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
     ap.add_argument("--setting", default="game task", metavar="LABEL",
-                    help="a setting of scripts/time_mechanisms.py (or of its --grid)")
+                    help="a setting of scripts/time_mechanisms.py (or of one of its grids)")
     ap.add_argument("--correction-gain", type=float, metavar="G",
                     help="share of the visual error a correction closes [-]")
     ap.add_argument("--subjects", type=int, default=4, help="simulated subjects per gain pair")
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0,
                     help="another draw: subjects from this seed, movement seeds offset by 1000x")
     args = ap.parse_args(argv)
-    labels = [s[0] for s in (*SETTINGS, *GRID)]
+    labels = list(BY_LABEL)
     if args.setting not in labels:
         ap.error(f"--setting {args.setting!r}: one of {', '.join(map(repr, labels))}")
     if args.correction_gain is not None and not 0.1 <= args.correction_gain <= 1.5:

@@ -3,17 +3,19 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 ``T_total`` on ``K_y`` and ``B_y`` (:mod:`wristsim.riglogs.timefit`, eq. (T1)) simulated at the
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
-Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid] [--only TEXT]
+Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid [NAME]] [--only TEXT]
 [--by-range] [--json]`` (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder).
 A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
 full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
 else those whose label contains it. The settings are explicit below; the game's task is the
 preset ``models/params/presets/game-task.toml``; under it the populations' aim scatter is set
-to 0 (the game's targets carry the scatter). With ``--grid`` the settings are instead the
-impedance adaptation's grid under the game's task (``settled_cocontraction`` x ``relax_time``,
-alarm at 0.3 rad/s), and the run ends with a cross-validation by subject: the grid point
+to 0 (the game's targets carry the scatter). With ``--grid`` the settings are instead a grid
+under the game's task, and the run ends with a cross-validation by subject: the grid point
 closest to one subject's logged slopes (chi-square in the logged standard errors), scored on
-the other's.
+the other's. ``--grid adaptation`` (the default) is the impedance adaptation's
+(``settled_cocontraction`` x ``relax_time``, alarm at 0.3 rad/s); ``--grid corrections`` the
+corrections' (``correction_gain`` x ``settled_cocontraction`` x ``correction_speed``, relax
+1 s, alarm at 0.3 rad/s).
 With ``--by-range`` each setting also gets the fit over the stiffness range both modes cover
 (``K_y`` up to the constrained movements' largest,
 :func:`wristsim.riglogs.timefit_robust.split_fit`), logged and simulated: the pooled slopes
@@ -71,6 +73,11 @@ SETTINGS: list[tuple[str, Path | None, dict, dict]] = [
     ("game task, corrections 0.6, g_s 0.3, relax 1 s", GAME, {},
      {"aim_gain": 1.0, "aim_scatter": 0.0, "correction_gain": 0.6,
       "settled_cocontraction": 0.3, "alarm_speed": 0.3, "relax_time": 1.0}),
+    ("game task, corrections 0.6 on a still marker", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "correction_gain": 0.6, "correction_speed": 0.02}),
+    ("game task, corrections 0.6 on a still marker, g_s 0.3, relax 1 s", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "correction_gain": 0.6, "correction_speed": 0.02,
+      "settled_cocontraction": 0.3, "alarm_speed": 0.3, "relax_time": 1.0}),
 ]
 
 
@@ -79,6 +86,16 @@ GRID = [(f"g_s {g:g}, relax {r:g} s", GAME, {},
          {"aim_gain": 1.0, "aim_scatter": 0.0, "settled_cocontraction": g, "alarm_speed": 0.3,
           "relax_time": r})
         for g in (0.1, 0.15, 0.2, 0.25, 0.3) for r in (0.5, 1.0, 2.0)]
+#: The corrections' grid (``--grid corrections``): correction gain [-] x settled
+#: co-contraction [-] x the marker speed a correction waits for [rad/s].
+CORRECTIONS_GRID = [
+    (f"c {c:g}, g_s {g:g}, v_corr {v:g} rad/s", GAME, {},
+     {"aim_gain": 1.0, "aim_scatter": 0.0, "correction_gain": c, "settled_cocontraction": g,
+      "correction_speed": v, "alarm_speed": 0.3, "relax_time": 1.0})
+    for c in (0.6, 0.8, 1.0) for g in (0.2, 0.3, 0.5, 1.0) for v in (0.02, 0.05)]
+GRIDS = {"adaptation": GRID, "corrections": CORRECTIONS_GRID}
+#: Every setting by its label (the other scripts' ``--setting``).
+BY_LABEL = {st[0]: st for st in (*SETTINGS, *GRID, *CORRECTIONS_GRID)}
 
 
 def population_with(constants: dict, folder: Path) -> Path:
@@ -115,14 +132,19 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="folder of movement logs (the rig's optimization runs)")
     ap.add_argument("--subjects", type=int, default=5, help="simulated subjects per gain pair")
-    ap.add_argument("--grid", action="store_true",
-                    help="the impedance adaptation's grid and the cross-validation by subject")
+    ap.add_argument("--grid", nargs="?", const="adaptation", choices=sorted(GRIDS),
+                    help="a grid (default adaptation) and the cross-validation by subject")
     ap.add_argument("--only", metavar="TEXT", help="only the settings whose label contains TEXT")
     ap.add_argument("--by-range", action="store_true",
                     help="also fit over K_y up to the constrained movements' largest")
     ap.add_argument("--json", action="store_true", help="print JSON lines")
+    ap.add_argument("--figure", metavar="FILE.png",
+                    help="with --by-range: each setting's slopes against the logged CIs, pooled "
+                         "and over the range both modes cover")
     args = ap.parse_args(argv)
-    settings = [st for st in (GRID if args.grid else SETTINGS)
+    if args.figure is not None and (not args.by_range or not args.figure.endswith(".png")):
+        ap.error("--figure needs --by-range and a .png file")
+    settings = [st for st in (GRIDS[args.grid] if args.grid else SETTINGS)
                 if args.only is None or args.only in st[0]]
     exact = [st for st in settings if st[0] == args.only]
     settings = exact or settings
@@ -186,7 +208,55 @@ def main(argv: list[str] | None = None) -> int:
                           + _range_text(out["below_split"]["slopes"]), flush=True)
     if args.grid:
         cross_validate(results, logged_by)
+    if args.figure is not None and split is not None:
+        plot_slopes_against_logs(results, slopes_ci(logged), slopes_ci(below), split,
+                                 args.figure)
+        print(f"wrote {args.figure}", file=sys.stderr)
     return 0
+
+
+def plot_slopes_against_logs(results: list[dict], pooled: dict, below: dict, split: float,
+                             path: str) -> None:
+    """Each setting's (K_y, B_y) slopes [s per Nm/rad, s per Nms/rad] as a point, pooled and
+    over K_y <= ``split``, on the logged slopes' 95 % CI boxes (``term -> [estimate, low,
+    high]``); red in both panels, numbered and listed beside the right one, the settings whose
+    pooled slopes are inside the logged pooled CIs."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=(12.5, 4.6), layout="constrained")
+    axes = fig.subplots(1, 2)
+    panels = ((axes[0], pooled, lambda o: (o["pooled"]["K_y"], o["pooled"]["B_y"]),
+               "pooled (all movements)"),
+              (axes[1], below, lambda o: (o["below_split"]["slopes"]["K_y"][0],
+                                          o["below_split"]["slopes"]["B_y"][0]),
+               f"over K_y <= {split:.3f} Nm/rad"))
+    (k, k_lo, k_hi), (b, b_lo, b_hi) = pooled["K_y"], pooled["B_y"]
+    fits = [o for o in results
+            if k_lo <= o["pooled"]["K_y"] <= k_hi and b_lo <= o["pooled"]["B_y"] <= b_hi]
+    for ax, logged, xy, title in panels:
+        (k, k_lo, k_hi), (b, b_lo, b_hi) = logged["K_y"], logged["B_y"]
+        ax.add_patch(Rectangle((k_lo, b_lo), k_hi - k_lo, b_hi - b_lo, color="0.85",
+                               label="logged 95 % CI"))
+        ax.plot([k], [b], "k*", ms=12, label="logged")
+        for o in results:
+            x, y = xy(o)
+            fitted = o in fits
+            ax.plot([x], [y], "o", color="C3" if fitted else "C0", ms=5)
+            if fitted:
+                ax.annotate(str(fits.index(o) + 1), (x, y), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+        ax.axhline(0, color="0.6", lw=0.5)
+        ax.axvline(0, color="0.6", lw=0.5)
+        ax.set(title=title, xlabel="T_total per Nm/rad of K_y [s]",
+               ylabel="T_total per Nms/rad of B_y [s]")
+    axes[0].legend(loc="upper right", fontsize=7)
+    if fits:
+        axes[1].text(1.02, 1.0, "\n".join(f"{i + 1}: {o['setting']}" for i, o in enumerate(fits)),
+                     transform=axes[1].transAxes, fontsize=7, va="top")
+    fig.suptitle("Simulated slopes at the logged gains (red, numbered: pooled slopes inside "
+                 "the logged pooled CIs)")
+    fig.savefig(path, dpi=110)
 
 
 def cross_validate(results: list[dict], logged_by: dict) -> None:
