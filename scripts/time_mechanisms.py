@@ -4,7 +4,8 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
 Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid [NAME]] [--only TEXT]
-[--by-range] [--json]`` (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder).
+[--by-range] [--pairs N] [--figure F.png] [--json]`` (LOGDIR: the rig's movement logs, e.g.
+the paper's slider-game folder).
 A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
 full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
 else those whose label contains it. The settings are explicit below; the game's task is the
@@ -19,7 +20,11 @@ corrections' (``correction_gain`` x ``settled_cocontraction`` x ``correction_spe
 With ``--by-range`` each setting also gets the fit over the stiffness range both modes cover
 (``K_y`` up to the constrained movements' largest,
 :func:`wristsim.riglogs.timefit_robust.split_fit`), logged and simulated: the pooled slopes
-alone are made by the unconstrained movements above it.
+alone are made by the unconstrained movements above it. With ``--pairs N`` each setting also
+gets the slopes of its single simulated subjects and of N random pairs of them, one at each
+logged subject's gains (:func:`subject_spread`): the logged pooled slope is a two-subject
+statistic, and its CI counts only the movements' noise, not which two subjects ran.
+With ``--figure`` (and ``--by-range``) a figure of every setting's slopes on the logged CIs.
 """
 
 from __future__ import annotations
@@ -138,12 +143,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--by-range", action="store_true",
                     help="also fit over K_y up to the constrained movements' largest")
     ap.add_argument("--json", action="store_true", help="print JSON lines")
+    ap.add_argument("--pairs", type=int, default=0, metavar="N",
+                    help="also each simulated subject's own slopes, and the pooled slopes of N "
+                         "random pairs of simulated subjects, one at each logged subject's gains")
     ap.add_argument("--figure", metavar="FILE.png",
                     help="with --by-range: each setting's slopes against the logged CIs, pooled "
                          "and over the range both modes cover")
     args = ap.parse_args(argv)
     if args.figure is not None and (not args.by_range or not args.figure.endswith(".png")):
         ap.error("--figure needs --by-range and a .png file")
+    if args.pairs < 0 or (args.pairs and args.subjects < 2):
+        ap.error("--pairs must be >= 0, and needs --subjects >= 2")
     settings = [st for st in (GRIDS[args.grid] if args.grid else SETTINGS)
                 if args.only is None or args.only in st[0]]
     exact = [st for st in settings if st[0] == args.only]
@@ -194,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
                 out["below_split"] = {"K_y_max": split,
                                       "slopes": slopes_ci(split_fit(sim, split, "K_y",
                                                                     "T_total_sim")[0])}
+            if args.pairs:
+                out["subject_spread"] = subject_spread(pred, rows, at, ci, args.pairs)
             results.append(out)
             if args.json:
                 print(json.dumps(out), flush=True)
@@ -206,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
                 if split is not None:
                     print(f"{'':40}   over K_y <= {split:.3f}: "
                           + _range_text(out["below_split"]["slopes"]), flush=True)
+                if args.pairs:
+                    print(_spread_text(out["subject_spread"]), flush=True)
     if args.grid:
         cross_validate(results, logged_by)
     if args.figure is not None and split is not None:
@@ -257,6 +271,52 @@ def plot_slopes_against_logs(results: list[dict], pooled: dict, below: dict, spl
     fig.suptitle("Simulated slopes at the logged gains (red, numbered: pooled slopes inside "
                  "the logged pooled CIs)")
     fig.savefig(path, dpi=110)
+
+
+def subject_spread(pred, rows: list[dict], at: dict, ci: dict, n_pairs: int) -> dict:
+    """How much single simulated subjects differ: eq. (T1) on each simulated subject's own
+    ``T_total`` at all the logged gains (its ``K_y``, ``B_y`` slopes: median, quartiles,
+    range), and on ``n_pairs`` random pairs of distinct simulated subjects, the first at the
+    first logged subject's movements and the second at the other's (a two-subject pooled
+    slope, as the logged one is: its median, central 95 % and the share of pairs with both
+    slopes inside the logged CIs ``ci``). Pairs from ``numpy.random.default_rng(1)``."""
+    T = pred.T_total_by_subject
+    n = T.shape[1]
+
+    def fit(columns: dict) -> dict[str, float]:
+        sim = [{**r, "T_total_sim": float(T[at[gains_si(r)], columns[r["subject"]]])}
+               for r in rows]
+        return slopes(fit_time(sim, "T_total_sim"))
+
+    subjects = sorted({r["subject"] for r in rows})
+    single = [fit(dict.fromkeys(subjects, j)) for j in range(n)]
+    rng = np.random.default_rng(1)
+    two = [fit(dict(zip(subjects, rng.choice(n, len(subjects), replace=False), strict=True)))
+           for _ in range(n_pairs)]
+
+    def summary(values: list[dict], term: str) -> dict[str, float]:
+        x = np.array([v[term] for v in values])
+        return {"median": float(np.median(x)), "q25": float(np.percentile(x, 25)),
+                "q75": float(np.percentile(x, 75)), "p2.5": float(np.percentile(x, 2.5)),
+                "p97.5": float(np.percentile(x, 97.5)), "min": float(x.min()),
+                "max": float(x.max())}
+
+    inside = np.mean([all(ci[k][0] <= v[k] <= ci[k][1] for k in ("K_y", "B_y")) for v in two])
+    return {"n_subjects": n, "single": {t: summary(single, t) for t in ("K_y", "B_y")},
+            "n_pairs": n_pairs, "pairs": {t: summary(two, t) for t in ("K_y", "B_y")},
+            "pairs_inside_logged_ci": float(inside)}
+
+
+def _spread_text(sp: dict) -> str:
+    s, p = sp["single"], sp["pairs"]
+    return (f"{'':40}   single subjects ({sp['n_subjects']}): K_y median {s['K_y']['median']:+.2f}"
+            f", quartiles {s['K_y']['q25']:+.2f}..{s['K_y']['q75']:+.2f}, range "
+            f"{s['K_y']['min']:+.2f}..{s['K_y']['max']:+.2f}; B_y median {s['B_y']['median']:+.2f}"
+            f", quartiles {s['B_y']['q25']:+.2f}..{s['B_y']['q75']:+.2f}\n"
+            f"{'':40}   {sp['n_pairs']} pairs: K_y {p['K_y']['median']:+.2f} "
+            f"[{p['K_y']['p2.5']:+.2f}, {p['K_y']['p97.5']:+.2f}], B_y {p['B_y']['median']:+.2f} "
+            f"[{p['B_y']['p2.5']:+.2f}, {p['B_y']['p97.5']:+.2f}] (median [central 95 %]); both "
+            f"inside the logged CIs in {100 * sp['pairs_inside_logged_ci']:.0f} %")
 
 
 def cross_validate(results: list[dict], logged_by: dict) -> None:

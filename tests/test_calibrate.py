@@ -170,6 +170,8 @@ def test_predict_gains_is_silent_unless_given_progress(truth, capsys):
     again = predict_gains(cfg, [0.5], [1.0], pop, n_subjects=10, chunk=6)
     assert capsys.readouterr() == ("", "")
     assert again.tau_rms.tolist() == pred.tau_rms.tolist()
+    assert pred.T_total_by_subject.shape == (1, 10)          # the mean is over these subjects
+    assert pred.T_total[0] == pytest.approx(pred.T_total_by_subject[0].mean(), rel=1e-12)
 
 
 def test_under_drawn_targets_the_targets_carry_the_scatter(truth, tmp_path):

@@ -30,7 +30,8 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Prediction:
-    """Mean simulated metrics per gain pair (arrays aligned with ``B``, ``K``)."""
+    """Mean simulated metrics per gain pair (arrays aligned with ``B``, ``K``), and each
+    subject's ``T_total`` [s] per gain pair, shape ``(n_pairs, n_subjects)``."""
 
     B: FloatArray
     K: FloatArray
@@ -38,6 +39,7 @@ class Prediction:
     T_total: FloatArray
     unstable_share: FloatArray
     n_subjects: int
+    T_total_by_subject: FloatArray | None = None
 
 
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
@@ -71,7 +73,8 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
     shape = (n_pairs, n_subjects)
     return Prediction(B=B, K=K, tau_rms=tau.reshape(shape).mean(1),
                       T_total=T.reshape(shape).mean(1),
-                      unstable_share=bad.reshape(shape).mean(1), n_subjects=n_subjects)
+                      unstable_share=bad.reshape(shape).mean(1), n_subjects=n_subjects,
+                      T_total_by_subject=T.reshape(shape))
 
 
 def score(rows: Sequence[dict]) -> list[dict]:
