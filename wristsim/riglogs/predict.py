@@ -39,7 +39,7 @@ class Prediction:
     T_total: FloatArray
     unstable_share: FloatArray
     n_subjects: int
-    T_total_by_subject: FloatArray | None = None
+    T_total_by_subject: FloatArray
 
 
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,

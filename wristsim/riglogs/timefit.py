@@ -143,10 +143,13 @@ def gains_si(row: Mapping) -> tuple[float, float] | None:
 
 
 def fit_rows(rows: Sequence[Mapping], response: str = "T_total",
-             controllers: Collection[str] | None = None) -> list[Mapping]:
-    """The rows that enter the fit of ``response`` (the module docstring's list), in order."""
+             controllers: Collection[str] | None = None,
+             modes: Collection[str] = OPTIMIZATION_MODES) -> list[Mapping]:
+    """The rows that enter the fit of ``response`` (the module docstring's list), in order;
+    ``modes`` other than the optimization's select other movements the same way (e.g.
+    ``("fixed",)``, the benchmark)."""
     return [r for r in rows
-            if r.get("kind") == "movement" and r.get("mode") in OPTIMIZATION_MODES
+            if r.get("kind") == "movement" and r.get("mode") in modes
             and r.get("copy_of") is None and not r.get("stopped_by")
             and r.get("subject") and r.get("generation") is not None
             and gains_si(r) is not None and finite_number(r.get(response))

@@ -46,7 +46,6 @@ import numpy as np
 from wristsim.riglogs.timefit import (
     TimeFit,
     design,
-    finite_number,
     fit_rows,
     fit_time,
     gains_si,
@@ -187,15 +186,12 @@ def benchmark_contrast(rows: Sequence[Mapping], threshold: float,
     ``K_y`` at most and above ``threshold`` [Nm/rad] (``n``, ``mean``, ``se`` each, None
     where undefined), the mean ``K_y`` [Nm/rad] of the benchmark and of those at most the
     threshold, and the two-sided Mann-Whitney U p-value of the benchmark against those
-    (None without both). Optimization rows are :func:`fit_rows`'; benchmark rows are the
-    distinct (``copy_of`` None), not stopped movements of mode ``"fixed"`` with a subject,
-    known gains and a finite ``response`` (no generation needed). Subjects sorted."""
+    (None without both). Both are selected by :func:`fit_rows`, the benchmark with mode
+    ``"fixed"``. Subjects sorted."""
     from scipy.stats import mannwhitneyu
 
     opt = fit_rows(rows, response)
-    fixed = [r for r in rows if r.get("kind") == "movement" and r.get("mode") == "fixed"
-             and r.get("copy_of") is None and not r.get("stopped_by") and r.get("subject")
-             and gains_si(r) is not None and finite_number(r.get(response))]
+    fixed = fit_rows(rows, response, modes=("fixed",))
     out = []
     for subject in sorted({r["subject"] for r in opt} & {r["subject"] for r in fixed}):
         bench = [float(r[response]) for r in fixed if r["subject"] == subject]

@@ -209,6 +209,7 @@ class HumanModel:
         self._onset = np.full(n, np.inf)                 # pending primary onset [s]
         self._moved = np.zeros(n, dtype=bool)            # a primary has started
         self._out_since = np.full(n, np.nan)             # marker left the band at [s]
+        self._erring = np.zeros(n, dtype=bool)           # 4., 3b.: out for a visual delay
         self._noise = np.zeros(n)
         self._t_last = np.full(n, np.nan)
         self._t_level = np.full(n, np.nan)               # 3b.: last tick's time and angle
@@ -357,12 +358,13 @@ class HumanModel:
         out = shown & ~in_band
         self._out_since = np.where(out, np.where(np.isnan(self._out_since), t,
                                                  self._out_since), np.nan)
+        # the error seen: out for a visual delay (NaN, in the band, compares False); 3b. too
+        self._erring = self._moved & (t - self._out_since >= s.visual_delay)
         plan_end = self._t0 + self._T
-        correct = np.flatnonzero(out & self._moved & np.isinf(self._onset)
-                                 & (t - self._out_since >= s.visual_delay)
+        correct = np.flatnonzero(self._erring & np.isinf(self._onset)
                                  & (t >= plan_end + s.visual_delay)
                                  & (t - self._m_moving >= s.visual_delay)
-                                 & (self._marker_speed <= s.correction_speed))
+                                 & (self._marker_speed <= s.correction_speed))  # delay 0
         if correct.size:
             error = self._target[correct] - marker[correct]
             short = s.edge_aim[correct] * o.band * np.sign(error)          # 1b.
@@ -384,8 +386,7 @@ class HumanModel:
         speed, dt = self._speed, self._dt
         settled = t >= self._t0 + self._T            # no movement or correction under way
         decay = np.exp(-dt / s.relax_time)
-        erring = self._moved & (t - self._out_since >= s.visual_delay)   # NaN: in the band
-        self._alarm = np.where(settled & ((speed > s.alarm_speed) | erring), 1.0,
+        self._alarm = np.where(settled & ((speed > s.alarm_speed) | self._erring), 1.0,
                                self._alarm * decay)
         g_s = s.settled_cocontraction
         return np.where(settled, g_s + (1.0 - g_s) * self._alarm, 1.0)
