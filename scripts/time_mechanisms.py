@@ -4,8 +4,8 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
 Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid [NAME]] [--only TEXT]
-[--by-range] [--pairs N] [--figure F.png] [--json]`` (LOGDIR: the rig's movement logs, e.g.
-the paper's slider-game folder).
+[--by-range] [--pairs N] [--adaptation-rate B] [--figure F.png] [--json]`` (LOGDIR: the rig's
+movement logs, e.g. the paper's slider-game folder).
 A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
 full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
 else those whose label contains it. The settings are explicit below; the game's task is the
@@ -24,6 +24,10 @@ alone are made by the unconstrained movements above it. With ``--pairs N`` each 
 gets the slopes of its single simulated subjects and of N random pairs of them, one at each
 logged subject's gains (:func:`subject_spread`): the logged pooled slope is a two-subject
 statistic, and its CI counts only the movements' noise, not which two subjects ran.
+With ``--adaptation-rate B`` every setting's subjects adapt to the robot's stiffness across a
+session (eq. (A1) of :mod:`wristsim.sim.adaptation`, retention 1), each logged movement
+simulated with the expectation its own session's earlier movements give (each optimization
+run a session, starting naive).
 With ``--figure`` (and ``--by-range``) a figure of every setting's slopes on the logged CIs.
 """
 
@@ -42,6 +46,7 @@ from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_timefit import logged_rows
 from wristsim.config import MODELS_DIR, load_config
 from wristsim.riglogs.predict import predict_gains
+from wristsim.riglogs.sessions import logged_expected_stiffness
 from wristsim.riglogs.timefit import fit_by_subject, fit_rows, fit_time, gains_si
 from wristsim.riglogs.timefit_robust import default_split, split_fit
 
@@ -146,12 +151,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", type=int, default=0, metavar="N",
                     help="also each simulated subject's own slopes, and the pooled slopes of N "
                          "random pairs of simulated subjects, one at each logged subject's gains")
+    ap.add_argument("--adaptation-rate", type=float, default=0.0, metavar="B",
+                    help="motor adaptation's learning rate b of eq. (A1) for every setting "
+                         "(retention 1): each logged movement is simulated with the stiffness "
+                         "its session's earlier movements taught (default 0: naive)")
     ap.add_argument("--figure", metavar="FILE.png",
                     help="with --by-range: each setting's slopes against the logged CIs, pooled "
                          "and over the range both modes cover")
     args = ap.parse_args(argv)
     if args.figure is not None and (not args.by_range or not args.figure.endswith(".png")):
         ap.error("--figure needs --by-range and a .png file")
+    if not 0.0 <= args.adaptation_rate <= 1.0:
+        ap.error("--adaptation-rate must be within [0, 1]")
     if args.pairs < 0 or (args.pairs and args.subjects < 2):
         ap.error("--pairs must be >= 0, and needs --subjects >= 2")
     settings = [st for st in (GRIDS[args.grid] if args.grid else SETTINGS)
@@ -167,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.dir}: no distinct optimization movement with known gains", file=sys.stderr)
         return 2
     pairs = sorted({gains_si(r) for r in rows})
+    rate = args.adaptation_rate
     logged = fit_time(rows)
     logged_by = fit_by_subject(rows)
     ci = {k: (c.ci_low, c.ci_high) for k, c in logged.slopes.items()}
@@ -185,12 +197,15 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for label, preset, human, constants in settings:
             t0 = time.perf_counter()
-            cfg = load_config(preset, overrides=human)
+            cfg = load_config(preset, overrides={**human, **({"human.adaptation_rate": rate}
+                                                             if rate else {})})
             pop = population_with(constants, Path(tmp)) if constants else "healthy"
-            pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], pop,
-                                 n_subjects=args.subjects, seed=0)
-            at = {p: i for i, p in enumerate(pairs)}
-            sim = [{**r, "T_total_sim": float(pred.T_total[at[gains_si(r)]])} for r in rows]
+            at, units = simulation_units(cfg, rows)
+            pred = predict_gains(cfg, [u[0] for u in units], [u[1] for u in units], pop,
+                                 n_subjects=args.subjects, seed=0,
+                                 expected_stiffness=[u[2] for u in units] if rate else None)
+            sim = [{**r, "T_total_sim": float(pred.T_total[i])} for r, i in zip(rows, at,
+                                                                             strict=True)]
             pooled = slopes(fit_time(sim, "T_total_sim"))
             by = {s: slopes(f) for s, f in fit_by_subject(sim, "T_total_sim").items()}
             out = {"setting": label, "T_total_mean_s": float(np.mean(pred.T_total)),
@@ -206,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
                                                                     "T_total_sim")[0])}
             if args.pairs:
                 out["subject_spread"] = subject_spread(pred, rows, at, ci, args.pairs)
+            if rate:
+                out["adaptation_rate"] = rate
             results.append(out)
             if args.json:
                 print(json.dumps(out), flush=True)
@@ -273,19 +290,32 @@ def plot_slopes_against_logs(results: list[dict], pooled: dict, below: dict, spl
     fig.savefig(path, dpi=110)
 
 
-def subject_spread(pred, rows: list[dict], at: dict, ci: dict, n_pairs: int) -> dict:
+def simulation_units(cfg, rows: list[dict]) -> tuple[list[int], list[tuple]]:
+    """What is simulated for the logged ``rows``: the distinct ``(B_y, K_y, k_exp)``
+    (``k_exp`` each movement's expected stiffness from its own session, eq. (A1),
+    :func:`wristsim.riglogs.sessions.logged_expected_stiffness`; 0 without adaptation, so
+    then the distinct gain pairs), and each row's index among them."""
+    k = logged_expected_stiffness(cfg, rows)
+    keys = [(*gains_si(r), k_i) for r, k_i in zip(rows, k, strict=True)]
+    units = sorted(set(keys))
+    index = {u: i for i, u in enumerate(units)}
+    return [index[key] for key in keys], units
+
+
+def subject_spread(pred, rows: list[dict], at: list[int], ci: dict, n_pairs: int) -> dict:
     """How much single simulated subjects differ: eq. (T1) on each simulated subject's own
-    ``T_total`` at all the logged gains (its ``K_y``, ``B_y`` slopes: median, quartiles,
-    range), and on ``n_pairs`` random pairs of distinct simulated subjects, the first at the
-    first logged subject's movements and the second at the other's (a two-subject pooled
-    slope, as the logged one is: its median, central 95 % and the share of pairs with both
-    slopes inside the logged CIs ``ci``). Pairs from ``numpy.random.default_rng(1)``."""
+    ``T_total`` at all the logged movements (``at``: each row's index in ``pred``): its
+    ``K_y``, ``B_y`` slopes (median, quartiles, range); and on ``n_pairs`` random pairs of
+    distinct simulated subjects, the first at the first logged subject's movements and the
+    second at the other's (a two-subject pooled slope, as the logged one is: its median,
+    central 95 % and the share of pairs with both slopes inside the logged CIs ``ci``). Pairs
+    from ``numpy.random.default_rng(1)``."""
     T = pred.T_total_by_subject
     n = T.shape[1]
 
     def fit(columns: dict) -> dict[str, float]:
-        sim = [{**r, "T_total_sim": float(T[at[gains_si(r)], columns[r["subject"]]])}
-               for r in rows]
+        sim = [{**r, "T_total_sim": float(T[i, columns[r["subject"]]])}
+               for r, i in zip(rows, at, strict=True)]
         return slopes(fit_time(sim, "T_total_sim"))
 
     subjects = sorted({r["subject"] for r in rows})

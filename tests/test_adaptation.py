@@ -142,3 +142,39 @@ def test_waning_attention_lengthens_each_reaction_by_the_configured_step(tmp_pat
         drive([Run.create(ledger, load_config(overrides={"optim.generations": 2}),
                           "unconstrained", "sampled", 3, subject)], off)
     assert all(float(r.subject.reaction_time[0]) == rt0 for r in off.requests)
+
+
+def _row(path: str, session: str, K: float, generation: int | None, individual: int | None,
+         copy_of: str | None = None) -> dict:
+    return {"path": path, "subject": "S1", "session": session, "B_y": 0.5, "K_y": K,
+            "generation": generation, "individual": individual, "copy_of": copy_of}
+
+
+def test_a_logged_movement_expects_what_its_own_session_taught():
+    """Eq. (A1) over the logged sessions (wristsim.riglogs.sessions): each session starts naive,
+    its movements in (generation, individual) order whatever the rows' order, rows without them
+    after, a copy of a surviving member takes its original's expectation and is no movement
+    of its own; against the recursion written out by hand."""
+    from wristsim.riglogs.sessions import logged_expected_stiffness
+
+    cfg = load_config(overrides={"human.adaptation_rate": 0.5, "human.adaptation_retention": 0.9})
+    a, b = 0.9, 0.5
+    s = {K: float(rendered_stiffness(cfg, K)) for K in (0.2, 1.4, 0.7, 1.0)}
+    rows = [_row("run/g01_i00.csv", "run", 0.7, 1, 0),
+            _row("run/g00_i01.csv", "run", 1.4, 0, 1),
+            _row("day/m0.csv", "day", 1.0, 0, 0),
+            _row("run/g00_i00.csv", "run", 0.2, 0, 0),
+            _row("run/g01_i01.csv", "run", 1.4, 1, 1, copy_of="run/g00_i01.csv"),
+            _row("run/other.csv", "run", 1.0, None, None)]
+    k1 = b * s[0.2]                          # after g00_i00 (from k0 = 0)
+    k2 = a * k1 + b * (s[1.4] - k1)          # after g00_i01
+    k3 = a * k2 + b * (s[0.7] - k2)          # after g01_i00; the copy is not a movement
+    expected = [k2, k1, 0.0, 0.0, k1, k3]
+    np.testing.assert_allclose(logged_expected_stiffness(cfg, rows), expected, rtol=1e-12)
+    # without adaptation every subject is naive
+    assert logged_expected_stiffness(load_config(), rows) == [0.0] * len(rows)
+    with pytest.raises(ValueError, match=r"copy of run/gone\.csv"):
+        logged_expected_stiffness(cfg, [*rows, _row("run/x.csv", "run", 1.0, 2, 0,
+                                                    copy_of="run/gone.csv")])
+    with pytest.raises(ValueError, match="no known gains"):
+        logged_expected_stiffness(cfg, [{**rows[0], "K_y": None, "K_rig": None}])

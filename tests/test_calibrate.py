@@ -94,6 +94,37 @@ def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
     assert (tmp_path / "p.png").stat().st_size > 10_000
 
 
+def test_predict_gives_an_adapting_subject_its_sessions_history(truth, tmp_path, capsys):
+    """With motor adaptation (eq. (A1)) a session's first movement is a naive subject's and its
+    second, at the same gains, expects what the first taught (``b s(K)``, eq. (A2)): ``predict``
+    must simulate each with its own expectation (the same as ``predict_gains`` given it), so
+    the two predictions differ where without adaptation they are equal."""
+    from wristsim.riglogs.predict import predict_gains
+    from wristsim.sim.adaptation import rendered_stiffness
+
+    _, pop, logs, _ = truth
+    root = tmp_path / "logs"
+    root.mkdir()
+    for i, log in enumerate(logs[:2]):
+        meta = {**log.metadata, "subject": "S0", "mode": "fixed", "generation": "0",
+                "individual": str(i)}
+        write_movement_log(root / f"m{i}.csv", type(log)(**{**log.__dict__, "metadata": meta}))
+    b = 0.5
+    assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
+                 "--config", str(PRESET), "--set", f"human.adaptation_rate={b}", "--json",
+                 "--out", str(tmp_path / "p.png")]) == 0
+    rows = sorted(json.loads(capsys.readouterr().out), key=lambda r: r["individual"])
+    cfg = load_config(PRESET, overrides={"human.adaptation_rate": b})
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    k1 = b * float(rendered_stiffness(cfg, K))
+    pred = predict_gains(cfg, [B, B], [K, K], pop, n_subjects=10, expected_stiffness=[0.0, k1])
+    assert [r["tau_rms_sim"] for r in rows] == pred.tau_rms.tolist()
+    assert [r["T_total_sim"] for r in rows] == pred.T_total.tolist()
+    assert rows[0]["tau_rms_sim"] != rows[1]["tau_rms_sim"]
+    with pytest.raises(ValueError, match="2 values for 1 gain pairs"):
+        predict_gains(cfg, [B], [K], pop, n_subjects=10, expected_stiffness=[0.0, k1])
+
+
 def test_measure_task_recovers_the_hold(tmp_path):
     """The extension hold measured from synthetic logs is the simulated task's hold.
 

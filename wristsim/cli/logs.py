@@ -205,6 +205,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from wristsim.cli.logs_audit import audited_rows, keep_admittance
     from wristsim.plots.predict import plot_prediction
     from wristsim.riglogs.predict import predict_gains, score
+    from wristsim.riglogs.sessions import logged_expected_stiffness
 
     cfg = config_from_args(args)
     fig = check_out_file(args.out, (".png",))
@@ -223,13 +224,23 @@ def cmd_predict(args: argparse.Namespace) -> int:
                          f"{args.controller})")
     prepare_out_file(fig, (".png",))
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
-    pairs = sorted({gains[str(root / r.path)] for r in rows})
-    pred = predict_gains(cfg, [p[0] for p in pairs], [p[1] for p in pairs], args.population,
-                         n_subjects=args.subjects, seed=args.seed, progress=to_stderr)
-    at = {p: i for i, p in enumerate(pairs)}
+    rows_si = [{**r.as_dict(), "B_y": gains[str(root / r.path)][0],
+                "K_y": gains[str(root / r.path)][1]} for r in rows]
+    # with adaptation, each movement's expectation from its own session (0 without)
+    try:
+        k_exp = logged_expected_stiffness(cfg, rows_si)
+    except ValueError as e:
+        raise UsageError(f"{args.dir}: {e}") from None
+    keys = [(r["B_y"], r["K_y"], k) for r, k in zip(rows_si, k_exp, strict=True)]
+    units = sorted(set(keys))
+    pred = predict_gains(cfg, [u[0] for u in units], [u[1] for u in units], args.population,
+                         n_subjects=args.subjects, seed=args.seed, progress=to_stderr,
+                         expected_stiffness=([u[2] for u in units]
+                                             if cfg.human.adaptation_rate > 0 else None))
+    at = {u: i for i, u in enumerate(units)}
     out = []
-    for r in rows:
-        i = at[gains[str(root / r.path)]]
+    for r, key in zip(rows, keys, strict=True):
+        i = at[key]
         out.append({**r.as_dict(), "tau_rms_sim": float(pred.tau_rms[i]),
                     "T_total_sim": float(pred.T_total[i]),
                     "unstable_share_sim": float(pred.unstable_share[i])})

@@ -6,6 +6,12 @@ between gains are not sampling noise) each make one movement; the prediction of 
 the mean over the subjects at its gains. All gain pairs x subjects run as batches of
 :func:`wristsim.sim.movements.run_movements`.
 
+With motor adaptation on (``human.adaptation_rate > 0``) a simulated subject's expectation of
+the robot's stiffness depends on the session's earlier movements, not on the gains alone: the
+unit of prediction is then ``(B_y, K_y, k_exp)``, ``k_exp`` each logged movement's expectation
+from its own session (:func:`wristsim.riglogs.sessions.logged_expected_stiffness`), given to
+every simulated subject of that movement.
+
 Scores per (real subject, mode): Spearman's rank correlation between predicted and logged
 values over the movements, and the median relative error ``median(|sim - log| / log)``.
 Nothing is fitted to the logged values here.
@@ -44,18 +50,25 @@ class Prediction:
 
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
                   *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
+                  expected_stiffness: Sequence[float] | None = None,
                   progress: Callable[[str], None] | None = None) -> Prediction:
     """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics.
 
-    ``B`` [Nms/rad] and ``K`` [Nm/rad] are the gain pairs; the movements run in batches of
-    ``chunk`` worlds on ``nthread`` MuJoCo threads; ``progress`` (default: silent) is called
-    with a line after every batch.
+    ``B`` [Nms/rad] and ``K`` [Nm/rad] are the gain pairs; ``expected_stiffness`` [Nm/rad]
+    (aligned with them; default: the population's, naive) the robot stiffness every subject
+    expects there (a session's adaptation, eq. (A1) of :mod:`wristsim.sim.adaptation`); the
+    movements run in batches of ``chunk`` worlds on ``nthread`` MuJoCo threads; ``progress``
+    (default: silent) is called with a line after every batch.
     """
     from wristsim.sim.movements import run_movements
     from wristsim.sim.populations import sample_subjects
+    from wristsim.sim.subjects import Subjects
 
     B = np.asarray(B, dtype=float)
     K = np.asarray(K, dtype=float)
+    k_exp = None if expected_stiffness is None else np.asarray(expected_stiffness, dtype=float)
+    if k_exp is not None and k_exp.shape != B.shape:
+        raise ValueError(f"expected_stiffness has {k_exp.size} values for {B.size} gain pairs")
     subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
     n_pairs = B.size
     gi = np.repeat(np.arange(n_pairs), n_subjects)
@@ -65,7 +78,10 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
     bad = np.empty(gi.size, dtype=bool)
     for start in range(0, gi.size, chunk):
         sl = slice(start, min(start + chunk, gi.size))
-        res = run_movements(cfg, B[gi[sl]], K[gi[sl]], subjects.take(si[sl]),
+        worlds = subjects.take(si[sl])
+        if k_exp is not None:
+            worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": k_exp[gi[sl]]})
+        res = run_movements(cfg, B[gi[sl]], K[gi[sl]], worlds,
                             [seed + 1 + int(s) for s in si[sl]], record=False, nthread=nthread)
         tau[sl], T[sl], bad[sl] = res.metrics.tau_rms, res.metrics.T_total, res.metrics.unstable
         if progress is not None:
