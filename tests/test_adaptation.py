@@ -178,3 +178,57 @@ def test_a_logged_movement_expects_what_its_own_session_taught():
                                                     copy_of="run/gone.csv")])
     with pytest.raises(ValueError, match="no known gains"):
         logged_expected_stiffness(cfg, [{**rows[0], "K_y": None, "K_rig": None}])
+
+
+def _synthetic_sessions(cfg, b_true: float, slope: float, noise_sd: float, seed: int
+                        ) -> list[dict]:
+    """Two subjects x two runs of 60 movements at random gains across the box, 5 per
+    generation, whose ``T_total`` is eq. (S1) at learning rate ``b_true`` (retention 1):
+    intercept per run, ``slope`` s per Nm/rad of mismatch, 0.3 s per Nms/rad of ``B_y``,
+    0.04 s per generation, Gaussian noise of ``noise_sd`` s."""
+    from wristsim.riglogs.sessions import logged_expected_stiffness
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for subject in ("S1", "S2"):
+        for mode in ("constrained", "unconstrained"):
+            for m in range(60):
+                rows.append({"path": f"{subject}/{mode}/g{m // 5:02d}_i{m % 5:02d}.csv",
+                             "subject": subject, "mode": mode, "session": f"{subject}-{mode}",
+                             "generation": m // 5, "individual": m % 5, "copy_of": None,
+                             "kind": "movement", "stopped_by": None,
+                             "K_y": float(np.exp(rng.uniform(np.log(0.02), np.log(1.5)))),
+                             "B_y": float(rng.uniform(0.05, 1.0))})
+    truth = load_config(overrides={"human.adaptation_rate": b_true})
+    k = np.asarray(logged_expected_stiffness(truth, rows))
+    s = rendered_stiffness(cfg, [r["K_y"] for r in rows])
+    offset = {"S1 constrained": 5.0, "S1 unconstrained": 5.3, "S2 constrained": 4.6,
+              "S2 unconstrained": 4.9}
+    for r, mismatch in zip(rows, np.abs(s - k), strict=True):
+        r["T_total"] = float(offset[f"{r['subject']} {r['mode']}"] + slope * mismatch
+                             + 0.3 * r["B_y"] + 0.04 * r["generation"]
+                             + noise_sd * rng.standard_normal())
+    return rows
+
+
+def test_the_adaptation_profile_finds_a_known_learning_rate():
+    """Eq. (S1)'s profile on synthetic sessions with a known rate: without noise the model is
+    exact at the true rate (RSS 0 there, so the best rate is the truth, on the grid); with
+    noise of the logs' size (0.75 s residual sd) and their slope (3 s per Nm/rad) the 95 %
+    profile interval holds the truth and excludes a naive subject (over 40 other draws, seeds
+    10-29 at both rates, it held the truth in 36 and excluded 0 in all). The mismatch slope at
+    the best rate is the true one within 3 SE."""
+    from wristsim.riglogs.sessions import adaptation_profile
+
+    cfg = load_config()
+    exact = adaptation_profile(cfg, _synthetic_sessions(cfg, 0.3, 3.0, 0.0, seed=1))
+    assert exact["best_rate"] == 0.3
+    assert exact["mismatch_slope"][exact["rates"].index(0.3)] == pytest.approx(3.0, rel=1e-9)
+    for b_true, seed in ((0.1, 2), (0.5, 3)):
+        p = adaptation_profile(cfg, _synthetic_sessions(cfg, b_true, 3.0, 0.75, seed=seed))
+        lo, hi = p["interval_95"]
+        assert lo <= b_true <= hi and lo > 0.0, (b_true, p["best_rate"], lo, hi)
+        i = p["rates"].index(p["best_rate"])
+        assert abs(p["mismatch_slope"][i] - 3.0) < 3 * p["mismatch_se"][i]
+    with pytest.raises(ValueError, match="needs movements"):
+        adaptation_profile(cfg, [])

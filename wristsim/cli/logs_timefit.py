@@ -236,6 +236,17 @@ def logged_rows(root: Path, logs: Sequence[MovementLog]) -> list[dict]:
             for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)]
 
 
+def _print_profile(p: dict) -> None:
+    """The profile of eq. (S1) (:func:`wristsim.riglogs.sessions.adaptation_profile`)."""
+    i = p["rates"].index(p["best_rate"])
+    lo, hi = p["interval_95"]
+    print(f"adaptation (eq. S1, retention 1): the logged T_total follows |s(K_y) - k_exp(b)| "
+          f"best at b = {p['best_rate']:.2f} (95 % profile interval {lo:.2f}-{hi:.2f}), "
+          f"{p['mismatch_slope'][i]:+.2f} ± {p['mismatch_se'][i]:.2f} s per Nm/rad of mismatch;"
+          f" deviance of a naive subject (b = 0) {p['deviance'][0]:.1f}, of K_y linear (eq. T1) "
+          f"{p['linear_K_y_deviance']:+.1f} (3.84: the 95 % threshold)")
+
+
 def cmd_logs_timefit(args: argparse.Namespace) -> int:
     """Eq. (T1) on the logged ``T_total``, and with ``--predicted`` on ``T_total_sim``."""
     from wristsim.cli.logs_audit import keep_admittance
@@ -275,6 +286,12 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
             kept = [r for r in everything
                     if args.controller == "all" or r.get("controller") in KEPT]
             logged_rob["benchmark"] = benchmark_contrast(kept, logged_rob["split"]["threshold"])
+    if args.adaptation_profile:
+        from wristsim.config import load_config
+        from wristsim.riglogs.sessions import adaptation_profile
+
+        report["adaptation_profile"] = adaptation_profile(load_config(), rows,
+                                                          with_generation=with_gen)
     if influence_figure is not None:
         from wristsim.plots.timefit import plot_influence
         from wristsim.riglogs.timefit_robust import partial_residuals
@@ -296,6 +313,8 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         _print_text(report)
         for src, rob in report.get("robustness", {}).items():
             _print_robustness(rob, report[src]["pooled"]["slopes"])
+        if "adaptation_profile" in report:
+            _print_profile(report["adaptation_profile"])
     for f in (figure, influence_figure):
         if f is not None:
             print(f"wrote {f}", file=sys.stderr)
@@ -326,6 +345,10 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
                    help="the logged time against K_y with the other terms removed, and the "
                         "K_y slope without the most influential movements (implies "
                         "--robustness)")
+    q.add_argument("--adaptation-profile", action="store_true",
+                   help="also the profile over the learning rate b of a subject who pays for "
+                        "the mismatch between the handler's stiffness and the one its session "
+                        "taught (eq. (A1); wristsim.riglogs.sessions)")
     q.add_argument("--no-generation", action="store_true",
                    help="leave the generation term out of the fit")
     q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)

@@ -19,17 +19,38 @@ The sessions, as the logs record them (rows with the keys of
 - a ``copy_of`` row is the byte-identical file of a member that survived into a later
   generation, not a movement made again: it takes its original's expectation and does not
   enter the history.
+
+Do the logged times follow what the session taught? (:func:`adaptation_profile`)
+---------------------------------------------------------------------------------
+An adapting subject pays for the handler it did not expect, in either direction: the cost
+grows with the mismatch ``|s(K_y) - k_exp(b)|`` between the robot's static stiffness (eq. (A2))
+and the one its session taught at learning rate ``b`` (retention 1), not with ``K_y`` itself.
+Eq. (T1) of :mod:`wristsim.riglogs.timefit` with the mismatch in place of ``K_y``,
+
+``T_i = b_m |s(K_{y,i}) - k_i(b)| + b_B B_{y,i} + b_g g_i + a_{c(i)} + e_i``,        (S1)
+
+is fitted at every ``b`` of a grid; the profile deviance ``D(b) = n ln(RSS(b) / min RSS)``
+(Gaussian errors; every ``b`` has the same number of columns) gives the best ``b`` and the
+95 % profile interval ``D(b) <= chi^2_{1, 0.95}`` (3.84). ``b = 0`` is a naive subject, the
+mismatch then ``s(K_y)``. The same deviance for eq. (T1) itself (``K_y`` linear) says whether
+the logs prefer the mechanism to a cost linear in ``K_y``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from wristsim.config import Config
-from wristsim.riglogs.timefit import gains_si
-from wristsim.sim.adaptation import expected_stiffness
+import numpy as np
+from scipy.stats import chi2
 
-__all__ = ["logged_expected_stiffness"]
+from wristsim.config import Config
+from wristsim.riglogs.timefit import fit_time, gains_si
+from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
+
+__all__ = ["PROFILE_RATES", "adaptation_profile", "logged_expected_stiffness"]
+
+#: The learning rates ``b`` of eq. (S1)'s profile: 0 to 1 in steps of 0.01.
+PROFILE_RATES: tuple[float, ...] = tuple(round(0.01 * i, 2) for i in range(101))
 
 
 def _order(row: Mapping) -> tuple:
@@ -73,3 +94,40 @@ def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[floa
                                  "the movements given")
             out[i] = by_path[str(r["copy_of"])]
     return out
+
+
+def adaptation_profile(cfg: Config, rows: Sequence[Mapping], rates: Sequence[float] = PROFILE_RATES,
+                       *, with_generation: bool = True) -> dict:
+    """Eq. (S1) (the module docstring) on the already selected ``rows``' ``T_total`` at every
+    learning rate in ``rates`` (retention 1); ``cfg`` gives the inner loop of eq. (A2).
+
+    Returns
+    -------
+    dict
+        ``rates``; ``deviance`` ``D(b)`` per rate; ``mismatch_slope`` ``b_m`` [s per Nm/rad of
+        mismatch] and ``mismatch_se`` per rate; ``best_rate``; ``interval_95`` (the smallest
+        and largest rate with ``D <= 3.84``); ``linear_K_y_deviance`` (eq. (T1) itself on the
+        same scale: negative if it fits better than the best rate); ``n``.
+    """
+    if len(rows) == 0 or len(rates) == 0:
+        raise ValueError("the profile needs movements and rates")
+    s = rendered_stiffness(cfg, [gains_si(r)[1] for r in rows])
+    rss, slope, se = [], [], []
+    for b in rates:
+        cfg_b = cfg.with_overrides({"human.adaptation_rate": float(b),
+                                    "human.adaptation_retention": 1.0})
+        k = np.asarray(logged_expected_stiffness(cfg_b, rows))
+        fit = fit_time([{**r, "K_y": float(m)} for r, m in zip(rows, np.abs(s - k), strict=True)],
+                       with_generation=with_generation)
+        rss.append(fit.residual_sd ** 2 * fit.dof)
+        slope.append(fit.slopes["K_y"].estimate)
+        se.append(fit.slopes["K_y"].se)
+    linear = fit_time(rows, with_generation=with_generation)
+    n, best = len(rows), float(np.min(rss))
+    deviance = n * np.log(np.asarray(rss) / best)
+    inside = [float(b) for b, d in zip(rates, deviance, strict=True) if d <= chi2.ppf(0.95, 1)]
+    return {"n": n, "rates": [float(b) for b in rates], "deviance": deviance.tolist(),
+            "mismatch_slope": slope, "mismatch_se": se,
+            "best_rate": float(rates[int(np.argmin(rss))]),
+            "interval_95": [min(inside), max(inside)],
+            "linear_K_y_deviance": float(n * np.log(linear.residual_sd ** 2 * linear.dof / best))}
