@@ -405,3 +405,41 @@ def test_cli_default_controller_filter_reports_what_it_keeps(folder, capsys):
     assert f"all {len(truth)} distinct optimization movements kept" in err
     code, out_all, _ = run(capsys, "logs", "timefit", str(root), "--json", "--controller", "all")
     assert json.loads(out) == json.loads(out_all)
+
+
+def test_cli_adaptation_profile_pooled_and_per_subject(folder, capsys, tmp_path):
+    """``--profile-figure`` implies ``--adaptation-profile``: eq. (S1)'s profile pooled and per
+    subject over the same distinct movements as the fit. At ``b`` = 0 (no session history
+    needed) the mismatch is ``s(K_y)`` of eq. (A2) and the deviances are those of eq. (T1)
+    refitted here on the written rows; a bad figure path writes nothing."""
+    from wristsim.config import load_config
+    from wristsim.sim.adaptation import rendered_stiffness
+
+    root, truth = folder
+    fig = tmp_path / "profile.png"
+    code, out, err = run(capsys, "logs", "timefit", str(root), "--json", "--controller", "all",
+                         "--profile-figure", str(fig))
+    assert code == 0, err
+    prof = json.loads(out)["adaptation_profile"]
+    assert len(prof) == 3 and next(iter(prof)) == "pooled"    # then the two (neutral) labels
+
+    def naive_and_linear(rows: list[dict]) -> tuple:
+        s = rendered_stiffness(load_config(), [r["K_y"] for r in rows])
+        return (fit_time([{**r, "K_y": float(x)} for r, x in zip(rows, s, strict=True)]),
+                fit_time(rows))
+
+    by_slope = {round(naive_and_linear(rs)[0].slopes["K_y"].estimate, 6): rs
+                for rs in ([r for r in truth if r["subject"] == who] for who in ("alice", "bob"))}
+    for name, p in prof.items():
+        rows = truth if name == "pooled" else by_slope.pop(round(p["mismatch_slope"][0], 6))
+        assert p["n"] == len(rows) and p["rates"][0] == 0.0 and min(p["deviance"]) == 0.0
+        naive, linear = naive_and_linear(rows)
+        rss_best = naive.residual_sd ** 2 * np.exp(-p["deviance"][0] / len(rows))
+        assert p["linear_K_y_deviance"] == pytest.approx(
+            len(rows) * np.log(linear.residual_sd ** 2 / rss_best), abs=1e-6)
+        assert p["mismatch_slope"][0] == pytest.approx(naive.slopes["K_y"].estimate, rel=1e-6)
+    assert not by_slope                                       # each subject's profile once
+    assert fig.stat().st_size > 10_000
+    _fails(capsys, str(root), "--profile-figure", str(tmp_path / "no" / "p.svg"),
+           what="--profile-figure")
+    assert not (tmp_path / "no").exists()

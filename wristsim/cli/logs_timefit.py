@@ -236,12 +236,24 @@ def logged_rows(root: Path, logs: Sequence[MovementLog]) -> list[dict]:
             for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)]
 
 
-def _print_profile(p: dict) -> None:
+def _profiles(rows: list[dict], with_generation: bool) -> dict[str, dict]:
+    """Eq. (S1)'s profile pooled and per subject (on the defaults' inner loop, eq. (A2))."""
+    from wristsim.config import load_config
+    from wristsim.riglogs.sessions import adaptation_profile
+
+    cfg = load_config()
+    subjects = sorted({r["subject"] for r in rows})
+    return {"pooled": adaptation_profile(cfg, rows, with_generation=with_generation),
+            **{s: adaptation_profile(cfg, [r for r in rows if r["subject"] == s],
+                                     with_generation=with_generation) for s in subjects}}
+
+
+def _print_profile(name: str, p: dict) -> None:
     """The profile of eq. (S1) (:func:`wristsim.riglogs.sessions.adaptation_profile`)."""
     i = p["rates"].index(p["best_rate"])
     lo, hi = p["interval_95"]
-    print(f"adaptation (eq. S1, retention 1): the logged T_total follows |s(K_y) - k_exp(b)| "
-          f"best at b = {p['best_rate']:.2f} (95 % profile interval {lo:.2f}-{hi:.2f}), "
+    print(f"adaptation (eq. S1, retention 1), {name}: the logged T_total follows |s(K_y) - "
+          f"k_exp(b)| best at b = {p['best_rate']:.2f} (95 % profile interval {lo:.2f}-{hi:.2f}), "
           f"{p['mismatch_slope'][i]:+.2f} ± {p['mismatch_se'][i]:.2f} s per Nm/rad of mismatch;"
           f" deviance of a naive subject (b = 0) {p['deviance'][0]:.1f}, of K_y linear (eq. T1) "
           f"{p['linear_K_y_deviance']:+.1f} (3.84: the 95 % threshold)")
@@ -255,6 +267,7 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
 
     figure = check_out_file(args.figure, (".png",), "--figure")
     influence_figure = check_out_file(args.influence_figure, (".png",), "--influence-figure")
+    profile_figure = check_out_file(args.profile_figure, (".png",), "--profile-figure")
     if args.split_K is not None and args.split_K <= 0:
         raise UsageError(f"--split-K {args.split_K}: must be a positive number of Nm/rad")
     predicted = read_predicted(args.predicted) if args.predicted is not None else None
@@ -286,12 +299,13 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
             kept = [r for r in everything
                     if args.controller == "all" or r.get("controller") in KEPT]
             logged_rob["benchmark"] = benchmark_contrast(kept, logged_rob["split"]["threshold"])
-    if args.adaptation_profile:
-        from wristsim.config import load_config
-        from wristsim.riglogs.sessions import adaptation_profile
+    if args.adaptation_profile or profile_figure is not None:
+        report["adaptation_profile"] = _profiles(rows, with_gen)
+        if profile_figure is not None:
+            from wristsim.plots.timefit import plot_adaptation_profile
 
-        report["adaptation_profile"] = adaptation_profile(load_config(), rows,
-                                                          with_generation=with_gen)
+            prepare_out_file(profile_figure, (".png",), "--profile-figure")
+            plot_adaptation_profile(report["adaptation_profile"], profile_figure)
     if influence_figure is not None:
         from wristsim.plots.timefit import plot_influence
         from wristsim.riglogs.timefit_robust import partial_residuals
@@ -313,9 +327,9 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
         _print_text(report)
         for src, rob in report.get("robustness", {}).items():
             _print_robustness(rob, report[src]["pooled"]["slopes"])
-        if "adaptation_profile" in report:
-            _print_profile(report["adaptation_profile"])
-    for f in (figure, influence_figure):
+        for name, prof in report.get("adaptation_profile", {}).items():
+            _print_profile(name, prof)
+    for f in (figure, influence_figure, profile_figure):
         if f is not None:
             print(f"wrote {f}", file=sys.stderr)
     return 0
@@ -349,6 +363,9 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
                    help="also the profile over the learning rate b of a subject who pays for "
                         "the mismatch between the handler's stiffness and the one its session "
                         "taught (eq. (A1); wristsim.riglogs.sessions)")
+    q.add_argument("--profile-figure", metavar="FILE.png",
+                   help="write the adaptation profile's deviance curves (implies "
+                        "--adaptation-profile)")
     q.add_argument("--no-generation", action="store_true",
                    help="leave the generation term out of the fit")
     q.add_argument("--skip-bad", action="store_true", help=SKIP_BAD_HELP)

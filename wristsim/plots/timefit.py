@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_influence", "plot_slopes"]
+__all__ = ["plot_adaptation_profile", "plot_influence", "plot_slopes"]
 
 
 def plot_slopes(fits: Mapping[str, Mapping[str, dict]], path: str | Path) -> None:
@@ -124,4 +124,26 @@ def plot_influence(K: np.ndarray, residual: np.ndarray, groups: Sequence[tuple[s
     bx.legend(fontsize=8)
     bx.grid(alpha=0.3)
     fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_adaptation_profile(profiles: Mapping[str, dict], path: str | Path) -> None:
+    """Eq. (S1)'s profile deviance against the learning rate ``b``, one curve per fit (pooled,
+    then each subject), each marked at its best rate, with the 95 % threshold (3.84) and
+    each fit's eq. (T1) (``K_y`` linear) as a dotted level; ``profiles``: ``name ->``
+    :func:`wristsim.riglogs.sessions.adaptation_profile` output."""
+    fig = Figure(figsize=(10.0, 4.4), layout="constrained")
+    ax = fig.subplots()
+    for i, (name, p) in enumerate(profiles.items()):
+        color = f"C{i}"
+        lo, hi = p["interval_95"]
+        ax.plot(p["rates"], p["deviance"], color=color,
+                label=f"{name} (n {p['n']}): best b {p['best_rate']:.2f}, 95 % {lo:.2f}-{hi:.2f}")
+        ax.plot([p["best_rate"]], [0.0], "o", color=color)
+        ax.axhline(p["linear_K_y_deviance"], color=color, ls=":", lw=1)
+    ax.axhline(3.84, color="0.4", ls="--", lw=1, label="95 % threshold (3.84)")
+    ax.set(xlabel="learning rate b of eq. (A1) (retention 1)",
+           ylabel="profile deviance D(b)", ylim=(-10, 30),
+           title="Does T_total follow the stiffness the session taught? (dotted: K_y linear)")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.savefig(path, dpi=110)
