@@ -4,8 +4,8 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
 Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid [NAME]] [--only TEXT]
-[--by-range] [--pairs N] [--adaptation-rate B] [--figure F.png] [--json]`` (LOGDIR: the rig's
-movement logs, e.g. the paper's slider-game folder).
+[--by-range] [--pairs N] [--adaptation-rate [SUBJECT=]B] [--figure F.png] [--json]``
+(LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder).
 A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
 full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
 else those whose label contains it. The settings are explicit below; the game's task is the
@@ -27,7 +27,8 @@ statistic, and its CI counts only the movements' noise, not which two subjects r
 With ``--adaptation-rate B`` every setting's subjects adapt to the robot's stiffness across a
 session (eq. (A1) of :mod:`wristsim.sim.adaptation`, retention 1), each logged movement
 simulated with the expectation its own session's earlier movements give (each optimization
-run a session, starting naive).
+run a session, starting naive); ``--adaptation-rate SUBJECT=B`` sets one logged subject's
+(e.g. the rate its own times give, ``wristsim logs timefit --adaptation-profile``).
 With ``--figure`` (and ``--by-range``) a figure of every setting's slopes on the logged CIs.
 """
 
@@ -151,18 +152,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", type=int, default=0, metavar="N",
                     help="also each simulated subject's own slopes, and the pooled slopes of N "
                          "random pairs of simulated subjects, one at each logged subject's gains")
-    ap.add_argument("--adaptation-rate", type=float, default=0.0, metavar="B",
+    ap.add_argument("--adaptation-rate", action="append", default=[], metavar="[SUBJECT=]B",
                     help="motor adaptation's learning rate b of eq. (A1) for every setting "
                          "(retention 1): each logged movement is simulated with the stiffness "
-                         "its session's earlier movements taught (default 0: naive)")
+                         "its session's earlier movements taught (default 0: naive); "
+                         "SUBJECT=B (repeatable) for one logged subject's movements")
     ap.add_argument("--figure", metavar="FILE.png",
                     help="with --by-range: each setting's slopes against the logged CIs, pooled "
                          "and over the range both modes cover")
     args = ap.parse_args(argv)
     if args.figure is not None and (not args.by_range or not args.figure.endswith(".png")):
         ap.error("--figure needs --by-range and a .png file")
-    if not 0.0 <= args.adaptation_rate <= 1.0:
-        ap.error("--adaptation-rate must be within [0, 1]")
+    rates = parse_rates(ap, args.adaptation_rate)
     if args.pairs < 0 or (args.pairs and args.subjects < 2):
         ap.error("--pairs must be >= 0, and needs --subjects >= 2")
     settings = [st for st in (GRIDS[args.grid] if args.grid else SETTINGS)
@@ -173,12 +174,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"--only {args.only!r}: no setting's label contains it", file=sys.stderr)
         return 2
     root, logs = read_folder(args.dir, True)
-    rows = fit_rows(logged_rows(root, logs))
+    everything = logged_rows(root, logs)
+    rows = fit_rows(everything)
+    # the sessions are every movement made, also those the fit leaves out
+    history = [r for r in everything if r.get("kind") == "movement" and gains_si(r) is not None]
     if not rows:
         print(f"{args.dir}: no distinct optimization movement with known gains", file=sys.stderr)
         return 2
     pairs = sorted({gains_si(r) for r in rows})
-    rate = args.adaptation_rate
+    unknown = set(rates) - {None} - {r["subject"] for r in rows}
+    if unknown:
+        print(f"--adaptation-rate: no logged subject {sorted(unknown)[0]!r}", file=sys.stderr)
+        return 2
     logged = fit_time(rows)
     logged_by = fit_by_subject(rows)
     ci = {k: (c.ci_low, c.ci_high) for k, c in logged.slopes.items()}
@@ -197,13 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for label, preset, human, constants in settings:
             t0 = time.perf_counter()
-            cfg = load_config(preset, overrides={**human, **({"human.adaptation_rate": rate}
-                                                             if rate else {})})
+            cfg = load_config(preset, overrides=human)
             pop = population_with(constants, Path(tmp)) if constants else "healthy"
-            at, units = simulation_units(cfg, rows)
+            at, units = simulation_units(cfg, rows, rates, history)
             pred = predict_gains(cfg, [u[0] for u in units], [u[1] for u in units], pop,
                                  n_subjects=args.subjects, seed=0,
-                                 expected_stiffness=[u[2] for u in units] if rate else None)
+                                 expected_stiffness=[u[2] for u in units] if rates else None)
             sim = [{**r, "T_total_sim": float(pred.T_total[i])} for r, i in zip(rows, at,
                                                                              strict=True)]
             pooled = slopes(fit_time(sim, "T_total_sim"))
@@ -221,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
                                                                     "T_total_sim")[0])}
             if args.pairs:
                 out["subject_spread"] = subject_spread(pred, rows, at, ci, args.pairs)
-            if rate:
-                out["adaptation_rate"] = rate
+            if rates:
+                out["adaptation_rate"] = {str(k or "all"): v for k, v in rates.items()}
             results.append(out)
             if args.json:
                 print(json.dumps(out), flush=True)
@@ -241,22 +247,24 @@ def main(argv: list[str] | None = None) -> int:
         cross_validate(results, logged_by)
     if args.figure is not None and split is not None:
         plot_slopes_against_logs(results, slopes_ci(logged), slopes_ci(below), split,
-                                 args.figure)
+                                 args.figure, {k: slopes_ci(f) for k, f in logged_by.items()})
         print(f"wrote {args.figure}", file=sys.stderr)
     return 0
 
 
 def plot_slopes_against_logs(results: list[dict], pooled: dict, below: dict, split: float,
-                             path: str) -> None:
+                             path: str, by_subject: dict[str, dict]) -> None:
     """Each setting's (K_y, B_y) slopes [s per Nm/rad, s per Nms/rad] as a point, pooled and
     over K_y <= ``split``, on the logged slopes' 95 % CI boxes (``term -> [estimate, low,
     high]``); red in both panels, numbered and listed beside the right one, the settings whose
-    pooled slopes are inside the logged pooled CIs."""
+    pooled slopes are inside the logged pooled CIs. A third panel: each setting's ``K_y``
+    slope at the first logged subject's movements against at the second's, on the two
+    subjects' own logged CIs (``by_subject``: subject -> the same form)."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
-    fig = Figure(figsize=(12.5, 4.6), layout="constrained")
-    axes = fig.subplots(1, 2)
+    fig = Figure(figsize=(17.0, 4.6), layout="constrained")
+    axes = fig.subplots(1, 3)
     panels = ((axes[0], pooled, lambda o: (o["pooled"]["K_y"], o["pooled"]["B_y"]),
                "pooled (all movements)"),
               (axes[1], below, lambda o: (o["below_split"]["slopes"]["K_y"][0],
@@ -281,22 +289,73 @@ def plot_slopes_against_logs(results: list[dict], pooled: dict, below: dict, spl
         ax.axvline(0, color="0.6", lw=0.5)
         ax.set(title=title, xlabel="T_total per Nm/rad of K_y [s]",
                ylabel="T_total per Nms/rad of B_y [s]")
+    if len(by_subject) < 2:                  # one logged subject: no panel by subject
+        axes[2].set_axis_off()
+    else:
+        _subject_panel(axes[2], results, fits, by_subject)
     axes[0].legend(loc="upper right", fontsize=7)
     if fits:
-        axes[1].text(1.02, 1.0, "\n".join(f"{i + 1}: {o['setting']}" for i, o in enumerate(fits)),
-                     transform=axes[1].transAxes, fontsize=7, va="top")
+        axes[2].text(1.02, 1.0, "\n".join(f"{i + 1}: {o['setting']}"
+                                           for i, o in enumerate(fits)),
+                     transform=axes[2].transAxes, fontsize=7, va="top")
     fig.suptitle("Simulated slopes at the logged gains (red, numbered: pooled slopes inside "
                  "the logged pooled CIs)")
     fig.savefig(path, dpi=110)
 
 
-def simulation_units(cfg, rows: list[dict]) -> tuple[list[int], list[tuple]]:
+def _subject_panel(ax, results: list[dict], fits: list[dict], by_subject: dict) -> None:
+    """Each setting's ``K_y`` slope at the first logged subject's movements against at the
+    second's, on the two subjects' logged CIs."""
+    from matplotlib.patches import Rectangle
+
+    (sx, lx), (sy, ly) = sorted(by_subject.items())[:2]
+    ax.add_patch(Rectangle((lx["K_y"][1], ly["K_y"][1]), lx["K_y"][2] - lx["K_y"][1],
+                           ly["K_y"][2] - ly["K_y"][1], color="0.85", label="logged 95 % CIs"))
+    ax.plot([lx["K_y"][0]], [ly["K_y"][0]], "k*", ms=12, label="logged")
+    lim = [min(0.0, *(o["by_subject"][s]["K_y"] for o in results for s in (sx, sy))) - 0.2,
+           max(lx["K_y"][2], ly["K_y"][2],
+               *(o["by_subject"][s]["K_y"] for o in results for s in (sx, sy))) + 0.2]
+    ax.plot(lim, lim, color="0.6", lw=0.5, label="the same slope")
+    for o in results:
+        ax.plot([o["by_subject"][sx]["K_y"]], [o["by_subject"][sy]["K_y"]], "o",
+                color="C3" if o in fits else "C0", ms=5)
+    ax.set(title="K_y slope by subject", xlabel=f"at {sx}'s movements [s per Nm/rad]",
+           ylabel=f"at {sy}'s movements [s per Nm/rad]")
+    ax.legend(loc="upper left", fontsize=7)
+
+
+def parse_rates(ap: argparse.ArgumentParser, values: list[str]) -> dict[str | None, float]:
+    """``--adaptation-rate`` values (``B`` or ``SUBJECT=B``) as ``subject (None: every
+    subject) -> b``; a usage error for a rate outside [0, 1] or not a number."""
+    rates: dict[str | None, float] = {}
+    for v in values:
+        who, _, b = v.rpartition("=")
+        try:
+            rate = float(b)
+        except ValueError:
+            ap.error(f"--adaptation-rate {v}: not [SUBJECT=]B")
+        if not 0.0 <= rate <= 1.0:
+            ap.error(f"--adaptation-rate {v}: b must be within [0, 1]")
+        rates[who or None] = rate
+    return rates
+
+
+def simulation_units(cfg, rows: list[dict], rates: dict[str | None, float],
+                     history: list[dict]) -> tuple[list[int], list[tuple]]:
     """What is simulated for the logged ``rows``: the distinct ``(B_y, K_y, k_exp)``
     (``k_exp`` each movement's expected stiffness from its own session, eq. (A1),
-    :func:`wristsim.riglogs.sessions.logged_expected_stiffness`; 0 without adaptation, so
-    then the distinct gain pairs), and each row's index among them."""
-    k = logged_expected_stiffness(cfg, rows)
-    keys = [(*gains_si(r), k_i) for r, k_i in zip(rows, k, strict=True)]
+    :func:`wristsim.riglogs.sessions.logged_expected_stiffness` over ``history``, every
+    movement made, at its subject's rate in ``rates`` or the rate for all (key None); 0
+    without one, so then the distinct gain pairs), and each row's index among them."""
+    by_path: dict[str, float] = {}
+    for subject in {r["subject"] for r in history}:
+        rate = rates.get(subject, rates.get(None, 0.0))
+        made = [r for r in history if r["subject"] == subject]
+        cfg_s = cfg.with_overrides({"human.adaptation_rate": rate,
+                                    "human.adaptation_retention": 1.0})
+        by_path.update(zip((str(r["path"]) for r in made),
+                           logged_expected_stiffness(cfg_s, made), strict=True))
+    keys = [(*gains_si(r), by_path[str(r["path"])]) for r in rows]
     units = sorted(set(keys))
     index = {u: i for i, u in enumerate(units)}
     return [index[key] for key in keys], units

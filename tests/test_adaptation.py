@@ -165,11 +165,12 @@ def test_a_logged_movement_expects_what_its_own_session_taught():
             _row("day/m0.csv", "day", 1.0, 0, 0),
             _row("run/g00_i00.csv", "run", 0.2, 0, 0),
             _row("run/g01_i01.csv", "run", 1.4, 1, 1, copy_of="run/g00_i01.csv"),
-            _row("run/other.csv", "run", 1.0, None, None)]
+            _row("run/other.csv", "run", 1.0, None, None),
+            {**_row("day2/m0.csv", "day", 0.2, 0, 1), "subject": "S2"}]   # another's day
     k1 = b * s[0.2]                          # after g00_i00 (from k0 = 0)
     k2 = a * k1 + b * (s[1.4] - k1)          # after g00_i01
     k3 = a * k2 + b * (s[0.7] - k2)          # after g01_i00; the copy is not a movement
-    expected = [k2, k1, 0.0, 0.0, k1, k3]
+    expected = [k2, k1, 0.0, 0.0, k1, k3, 0.0]
     np.testing.assert_allclose(logged_expected_stiffness(cfg, rows), expected, rtol=1e-12)
     # without adaptation every subject is naive
     assert logged_expected_stiffness(load_config(), rows) == [0.0] * len(rows)
@@ -214,21 +215,28 @@ def _synthetic_sessions(cfg, b_true: float, slope: float, noise_sd: float, seed:
 def test_the_adaptation_profile_finds_a_known_learning_rate():
     """Eq. (S1)'s profile on synthetic sessions with a known rate: without noise the model is
     exact at the true rate (RSS 0 there, so the best rate is the truth, on the grid); with
-    noise of the logs' size (0.75 s residual sd) and their slope (3 s per Nm/rad) the 95 %
-    profile interval holds the truth and excludes a naive subject (over 40 other draws, seeds
-    10-29 at both rates, it held the truth in 36 and excluded 0 in all). The mismatch slope at
-    the best rate is the true one within 3 SE."""
+    noise of the logs' size (0.75 s residual sd) and their slope (3 s per Nm/rad), over 20
+    draws, the 95 % profile interval excludes a naive subject in all and holds the truth in
+    most (over 40 other draws, seeds 10-29 at both rates, 36), and the mismatch slope at the
+    best rate is the true one within 3 SE."""
     from wristsim.riglogs.sessions import adaptation_profile
 
     cfg = load_config()
     exact = adaptation_profile(cfg, _synthetic_sessions(cfg, 0.3, 3.0, 0.0, seed=1))
     assert exact["best_rate"] == 0.3
     assert exact["mismatch_slope"][exact["rates"].index(0.3)] == pytest.approx(3.0, rel=1e-9)
-    for b_true, seed in ((0.1, 2), (0.5, 3)):
-        p = adaptation_profile(cfg, _synthetic_sessions(cfg, b_true, 3.0, 0.75, seed=seed))
-        lo, hi = p["interval_95"]
-        assert lo <= b_true <= hi and lo > 0.0, (b_true, p["best_rate"], lo, hi)
-        i = p["rates"].index(p["best_rate"])
-        assert abs(p["mismatch_slope"][i] - 3.0) < 3 * p["mismatch_se"][i]
+    covered, slope_ok = 0, 0
+    for b_true in (0.1, 0.5):
+        for seed in range(2, 12):
+            p = adaptation_profile(cfg, _synthetic_sessions(cfg, b_true, 3.0, 0.75, seed=seed))
+            lo, hi = p["interval_95"]
+            assert lo > 0.0, (b_true, seed, lo, hi)              # a naive subject excluded
+            covered += lo <= b_true <= hi
+            i = p["rates"].index(p["best_rate"])
+            slope_ok += abs(p["mismatch_slope"][i] - 3.0) < 3 * p["mismatch_se"][i]
+    # 20 draws of an interval whose coverage is about 0.9-0.95 (the chi-square calibration is
+    # approximate): fewer than 15 would have a probability under 2 % at 0.9; fewer than 19
+    # slopes within 3 SE (99.7 % each), under 0.2 %
+    assert covered >= 15 and slope_ok >= 19, (covered, slope_ok)
     with pytest.raises(ValueError, match="needs movements"):
         adaptation_profile(cfg, [])

@@ -236,16 +236,23 @@ def logged_rows(root: Path, logs: Sequence[MovementLog]) -> list[dict]:
             for r, lg in zip(audited_rows(root, logs)[1], logs, strict=True)]
 
 
-def _profiles(rows: list[dict], with_generation: bool) -> dict[str, dict]:
-    """Eq. (S1)'s profile pooled and per subject (on the defaults' inner loop, eq. (A2))."""
+def _profiles(rows: list[dict], everything: list[dict], with_generation: bool
+              ) -> dict[str, dict]:
+    """Eq. (S1)'s profile pooled and per subject (on the defaults' inner loop, eq. (A2)), the
+    sessions made of every logged movement with known gains (``everything``), also those the
+    fit leaves out."""
     from wristsim.config import load_config
     from wristsim.riglogs.sessions import adaptation_profile
+    from wristsim.riglogs.timefit import gains_si
 
     cfg = load_config()
+    history = [r for r in everything if r.get("kind") == "movement" and gains_si(r) is not None]
     subjects = sorted({r["subject"] for r in rows})
-    return {"pooled": adaptation_profile(cfg, rows, with_generation=with_generation),
+    return {"pooled": adaptation_profile(cfg, rows, history=history,
+                                         with_generation=with_generation),
             **{s: adaptation_profile(cfg, [r for r in rows if r["subject"] == s],
-                                     with_generation=with_generation) for s in subjects}}
+                                     history=history, with_generation=with_generation)
+               for s in subjects}}
 
 
 def _print_profile(name: str, p: dict) -> None:
@@ -253,10 +260,12 @@ def _print_profile(name: str, p: dict) -> None:
     i = p["rates"].index(p["best_rate"])
     lo, hi = p["interval_95"]
     print(f"adaptation (eq. S1, retention 1), {name}: the logged T_total follows |s(K_y) - "
-          f"k_exp(b)| best at b = {p['best_rate']:.2f} (95 % profile interval {lo:.2f}-{hi:.2f}), "
+          f"k_exp(b)| best at b = {p['best_rate']:.2f} (95 % profile interval {lo:.2f}-{hi:.2f}"
+          f"{', and rates outside it' if p['disjoint'] else ''}), "
           f"{p['mismatch_slope'][i]:+.2f} ± {p['mismatch_se'][i]:.2f} s per Nm/rad of mismatch;"
-          f" deviance of a naive subject (b = 0) {p['deviance'][0]:.1f}, of K_y linear (eq. T1) "
-          f"{p['linear_K_y_deviance']:+.1f} (3.84: the 95 % threshold)")
+          f" profile deviance of a naive subject (b = 0) {p['deviance'][0]:.1f} (3.84: the 95 % "
+          f"threshold); eq. (T1), K_y linear, one parameter fewer: deviance "
+          f"{p['linear_K_y_deviance']:+.1f}, AIC(T1) - AIC(S1) {p['linear_K_y_deviance'] - 2:+.1f}")
 
 
 def cmd_logs_timefit(args: argparse.Namespace) -> int:
@@ -300,7 +309,7 @@ def cmd_logs_timefit(args: argparse.Namespace) -> int:
                     if args.controller == "all" or r.get("controller") in KEPT]
             logged_rob["benchmark"] = benchmark_contrast(kept, logged_rob["split"]["threshold"])
     if args.adaptation_profile or profile_figure is not None:
-        report["adaptation_profile"] = _profiles(rows, with_gen)
+        report["adaptation_profile"] = _profiles(rows, everything, with_gen)
         if profile_figure is not None:
             from wristsim.plots.timefit import plot_adaptation_profile
 
@@ -362,7 +371,8 @@ def register_logs_timefit(logs_sub: argparse._SubParsersAction) -> None:
     q.add_argument("--adaptation-profile", action="store_true",
                    help="also the profile over the learning rate b of a subject who pays for "
                         "the mismatch between the handler's stiffness and the one its session "
-                        "taught (eq. (A1); wristsim.riglogs.sessions)")
+                        "taught (eq. (A1); wristsim.riglogs.sessions), the handler's static "
+                        "stiffness that of the defaults' inner loop (eq. (A2))")
     q.add_argument("--profile-figure", metavar="FILE.png",
                    help="write the adaptation profile's deviance curves (implies "
                         "--adaptation-profile)")

@@ -14,8 +14,8 @@ The sessions, as the logs record them (rows with the keys of
   each starts naive (``k_0 = 0``): whether a subject's runs were made on one day, and in which
   order, the logs do not say;
 - its movements were made in ``(generation, individual)`` order (a benchmark session is
-  generation 0, its individuals numbered in order); rows without them (logs from elsewhere)
-  keep file order after those with them;
+  generation 0, its individuals numbered in order); rows lacking either (logs from elsewhere)
+  come after those with both, in path order;
 - a ``copy_of`` row is the byte-identical file of a member that survived into a later
   generation, not a movement made again: it takes its original's expectation and does not
   enter the history.
@@ -30,10 +30,13 @@ Eq. (T1) of :mod:`wristsim.riglogs.timefit` with the mismatch in place of ``K_y`
 ``T_i = b_m |s(K_{y,i}) - k_i(b)| + b_B B_{y,i} + b_g g_i + a_{c(i)} + e_i``,        (S1)
 
 is fitted at every ``b`` of a grid; the profile deviance ``D(b) = n ln(RSS(b) / min RSS)``
-(Gaussian errors; every ``b`` has the same number of columns) gives the best ``b`` and the
-95 % profile interval ``D(b) <= chi^2_{1, 0.95}`` (3.84). ``b = 0`` is a naive subject, the
-mismatch then ``s(K_y)``. The same deviance for eq. (T1) itself (``K_y`` linear) says whether
-the logs prefer the mechanism to a cost linear in ``K_y``.
+(Gaussian errors, the variance profiled out; every ``b`` has the same columns) gives the best
+``b`` and the 95 % profile interval ``D(b) <= chi^2_{1, 0.95}`` (3.84), the run of grid rates
+around the best one (the chi-square calibration is approximate: ``b = 0`` is a boundary and the
+mismatch has a kink). ``b = 0`` is a naive subject, the mismatch then ``s(K_y)``. The same
+deviance for eq. (T1) itself (``K_y`` linear) compares the mechanism with a cost linear in
+``K_y``; the two are not nested and (S1) has one parameter more (``b``), so that is a
+likelihood comparison (AIC adds 2 to (S1)'s side), not a test against 3.84.
 """
 
 from __future__ import annotations
@@ -97,37 +100,63 @@ def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[floa
 
 
 def adaptation_profile(cfg: Config, rows: Sequence[Mapping], rates: Sequence[float] = PROFILE_RATES,
-                       *, with_generation: bool = True) -> dict:
+                       *, history: Sequence[Mapping] | None = None,
+                       with_generation: bool = True) -> dict:
     """Eq. (S1) (the module docstring) on the already selected ``rows``' ``T_total`` at every
     learning rate in ``rates`` (retention 1); ``cfg`` gives the inner loop of eq. (A2).
+
+    ``history`` (default ``rows``) are the movements the sessions are made of: every movement a
+    subject made, also those the fit leaves out (e.g. stopped ones); it must hold ``rows``.
 
     Returns
     -------
     dict
         ``rates``; ``deviance`` ``D(b)`` per rate; ``mismatch_slope`` ``b_m`` [s per Nm/rad of
         mismatch] and ``mismatch_se`` per rate; ``best_rate``; ``interval_95`` (the smallest
-        and largest rate with ``D <= 3.84``); ``linear_K_y_deviance`` (eq. (T1) itself on the
-        same scale: negative if it fits better than the best rate); ``n``.
+        and largest rate of the run with ``D <= 3.84`` around the best); ``disjoint`` (other
+        rates, outside that run, also below 3.84); ``linear_K_y_deviance`` (eq. (T1) itself on
+        the same scale: negative if it fits better than the best rate); ``n`` (movements fitted).
+
+    Raises
+    ------
+    ValueError
+        No rows or rates, or a row not in ``history``.
     """
     if len(rows) == 0 or len(rates) == 0:
         raise ValueError("the profile needs movements and rates")
-    s = rendered_stiffness(cfg, [gains_si(r)[1] for r in rows])
-    rss, slope, se = [], [], []
+    history = rows if history is None else history
+    index = {str(h["path"]): i for i, h in enumerate(history)}
+    missing = [r["path"] for r in rows if str(r["path"]) not in index]
+    if missing:
+        raise ValueError(f"{missing[0]}: not in the sessions' history")
+    at = [index[str(r["path"])] for r in rows]
+    gains = [gains_si(r) for r in rows]
+    s = rendered_stiffness(cfg, [g[1] for g in gains])
+    rss, slope, se, n = [], [], [], set()
     for b in rates:
         cfg_b = cfg.with_overrides({"human.adaptation_rate": float(b),
                                     "human.adaptation_retention": 1.0})
-        k = np.asarray(logged_expected_stiffness(cfg_b, rows))
-        fit = fit_time([{**r, "K_y": float(m)} for r, m in zip(rows, np.abs(s - k), strict=True)],
+        k = np.asarray(logged_expected_stiffness(cfg_b, history))[at]
+        fit = fit_time([{**r, "B_y": g[0], "K_y": float(m)}
+                        for r, g, m in zip(rows, gains, np.abs(s - k), strict=True)],
                        with_generation=with_generation)
         rss.append(fit.residual_sd ** 2 * fit.dof)
         slope.append(fit.slopes["K_y"].estimate)
         se.append(fit.slopes["K_y"].se)
+        n.add(fit.n)
     linear = fit_time(rows, with_generation=with_generation)
-    n, best = len(rows), float(np.min(rss))
-    deviance = n * np.log(np.asarray(rss) / best)
-    inside = [float(b) for b, d in zip(rates, deviance, strict=True) if d <= chi2.ppf(0.95, 1)]
-    return {"n": n, "rates": [float(b) for b in rates], "deviance": deviance.tolist(),
-            "mismatch_slope": slope, "mismatch_se": se,
-            "best_rate": float(rates[int(np.argmin(rss))]),
-            "interval_95": [min(inside), max(inside)],
-            "linear_K_y_deviance": float(n * np.log(linear.residual_sd ** 2 * linear.dof / best))}
+    (n_fit,) = n | {linear.n}
+    best_i = int(np.argmin(rss))
+    deviance = n_fit * np.log(np.asarray(rss) / rss[best_i])
+    below = deviance <= chi2.ppf(0.95, 1)
+    lo = hi = best_i
+    while lo > 0 and below[lo - 1]:
+        lo -= 1
+    while hi < len(rates) - 1 and below[hi + 1]:
+        hi += 1
+    return {"n": n_fit, "rates": [float(b) for b in rates], "deviance": deviance.tolist(),
+            "mismatch_slope": slope, "mismatch_se": se, "best_rate": float(rates[best_i]),
+            "interval_95": [float(rates[lo]), float(rates[hi])],
+            "disjoint": bool(below.sum() > hi - lo + 1),
+            "linear_K_y_deviance": float(n_fit * np.log(linear.residual_sd ** 2 * linear.dof
+                                                        / rss[best_i]))}
