@@ -222,9 +222,17 @@ def test_the_adaptation_profile_finds_a_known_learning_rate():
     from wristsim.riglogs.sessions import adaptation_profile
 
     cfg = load_config()
-    exact = adaptation_profile(cfg, _synthetic_sessions(cfg, 0.3, 3.0, 0.0, seed=1))
+    rows = _synthetic_sessions(cfg, 0.3, 3.0, 0.0, seed=1)
+    exact = adaptation_profile(cfg, rows)
     assert exact["best_rate"] == 0.3
     assert exact["mismatch_slope"][exact["rates"].index(0.3)] == pytest.approx(3.0, rel=1e-9)
+    # a movement the fit leaves out (each session's first) still taught the next one: exact
+    # with the whole history, not without it
+    later = [r for r in rows if (r["generation"], r["individual"]) != (0, 0)]
+    i = exact["rates"].index(0.3)
+    assert adaptation_profile(cfg, later, history=rows)["mismatch_slope"][i] == pytest.approx(
+        3.0, rel=1e-9)
+    assert adaptation_profile(cfg, later)["mismatch_slope"][i] != pytest.approx(3.0, rel=1e-3)
     covered, slope_ok = 0, 0
     for b_true in (0.1, 0.5):
         for seed in range(2, 12):
