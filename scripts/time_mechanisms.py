@@ -47,7 +47,7 @@ from wristsim.cli.logs_common import read_folder
 from wristsim.cli.logs_timefit import logged_rows
 from wristsim.config import MODELS_DIR, load_config
 from wristsim.riglogs.predict import predict_gains
-from wristsim.riglogs.sessions import logged_expected_stiffness
+from wristsim.riglogs.sessions import logged_expected_stiffness, movements_made
 from wristsim.riglogs.timefit import fit_by_subject, fit_rows, fit_time, gains_si
 from wristsim.riglogs.timefit_robust import default_split, split_fit
 
@@ -176,8 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     root, logs = read_folder(args.dir, True)
     everything = logged_rows(root, logs)
     rows = fit_rows(everything)
-    # the sessions are every movement made, also those the fit leaves out
-    history = [r for r in everything if r.get("kind") == "movement" and gains_si(r) is not None]
+    history = movements_made(everything)      # the sessions, also what the fit leaves out
     if not rows:
         print(f"{args.dir}: no distinct optimization movement with known gains", file=sys.stderr)
         return 2

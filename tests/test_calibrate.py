@@ -12,6 +12,7 @@ mean times ``s_a``, so it must land within one tolerance of the truth.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -74,14 +75,20 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path, capsys):
         result.parameters["reaction_time"]["mean"], rel=1e-12)
 
 
-def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
-    _, pop, logs, _ = truth
+def _one_session(tmp_path, logs) -> Path:
+    """``logs`` written as one subject's benchmark session, movements 0, 1, ... in order."""
     root = tmp_path / "logs"
     root.mkdir()
-    for i, log in enumerate(logs[:2]):
+    for i, log in enumerate(logs):
         meta = {**log.metadata, "subject": "S0", "mode": "fixed", "generation": "0",
                 "individual": str(i)}
         write_movement_log(root / f"m{i}.csv", type(log)(**{**log.__dict__, "metadata": meta}))
+    return root
+
+
+def test_predict_averages_the_simulated_subjects(truth, tmp_path, capsys):
+    _, pop, logs, _ = truth
+    root = _one_session(tmp_path, logs[:2])
     assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
                  "--config", str(PRESET), "--json", "--out", str(tmp_path / "p.png")]) == 0
     captured = capsys.readouterr()
@@ -103,12 +110,7 @@ def test_predict_gives_an_adapting_subject_its_sessions_history(truth, tmp_path,
     from wristsim.sim.adaptation import rendered_stiffness
 
     _, pop, logs, _ = truth
-    root = tmp_path / "logs"
-    root.mkdir()
-    for i, log in enumerate(logs[:2]):
-        meta = {**log.metadata, "subject": "S0", "mode": "fixed", "generation": "0",
-                "individual": str(i)}
-        write_movement_log(root / f"m{i}.csv", type(log)(**{**log.__dict__, "metadata": meta}))
+    root = _one_session(tmp_path, logs[:2])
     b = 0.5
     assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
                  "--config", str(PRESET), "--set", f"human.adaptation_rate={b}", "--json",

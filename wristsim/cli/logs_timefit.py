@@ -242,11 +242,10 @@ def _profiles(rows: list[dict], everything: list[dict], with_generation: bool
     sessions made of every logged movement with known gains (``everything``), also those the
     fit leaves out."""
     from wristsim.config import load_config
-    from wristsim.riglogs.sessions import adaptation_profile
-    from wristsim.riglogs.timefit import gains_si
+    from wristsim.riglogs.sessions import adaptation_profile, movements_made
 
     cfg = load_config()
-    history = [r for r in everything if r.get("kind") == "movement" and gains_si(r) is not None]
+    history = movements_made(everything)
     subjects = sorted({r["subject"] for r in rows})
     return {"pooled": adaptation_profile(cfg, rows, history=history,
                                          with_generation=with_generation),

@@ -50,7 +50,7 @@ from wristsim.config import Config
 from wristsim.riglogs.timefit import fit_time, gains_si
 from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
 
-__all__ = ["PROFILE_RATES", "adaptation_profile", "logged_expected_stiffness"]
+__all__ = ["PROFILE_RATES", "adaptation_profile", "logged_expected_stiffness", "movements_made"]
 
 #: The learning rates ``b`` of eq. (S1)'s profile: 0 to 1 in steps of 0.01.
 PROFILE_RATES: tuple[float, ...] = tuple(round(0.01 * i, 2) for i in range(101))
@@ -60,6 +60,12 @@ def _order(row: Mapping) -> tuple:
     g, i = row.get("generation"), row.get("individual")
     known = g is not None and i is not None
     return (not known, int(g) if known else 0, int(i) if known else 0, str(row["path"]))
+
+
+def movements_made(rows: Sequence[Mapping]) -> list[Mapping]:
+    """The rows the sessions are made of: every logged movement with known gains, also those
+    a fit leaves out (stopped ones, copies: each takes its original's expectation)."""
+    return [r for r in rows if r.get("kind") == "movement" and gains_si(r) is not None]
 
 
 def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[float]:
