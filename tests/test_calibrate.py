@@ -20,13 +20,14 @@ from conftest import HEALTHY_FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
+from wristsim.riglogs.benchmark_task import SETTLE, measure_task
 from wristsim.riglogs.calibrate import (
-    SETTLE,
+    _percentile_of_logged,
     calibrate,
     logged_cis,
-    measure_task,
     write_population,
 )
+from wristsim.riglogs.spread import variance_components
 from wristsim.riglogs.synthetic import simulate_logs
 from wristsim.riglogs.writer import write_movement_log
 from wristsim.sim.populations import load_population, sample_subjects
@@ -232,3 +233,37 @@ def test_under_drawn_targets_the_targets_carry_the_scatter(truth, tmp_path):
                       max_iterations=1)
     assert fixed.parameters["aim_scatter"]["value"] > 0       # fixed targets: the aim scatters
     assert "target_spread" not in fixed.task
+
+
+def test_the_spreads_are_variance_components_and_the_check_like_for_like(truth):
+    """By default each simulated subject makes as many movements as a logged one (3 here); the
+    population's between-subject spreads are eq. (V1)'s of the measured reaction, planned
+    duration and hold amplitude (times their scales, above the floors), not the sds of the
+    subject means, which carry the movements' scatter once more."""
+    from wristsim.riglogs.benchmark_task import planned_durations
+
+    cfg, _, logs, who = truth
+    result = calibrate(cfg, logs, who, n_subjects=4, seed=1, max_iterations=1)
+    assert result.movements_per_subject == 3
+    m, sc, p = measure_task(logs, who), result.scales, result.parameters
+    assert p["reaction_time"]["sd"] == pytest.approx(
+        max(sc["s_h"] * variance_components(m.reaction, m.subject).between, 0.005), rel=1e-12)
+    assert p["movement_duration"]["gsd"] == pytest.approx(max(np.exp(
+        sc["s_h"] * variance_components(np.log(planned_durations(m)), m.subject).between),
+        1.02), rel=1e-12)
+    assert p["aim_gain"]["gsd"] == pytest.approx(max(np.exp(
+        sc["s_g"] * variance_components(np.log(m.flexion - m.extension), m.subject).between),
+        1.01), rel=1e-12)
+    for name in ("tau_rms", "T_total"):
+        assert 0.0 <= result.compare[name]["logged_sd_subjects_percentile"] <= 1.0
+
+
+def test_the_logged_spread_is_placed_among_as_many_simulated_subjects():
+    """Simulated subject means 0, 0, 10, 10 and two logged subjects: of the six pairs, two
+    have an sd of 0 and four of 7.07, so a logged sd of 1 sits at the 1/3 quantile (2000 draws,
+    4 binomial standard errors)."""
+    sim = np.repeat([0.0, 0.0, 10.0, 10.0], 3)
+    who = np.repeat(np.arange(4), 3).astype(str)
+    share = _percentile_of_logged(sim, who, 1.0, 2, np.random.default_rng(3))
+    assert share == pytest.approx(1 / 3, abs=4 * np.sqrt(2 / 9 / 2000))
+    assert _percentile_of_logged(sim, who, 8.0, 2, np.random.default_rng(3)) == 1.0

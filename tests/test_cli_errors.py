@@ -209,6 +209,7 @@ def test_every_float_option_is_finite_and_every_seed_nonnegative():
     (["calibrate", "empty", "--out", "x/deep/p.toml"], "no readable *.csv logs"),
     (["calibrate", "missing", "--out", "x/deep/p.toml"], "not a folder"),
     (["calibrate", "empty", "--out", "x/deep/p.toml", "--subjects", "1"], "--subjects"),
+    (["calibrate", "empty", "--out", "x/deep/p.toml", "--movements", "1"], "--movements"),
     (["calibrate", "empty", "--out", "x/deep/p.toml", "--base", "martians"], "martians"),
     (["calibrate", "empty", "--out", "x/deep/p.toml", "--benchmark-movements", "7:3"],
      "FIRST <= LAST"),

@@ -150,7 +150,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     out = check_out_file(args.out, (".toml",))
-    if args.subjects < 2 or args.movements < 2:
+    if args.subjects < 2 or (args.movements is not None and args.movements < 2):
         raise UsageError("--subjects and --movements must be >= 2")
     check_population(args.base)
     window = benchmark_window(args.benchmark_movements)
@@ -166,7 +166,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     write_population(out, result, name=out.stem,
                      provenance=f"calibrated on {len(bench)} benchmark movements of "
                                 f"{len(set(who))} subjects")
-    from wristsim.riglogs.calibrate import measure_task
+    from wristsim.riglogs.benchmark_task import measure_task
 
     m = measure_task(bench, who)
 
@@ -180,6 +180,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
                          "dwell_flexion")}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
+              "simulated_movements_per_subject": result.movements_per_subject,
               "task_measured": task,
               "scales": result.scales, "task_calibrated": result.task,
               "within_subject": result.within.__dict__,
@@ -193,7 +194,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                   f"(95 % CI {c['logged_ci'][0]:.4f}..{c['logged_ci'][1]:.4f}: "
                   f"{'inside' if c['mean_in_ci'] else 'OUTSIDE'}); sd over movements "
                   f"{c['sim_sd_movements']:.4f} vs {c['logged_sd_movements']:.4f}, over subjects "
-                  f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f}")
+                  f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f} (the logged at "
+                  f"the {100 * c['logged_sd_subjects_percentile']:.0f}th percentile of the "
+                  f"simulated sds of {len(set(who))} subject means)")
         print("task targets calibrated with: " + ", ".join(
             f"task.{k} = {v:.4f} rad" for k, v in result.task.items()))
         print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")
@@ -313,8 +316,9 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
                    help=population_help("population whose body parameters are kept "
                                         "(default healthy)"))
     p.add_argument("--subjects", type=int, default=50, help="simulated subjects (>= 2)")
-    p.add_argument("--movements", type=int, default=5,
-                   help="simulated movements per subject (>= 2)")
+    p.add_argument("--movements", type=int, default=None,
+                   help="simulated movements per subject (>= 2; default: as many as a logged "
+                        "subject made, the median)")
     p.add_argument("--seed", type=seed_int, default=0,
                    help="seed of subjects and noise (integer >= 0)")
     p.add_argument("--benchmark-movements", metavar="FIRST:LAST",

@@ -1,40 +1,24 @@
 """A subject population that moves like the logged subjects at the fixed-gain benchmark.
 
-Task measured from the logs (:func:`measure_task`, per benchmark movement)
------------------------------------------------------------------------
-- flexion plateau: median angle within 0.05 rad of the movement's largest angle;
-- extension plateau: median angle over the last 0.5 s (the file ends in the extension hold);
-- reaction: time from the file's start (target onset) to 10 % of the flexion rise;
-- rise time: 10 % to 90 % of the flexion rise;
-- extension hold: the file's end minus the arrival at the extension plateau (the first angle
-  within :data:`SETTLE` of it after the flexion plateau is left, i.e. the first angle 0.02 rad
-  below the peak after it). If the marker enters the band as the hand arrives, this is the
-  game's hold by the log's own clock;
-- flexion dwell: the time from the arrival at the flexion plateau (within :data:`SETTLE`) until
-  it is left: the hold plus the reaction to the extension target, so ``dwell - hold`` checks the
-  hold against the measured reaction.
-
-On the paper's benchmark the extension hold is 1.345 s (median, p10-p90 1.25-1.77 s) and the
-flexion dwell 1.54 s, 0.19 s longer (the hand starts to leave before the 0.02 rad mark is
-passed, so the difference is less than the 0.32 s reaction). The paper says the target moves
-after 2 s; by the log's clock the hold is about 1.35 s, and a 2 s hold is contradicted by the
-files themselves: in 11 of the 30 benchmark movements the file ends less than 2 s after the
-hand has left the flexion plateau, and it can hardly have entered the extension band before.
+The task quantities are measured by :mod:`wristsim.riglogs.benchmark_task`.
 
 Calibration (:func:`calibrate`)
 -------------------------------
 Only the fixed-gain benchmark movements are used; nothing of the optimization logs. The
 population starts from a base population (``healthy``) for the body (hand, wrist, grip,
-co-contraction, torque, noise) and sets, from the measurements above:
+co-contraction, torque, noise) and sets, from those measurements:
 
 - the task's targets (the game shows everyone the same; ``task.target_flexion``,
   ``task.target_extension``): ``s_a`` x the mean plateaus;
 - the timing: reaction time normal (mean ``s_t`` x the mean reaction), movement duration
   lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.6 of the
   duration for the mean plateau's amplitude, matches the logged rise), each with the
-  between-subject spread of the subject means times ``s_h``;
-- where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject
-  geometric sd of the mean hold amplitude (flexion minus extension plateau) times ``s_g``;
+  between-subject sd times ``s_h``;
+- where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject sd
+  of the log hold amplitude (flexion minus extension plateau) times ``s_g``;
+- a between-subject sd is eq. (V1)'s (:mod:`wristsim.riglogs.spread`): the sd of the subject
+  means less the share their own movements' scatter gives them (the simulated subjects'
+  movements scatter again, so the means' sd would count it twice);
 - the movement-to-movement scatter, the same for every subject (pooled within-subject sds of
   the logs): ``aim_scatter`` = ``s_v s_a`` x the plateaus' sd (the logged subjects hold
   anywhere in a wide band, and ``tau_rms`` follows the flexion plateau: r = 0.87 on the
@@ -47,11 +31,15 @@ per iteration, the same random numbers in every iteration): ``s_a`` and ``s_t`` 
 simulated means of ``tau_rms`` and ``T_total`` fall in the middle half of the logged 95 % CIs
 (percentile bootstrap over the benchmark movements from a seeded generator,
 :func:`logged_cis`; the check is that they are inside; the middle half makes the result
-independent of the path the iteration took), the four
-spread scales until the simulated sds over movements and of the subject means lie within a
-factor of 1.5 of the logged ones (each moves by the ratio of logged to simulated sd while it is
-outside). The result reports all of them; a scale far from 1 marks a part of the model the logs
-do not support as measured.
+independent of the path the iteration took), the four spread scales until the simulated
+sds over movements and of the subject means lie within a factor of 1.5 of the logged ones
+(each moves by the ratio of logged to simulated sd while it is outside). Each simulated
+subject makes as many movements as a logged one, so both sds of the means carry the same
+share of the movements' scatter. The result reports all of them, and where in the sampling
+distribution of the simulated sd of as many subject means as were logged the logged one lies
+(with three subjects that sd is uncertain by a factor of about 3 either way; the 1.5 is the
+check, the percentile says how surprising a miss is). A scale far from 1 marks a part of the
+model the logs do not support as measured.
 
 With ``human.adaptation_rate > 0`` each simulated subject's movements are one session: the
 ``m``-th expects the stiffness :func:`wristsim.sim.adaptation.expected_stiffness` gives after ``m``
@@ -65,7 +53,6 @@ torque at its start is zero. ``s_a`` and ``s_t`` absorb that difference.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,96 +61,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristsim.config import Config
+from wristsim.riglogs.benchmark_task import (
+    TaskMeasurement,
+    WithinSubject,
+    logged_movements_per_subject,
+    measure_task,
+    planned_durations,
+    within_subject,
+)
 from wristsim.riglogs.format import MovementLog
+from wristsim.riglogs.spread import variance_components
 from wristsim.sim.adaptation import expected_stiffness
-from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
 from wristsim.sim.populations import load_population, sample_subjects
 from wristsim.sim.subjects import Subjects
 from wristsim.table1 import bootstrap_mean_ci
 
-__all__ = [
-    "MIN_JERK_RISE_FRACTION",
-    "SCALES",
-    "SETTLE",
-    "CalibrationResult",
-    "TaskMeasurement",
-    "WithinSubject",
-    "calibrate",
-    "logged_cis",
-    "measure_task",
-    "write_population",
-]
+__all__ = ["SCALES", "CalibrationResult", "calibrate", "logged_cis", "write_population"]
 
 FloatArray = NDArray[np.float64]
-
-#: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration.
-MIN_JERK_RISE_FRACTION: float = 0.6
-#: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
-#: tremor, about 0.01 rad peak to peak in the logs).
-SETTLE: float = 0.02
-
-
-@dataclass(frozen=True)
-class TaskMeasurement:
-    """Per-movement task quantities of benchmark logs (arrays aligned with ``subject``)."""
-
-    subject: NDArray[np.str_]
-    flexion: FloatArray
-    extension: FloatArray
-    reaction: FloatArray
-    rise: FloatArray
-    hold_extension: FloatArray
-    dwell_flexion: FloatArray
-    tau_rms: FloatArray
-    T_total: FloatArray
-
-    def by_subject(self, name: str) -> tuple[FloatArray, FloatArray]:
-        """Between-subject sd of the subject means and pooled within-subject sd of ``name``."""
-        x = getattr(self, name)
-        subs = sorted(set(self.subject))
-        means = np.array([x[self.subject == s].mean() for s in subs])
-        within = np.sqrt(np.mean([x[self.subject == s].var(ddof=1) for s in subs
-                                  if np.sum(self.subject == s) > 1]))
-        between = means.std(ddof=1) if len(subs) > 1 else 0.0
-        return float(between), float(within)
-
-
-def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
-    """Measure the task quantities of each movement (module docstring), in rad and s."""
-    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "hold_extension",
-                           "dwell_flexion", "tau_rms", "T_total")}
-    for log in logs:
-        t, q = log.t, log.q
-        peak = q.max()
-        out["flexion"].append(float(np.median(q[q > peak - 0.05])))
-        out["extension"].append(float(np.median(q[t >= t[-1] - 0.5])))
-        q0 = q[0]
-        amp = peak - q0
-        t10 = t[np.argmax(q > q0 + 0.1 * amp)]
-        t90 = t[np.argmax(q > q0 + 0.9 * amp)]
-        out["reaction"].append(float(t10 - t[0]))
-        out["rise"].append(float(t90 - t10))
-        i_peak = int(np.argmax(q))
-        left = np.flatnonzero((t > t[i_peak]) & (q < peak - 0.02))
-        t_left = t[left[0]] if left.size else t[-1]
-        at_ext = np.flatnonzero((t > t_left) & (np.abs(q - out["extension"][-1]) <= SETTLE))
-        out["hold_extension"].append(float(t[-1] - t[at_ext[0]]) if at_ext.size else math.nan)
-        at_flex = np.flatnonzero(np.abs(q - out["flexion"][-1]) <= SETTLE)
-        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]))
-        out["tau_rms"].append(log.tau_rms)
-        out["T_total"].append(log.T_total)
-    return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
-
-
-@dataclass(frozen=True)
-class WithinSubject:
-    """Movement-to-movement scatter about a subject's own values, measured on the logs
-    (pooled within-subject sds)."""
-
-    aim_sd: float              # rad, of the hold plateaus (flexion and extension pooled)
-    reaction_sd: float         # s
-    duration_log_sd: float     # -, of log(movement duration)
-
 
 @dataclass
 class CalibrationResult:
@@ -179,12 +94,13 @@ class CalibrationResult:
     passed: bool = False
     iterations: int = 0
     base: str = "healthy"
+    movements_per_subject: int = 0      # of the simulated benchmark
 
 
-def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float]:
-    subs = sorted(set(who.tolist()))
-    means = np.array([x[who == s].mean() for s in subs])
-    return float(x.std(ddof=1)), float(means.std(ddof=1)) if len(subs) > 1 else 0.0
+def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float, float]:
+    """sd over movements, sd of the subject means and eq. (V1)'s between-subject sd."""
+    v = variance_components(x, who)
+    return float(x.std(ddof=1)), v.sd_of_means, v.between
 
 
 def logged_cis(m: TaskMeasurement, rng: np.random.Generator, n_boot: int = 4000
@@ -199,20 +115,34 @@ def logged_cis(m: TaskMeasurement, rng: np.random.Generator, n_boot: int = 4000
     return out
 
 
+def _percentile_of_logged(sim: FloatArray, who: NDArray, logged_sd: float, n_logged: int,
+                          rng: np.random.Generator, n_draws: int = 2000) -> float:
+    """Share of the simulated sds of ``n_logged`` subject means (subjects drawn without
+    replacement) at or below the logged one."""
+    subs = sorted(set(who.tolist()))
+    means = np.array([sim[who == s].mean() for s in subs])
+    pick = rng.random((n_draws, len(means))).argsort(axis=1)[:, :n_logged]
+    return float(np.mean(means[pick].std(axis=1, ddof=1) <= logged_sd))
+
+
 def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArray,
-             cis: dict[str, list[float]]) -> dict:
+             cis: dict[str, list[float]], rng: np.random.Generator) -> dict:
     out = {}
+    n_logged = len(set(logged.subject.tolist()))
     for name, sim in (("tau_rms", tau), ("T_total", T)):
         x = getattr(logged, name)
         lo, hi = cis[name]
-        mv_log, sb_log = _spreads(x, logged.subject)
-        mv_sim, sb_sim = _spreads(sim, who)
+        mv_log, sb_log, vb_log = _spreads(x, logged.subject)
+        mv_sim, sb_sim, vb_sim = _spreads(sim, who)
         out[name] = {"logged_mean": float(x.mean()),
                      "logged_ci": [lo, hi],
                      "sim_mean": float(sim.mean()),
                      "mean_in_ci": bool(lo <= sim.mean() <= hi),
                      "logged_sd_movements": mv_log, "sim_sd_movements": mv_sim,
                      "logged_sd_subjects": sb_log, "sim_sd_subjects": sb_sim,
+                     "logged_sd_subjects_percentile": _percentile_of_logged(
+                         sim, who, sb_log, n_logged, rng),
+                     "logged_sd_between": vb_log, "sim_sd_between": vb_sim,
                      "sd_movements_within_1.5x": bool(1 / 1.5 <= mv_sim / mv_log <= 1.5),
                      "sd_subjects_within_1.5x": bool(sb_log > 0 and 1 / 1.5 <= sb_sim / sb_log
                                                      <= 1.5)}
@@ -227,26 +157,12 @@ def _compare(logged: TaskMeasurement, tau: FloatArray, T: FloatArray, who: NDArr
 SCALES = ("s_a", "s_t", "s_v", "s_w", "s_g", "s_h")
 
 
-def _log_sd_between(x: FloatArray, who: NDArray) -> float:
-    subs = sorted(set(who.tolist()))
-    if len(subs) < 2:
-        raise ValueError("a between-subject spread needs benchmark movements of >= 2 subjects")
-    return float(np.std([np.log(x[who == s]).mean() for s in subs], ddof=1))
-
-
 #: The population fields calibrate sets from the logs; every other one comes from the base
 #: (the body, and the human model's optional mechanisms such as the impedance adaptation).
 #: (``reaction_time`` and ``movement_duration`` are overwritten in place: the file's order of
 #: parameters, which the subjects' draws follow, stays the base's.)
 FROM_THE_LOGS = frozenset({"aim_gain", "aim_scatter", "reaction_scatter", "duration_scatter",
                            "expected_stiffness"})
-
-
-def _durations(m: TaskMeasurement) -> FloatArray:
-    """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
-    duration whose 10-90 % rise is the logged one, scaled by eq. (H2) of wristsim.sim.human."""
-    amp = float(m.flexion.mean() - m.extension.mean())
-    return m.rise / MIN_JERK_RISE_FRACTION / (amp / REFERENCE_AMPLITUDE) ** DURATION_EXPONENT
 
 
 def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
@@ -266,19 +182,20 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
             t.update(mean=dist.loc, sd=dist.scale)
         t["bounds"] = [dist.lo, dist.hi]
         tables[name] = t
-    r_between, _ = m.by_subject("reaction")
+    r_between = m.by_subject("reaction").between
     r_mean = sc["s_t"] * float(m.reaction.mean())
     r_sd = max(sc["s_h"] * r_between, 0.005)
     tables["reaction_time"] = {"distribution": "normal", "mean": r_mean, "sd": r_sd,
                                "bounds": [max(0.0, r_mean - 4 * r_sd), min(2.0, r_mean + 4 * r_sd)]}
-    duration = _durations(m)
+    duration = planned_durations(m)
     d_med = sc["s_t"] * float(np.exp(np.mean(np.log(duration))))
-    gsd = max(float(np.exp(sc["s_h"] * _log_sd_between(duration, m.subject))), 1.02)
+    d_between = variance_components(np.log(duration), m.subject).between
+    gsd = max(float(np.exp(sc["s_h"] * d_between)), 1.02)
     tables["movement_duration"] = {"distribution": "lognormal", "median": d_med, "gsd": gsd,
                                    "bounds": [max(0.05, d_med / gsd**4), min(5.0, d_med * gsd**4)]}
     # between subjects: where each one habitually stops, from its mean hold amplitude
-    amp = m.flexion - m.extension
-    g_gsd = max(float(np.exp(sc["s_g"] * _log_sd_between(amp, m.subject))), 1.01)
+    amp_between = variance_components(np.log(m.flexion - m.extension), m.subject).between
+    g_gsd = max(float(np.exp(sc["s_g"] * amp_between)), 1.01)
     tables["aim_gain"] = {"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
                           "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]}
     # within subjects, per movement: the same for every subject (pooled over the logged ones);
@@ -290,19 +207,6 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
     tables["duration_scatter"] = {"distribution": "constant",
                                   "value": min(1.5, sc["s_w"] * within.duration_log_sd)}
     return tables
-
-
-def _within(m: TaskMeasurement) -> WithinSubject:
-    subs = [s for s in sorted(set(m.subject)) if np.sum(m.subject == s) > 1]
-    if not subs:
-        raise ValueError("a within-subject spread needs >= 2 benchmark movements of a subject")
-    _, w_f = m.by_subject("flexion")
-    _, w_e = m.by_subject("extension")
-    _, w_r = m.by_subject("reaction")
-    logd = np.log(_durations(m))
-    w_d = np.sqrt(np.mean([logd[m.subject == s].var(ddof=1) for s in subs]))
-    return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
-                         reaction_sd=float(w_r), duration_log_sd=float(w_d))
 
 
 def write_population(path: str | Path, result: CalibrationResult, *, name: str,
@@ -372,7 +276,7 @@ def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMea
 
 
 def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str], *,
-              base: str = "healthy", n_subjects: int = 50, n_movements: int = 5,
+              base: str = "healthy", n_subjects: int = 50, n_movements: int | None = None,
               max_iterations: int = 8, seed: int = 0, tmp_dir: str | Path | None = None,
               rng: np.random.Generator | None = None, n_boot: int = 4000,
               progress: Callable[[str], None] | None = None) -> CalibrationResult:
@@ -388,15 +292,18 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     base : str
         Population whose body parameters are kept.
     n_subjects, n_movements : int
-        Simulated benchmark: subjects x movements each.
+        Simulated benchmark: subjects x movements each (default ``n_movements``: the logged
+        subjects' median count, so that the subject means scatter by the within-subject sd
+        over the same ``sqrt(n)`` as the logged ones: the spread check is like for like).
     max_iterations : int
     seed : int
         Seed of the subject draws and the simulation noise (the same in every iteration).
     tmp_dir : path, optional
         Where the intermediate population files go (default: a temporary folder).
     rng : numpy.random.Generator, optional
-        Draws the bootstrap of the logged means' 95 % CIs (:func:`logged_cis`, once; default
-        ``numpy.random.default_rng(seed)``).
+        Draws the bootstrap of the logged means' 95 % CIs (:func:`logged_cis`, once), then the
+        simulated subjects whose sds of means the logged ones are placed among (each
+        iteration; default ``numpy.random.default_rng(seed)``).
     n_boot : int
         Bootstrap resamples of those CIs.
     progress : callable, optional
@@ -405,8 +312,11 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     import tempfile
 
     m = measure_task(logs, subjects)
-    within = _within(m)
-    cis = logged_cis(m, rng if rng is not None else np.random.default_rng(seed), n_boot)
+    within = within_subject(m)
+    if n_movements is None:
+        n_movements = logged_movements_per_subject(m)
+    rng = rng if rng is not None else np.random.default_rng(seed)
+    cis = logged_cis(m, rng, n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
     drawn = cfg.task.target_spread > 0
     result = None
@@ -424,11 +334,12 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
             tables = _population_tables(base, m, within, sc, drawn)
             result = CalibrationResult(parameters=tables,
                                        task=task, within=within, scales=dict(sc),
-                                       iterations=it, base=base)
+                                       iterations=it, base=base,
+                                       movements_per_subject=n_movements)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
             tau, T = _simulate(cfg, path, task, n_subjects, n_movements, seed)
-            result.compare = c = _compare(m, tau, T, who, cis)
+            result.compare = c = _compare(m, tau, T, who, cis, rng)
             if progress is not None:
                 progress(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
                          + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "

@@ -1,0 +1,125 @@
+"""The task quantities of fixed-gain benchmark movements, measured on their logs.
+
+Task measured from the logs (:func:`measure_task`, per benchmark movement)
+-----------------------------------------------------------------------
+- flexion plateau: median angle within 0.05 rad of the movement's largest angle;
+- extension plateau: median angle over the last 0.5 s (the file ends in the extension hold);
+- reaction: time from the file's start (target onset) to 10 % of the flexion rise;
+- rise time: 10 % to 90 % of the flexion rise;
+- extension hold: the file's end minus the arrival at the extension plateau (the first angle
+  within :data:`SETTLE` of it after the flexion plateau is left, i.e. the first angle 0.02 rad
+  below the peak after it). If the marker enters the band as the hand arrives, this is the
+  game's hold by the log's own clock;
+- flexion dwell: the time from the arrival at the flexion plateau (within :data:`SETTLE`) until
+  it is left: the hold plus the reaction to the extension target, so ``dwell - hold`` checks the
+  hold against the measured reaction.
+
+On the paper's benchmark the extension hold is 1.345 s (median, p10-p90 1.25-1.77 s) and the
+flexion dwell 1.54 s, 0.19 s longer (the hand starts to leave before the 0.02 rad mark is
+passed, so the difference is less than the 0.32 s reaction). The paper says the target moves
+after 2 s; by the log's clock the hold is about 1.35 s, and a 2 s hold is contradicted by the
+files themselves: in 11 of the 30 benchmark movements the file ends less than 2 s after the
+hand has left the flexion plateau, and it can hardly have entered the extension band before.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wristsim.riglogs.format import MovementLog
+from wristsim.riglogs.spread import Spread, variance_components
+from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
+
+__all__ = ["MIN_JERK_RISE_FRACTION", "SETTLE", "TaskMeasurement", "WithinSubject",
+           "logged_movements_per_subject", "measure_task", "planned_durations",
+           "within_subject"]
+
+FloatArray = NDArray[np.float64]
+
+#: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration.
+MIN_JERK_RISE_FRACTION: float = 0.6
+#: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
+#: tremor, about 0.01 rad peak to peak in the logs).
+SETTLE: float = 0.02
+
+
+@dataclass(frozen=True)
+class TaskMeasurement:
+    """Per-movement task quantities of benchmark logs (arrays aligned with ``subject``)."""
+
+    subject: NDArray[np.str_]
+    flexion: FloatArray
+    extension: FloatArray
+    reaction: FloatArray
+    rise: FloatArray
+    hold_extension: FloatArray
+    dwell_flexion: FloatArray
+    tau_rms: FloatArray
+    T_total: FloatArray
+
+    def by_subject(self, name: str) -> Spread:
+        """Between- and within-subject sds of ``name``, eq. (V1) of
+        :mod:`wristsim.riglogs.spread`."""
+        return variance_components(getattr(self, name), self.subject)
+
+
+def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
+    """Measure the task quantities of each movement (module docstring), in rad and s."""
+    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "hold_extension",
+                           "dwell_flexion", "tau_rms", "T_total")}
+    for log in logs:
+        t, q = log.t, log.q
+        peak = q.max()
+        out["flexion"].append(float(np.median(q[q > peak - 0.05])))
+        out["extension"].append(float(np.median(q[t >= t[-1] - 0.5])))
+        q0 = q[0]
+        amp = peak - q0
+        t10 = t[np.argmax(q > q0 + 0.1 * amp)]
+        t90 = t[np.argmax(q > q0 + 0.9 * amp)]
+        out["reaction"].append(float(t10 - t[0]))
+        out["rise"].append(float(t90 - t10))
+        i_peak = int(np.argmax(q))
+        left = np.flatnonzero((t > t[i_peak]) & (q < peak - 0.02))
+        t_left = t[left[0]] if left.size else t[-1]
+        at_ext = np.flatnonzero((t > t_left) & (np.abs(q - out["extension"][-1]) <= SETTLE))
+        out["hold_extension"].append(float(t[-1] - t[at_ext[0]]) if at_ext.size else math.nan)
+        at_flex = np.flatnonzero(np.abs(q - out["flexion"][-1]) <= SETTLE)
+        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]))
+        out["tau_rms"].append(log.tau_rms)
+        out["T_total"].append(log.T_total)
+    return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
+
+
+@dataclass(frozen=True)
+class WithinSubject:
+    """Movement-to-movement scatter about a subject's own values, measured on the logs
+    (pooled within-subject sds)."""
+
+    aim_sd: float              # rad, of the hold plateaus (flexion and extension pooled)
+    reaction_sd: float         # s
+    duration_log_sd: float     # -, of log(movement duration)
+
+
+def planned_durations(m: TaskMeasurement) -> FloatArray:
+    """Each movement's planned duration for the reference amplitude [s]: the minimum-jerk
+    duration whose 10-90 % rise is the logged one, scaled by eq. (H2) of wristsim.sim.human."""
+    amp = float(m.flexion.mean() - m.extension.mean())
+    return m.rise / MIN_JERK_RISE_FRACTION / (amp / REFERENCE_AMPLITUDE) ** DURATION_EXPONENT
+
+
+def within_subject(m: TaskMeasurement) -> WithinSubject:
+    w_f, w_e = m.by_subject("flexion").within, m.by_subject("extension").within
+    w_d = variance_components(np.log(planned_durations(m)), m.subject).within
+    return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
+                         reaction_sd=m.by_subject("reaction").within, duration_log_sd=w_d)
+
+
+def logged_movements_per_subject(m: TaskMeasurement) -> int:
+    """The median number of benchmark movements of a logged subject."""
+    _, counts = np.unique(m.subject, return_counts=True)
+    return round(float(np.median(counts)))
