@@ -4,7 +4,8 @@ logged subjects' did? One run prints, per mechanism setting, the fixed-effects s
 logged optimization movements' gains, pooled and per subject, beside the logged ones.
 
 Run: ``python scripts/time_mechanisms.py LOGDIR [--subjects 5] [--grid [NAME]] [--only TEXT]
-[--by-range] [--pairs N] [--adaptation-rate [SUBJECT=]B] [--figure F.png] [--json]``
+[--by-range] [--pairs N] [--adaptation-rate [SUBJECT=]B] [--figure F.png] [--json]
+[--write-base FILE.toml]``
 (LOGDIR: the rig's movement logs, e.g. the paper's slider-game folder).
 A cheap evaluation: ``--subjects`` simulated subjects per gain pair (confirm a choice with a
 full ``wristsim predict``); ``--only`` runs the setting whose label is the text, if one is,
@@ -30,6 +31,8 @@ simulated with the expectation its own session's earlier movements give (each op
 run a session, starting naive); ``--adaptation-rate SUBJECT=B`` sets one logged subject's
 (e.g. the rate its own times give, ``wristsim logs timefit --adaptation-profile``).
 With ``--figure`` (and ``--by-range``) a figure of every setting's slopes on the logged CIs.
+With ``--write-base FILE.toml`` (and ``--only`` naming one setting) the setting's population
+is written for ``wristsim calibrate --base FILE.toml`` under the game's task.
 """
 
 from __future__ import annotations
@@ -160,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure", metavar="FILE.png",
                     help="with --by-range: each setting's slopes against the logged CIs, pooled "
                          "and over the range both modes cover")
+    ap.add_argument("--write-base", metavar="FILE.toml",
+                    help="write the one setting --only names as a base population for "
+                         "`wristsim calibrate --base` (the shipped population with the "
+                         "setting's constants), and stop")
     args = ap.parse_args(argv)
     if args.figure is not None and (not args.by_range or not args.figure.endswith(".png")):
         ap.error("--figure needs --by-range and a .png file")
@@ -173,6 +180,15 @@ def main(argv: list[str] | None = None) -> int:
     if not settings:
         print(f"--only {args.only!r}: no setting's label contains it", file=sys.stderr)
         return 2
+    if args.write_base is not None:
+        if len(settings) != 1 or not args.write_base.endswith(".toml"):
+            ap.error("--write-base needs a .toml file and --only naming one setting")
+        with tempfile.TemporaryDirectory() as tmp:
+            text = population_with(settings[0][3], Path(tmp)).read_text()
+        Path(args.write_base).write_text(f"# {settings[0][0]}: written by "
+                                         f"scripts/time_mechanisms.py --write-base\n" + text)
+        print(f"wrote {args.write_base} ({settings[0][0]})")
+        return 0
     root, logs = read_folder(args.dir, True)
     everything = logged_rows(root, logs)
     rows = fit_rows(everything)

@@ -267,3 +267,24 @@ def test_the_logged_spread_is_placed_among_as_many_simulated_subjects():
     share = _percentile_of_logged(sim, who, 1.0, 2, np.random.default_rng(3))
     assert share == pytest.approx(1 / 3, abs=4 * np.sqrt(2 / 9 / 2000))
     assert _percentile_of_logged(sim, who, 8.0, 2, np.random.default_rng(3)) == 1.0
+
+
+def test_a_band_narrower_than_the_aims_keeps_aim_gain_at_1(truth):
+    """Where the band cannot hold two between-subject sds of the hold amplitude, the plateaus
+    show the band, not the aim: aim_gain is 1 for everyone and its scale is not fitted. Where
+    it can (the preset's 0.2 rad band), aim_gain has the amplitude's spread."""
+    from wristsim.riglogs.calibrate import band_holds_the_aims
+
+    cfg, _, logs, who = truth
+    m = measure_task(logs, who)
+    spread = m.by_amplitude().between
+    assert spread > 0 and band_holds_the_aims(cfg.task.tolerance, m)
+    narrow = cfg.with_overrides({"task.tolerance": 1.9 * spread})
+    assert not band_holds_the_aims(narrow.task.tolerance, m)
+    assert band_holds_the_aims(2.1 * spread, m)
+    held = calibrate(narrow, logs, who, n_subjects=4, seed=1, max_iterations=2)
+    assert held.parameters["aim_gain"] == {"distribution": "constant", "value": 1.0}
+    assert held.scales["s_g"] == 1.0
+    wide = calibrate(cfg, logs, who, n_subjects=4, seed=1, max_iterations=1)
+    assert wide.parameters["aim_gain"]["distribution"] == "lognormal"
+    assert wide.parameters["aim_gain"]["gsd"] > 1.0

@@ -15,7 +15,10 @@ co-contraction, torque, noise) and sets, from those measurements:
   duration for the mean plateau's amplitude, matches the logged rise), each with the
   between-subject sd times ``s_h``;
 - where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject sd
-  of the log hold amplitude (flexion minus extension plateau) times ``s_g``;
+  of the log hold amplitude (flexion minus extension plateau) times ``s_g``, where the band
+  lets the plateaus show the aim (:func:`band_holds_the_aims`); in a narrower band, such as
+  the game's, ``aim_gain`` is 1 and ``s_g`` stays 1 (a wider aim there would be corrected
+  into the band and spread the times instead);
 - a between-subject sd is eq. (V1)'s (:mod:`wristsim.riglogs.spread`): the sd of the subject
   means less the share their own movements' scatter gives them (the simulated subjects'
   movements scatter again, so the means' sd would count it twice);
@@ -76,7 +79,8 @@ from wristsim.sim.populations import load_population, sample_subjects
 from wristsim.sim.subjects import Subjects
 from wristsim.table1 import bootstrap_mean_ci
 
-__all__ = ["SCALES", "CalibrationResult", "calibrate", "logged_cis", "write_population"]
+__all__ = ["SCALES", "CalibrationResult", "band_holds_the_aims", "calibrate", "logged_cis",
+           "write_population"]
 
 FloatArray = NDArray[np.float64]
 
@@ -165,8 +169,17 @@ FROM_THE_LOGS = frozenset({"aim_gain", "aim_scatter", "reaction_scatter", "durat
                            "expected_stiffness"})
 
 
+def band_holds_the_aims(tolerance: float, m: TaskMeasurement) -> bool:
+    """Whether the logged subjects' hold plateaus can show where they aim: whether the target
+    band's half-width ``tolerance`` [rad] holds two between-subject sds (eq. (V1)) of the hold
+    amplitude. In a narrower band a subject who aims off the target is brought into the band by
+    its corrections (and pays in time), so the plateaus show the band, not the aim."""
+    return tolerance >= 2.0 * m.by_amplitude().between
+
+
 def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
-                       sc: dict[str, float], drawn_targets: bool = False) -> dict:
+                       sc: dict[str, float], drawn_targets: bool = False,
+                       aims_held: bool = True) -> dict:
     pop = load_population(base)
     tables: dict[str, dict] = {}
     for name, dist in pop.parameters.items():
@@ -193,11 +206,13 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
     gsd = max(float(np.exp(sc["s_h"] * d_between)), 1.02)
     tables["movement_duration"] = {"distribution": "lognormal", "median": d_med, "gsd": gsd,
                                    "bounds": [max(0.05, d_med / gsd**4), min(5.0, d_med * gsd**4)]}
-    # between subjects: where each one habitually stops, from its mean hold amplitude
+    # between subjects: where each one habitually stops, from its mean hold amplitude, where
+    # the band lets the plateaus show it (band_holds_the_aims)
     amp_between = variance_components(np.log(m.flexion - m.extension), m.subject).between
     g_gsd = max(float(np.exp(sc["s_g"] * amp_between)), 1.01)
-    tables["aim_gain"] = {"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
-                          "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]}
+    tables["aim_gain"] = ({"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
+                           "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]} if aims_held
+                          else {"distribution": "constant", "value": 1.0})
     # within subjects, per movement: the same for every subject (pooled over the logged ones);
     # where the game's targets are drawn (task.target_spread), they carry the plateaus' scatter
     aim_sd = 0.0 if drawn_targets else min(0.5, sc["s_v"] * sc["s_a"] * within.aim_sd)
@@ -257,7 +272,7 @@ def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
 
 
 def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMeasurement,
-             tau: FloatArray, T: FloatArray, holds: float) -> None:
+             tau: FloatArray, T: FloatArray, holds: float, aims_held: bool = True) -> None:
     """One step of the fixed-point iteration (module docstring), in place."""
     if not centred["tau_rms"]:
         sc["s_a"] *= float(np.clip(m.tau_rms.mean() / tau.mean(), 0.7, 1.4))
@@ -270,6 +285,8 @@ def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMea
                         ("s_w", c["T_total"], "sd_movements"),
                         ("s_g", c["tau_rms"], "sd_subjects"),
                         ("s_h", c["T_total"], "sd_subjects")):
+        if key == "s_g" and not aims_held:    # no aim spread to scale
+            continue
         if not cc[f"{sd}_within_1.5x"]:
             ratio = cc[f"logged_{sd}"] / max(cc[f"sim_{sd}"], 1e-9)
             sc[key] *= float(np.clip(ratio, 0.5, 2.0))
@@ -319,6 +336,7 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     cis = logged_cis(m, rng, n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
     drawn = cfg.task.target_spread > 0
+    aims_held = band_holds_the_aims(cfg.task.tolerance, m)
     result = None
     who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
@@ -331,7 +349,7 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
             else:
                 task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
                         "target_extension": sc["s_a"] * float(m.extension.mean())}
-            tables = _population_tables(base, m, within, sc, drawn)
+            tables = _population_tables(base, m, within, sc, drawn, aims_held)
             result = CalibrationResult(parameters=tables,
                                        task=task, within=within, scales=dict(sc),
                                        iterations=it, base=base,
@@ -351,5 +369,5 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
                        <= 0.25 * (c[k]["logged_ci"][1] - c[k]["logged_ci"][0]) for k in c}
             if result.passed and all(centred.values()):
                 break
-            _rescale(sc, c, centred, m, tau, T, 2.0 * cfg.task.hold_time)
+            _rescale(sc, c, centred, m, tau, T, 2.0 * cfg.task.hold_time, aims_held)
     return result
