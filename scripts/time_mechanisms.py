@@ -128,6 +128,16 @@ def population_with(constants: dict, folder: Path) -> Path:
     return path
 
 
+def write_base(setting: tuple, path: Path) -> int:
+    """Write ``setting``'s population (:func:`population_with`) to ``path``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        text = population_with(setting[3], Path(tmp)).read_text()
+    path.write_text(f"# {setting[0]}: written by scripts/time_mechanisms.py --write-base\n"
+                    + text)
+    print(f"wrote {path} ({setting[0]})")
+    return 0
+
+
 def slopes(fit) -> dict[str, float]:
     return {k: fit.slopes[k].estimate for k in ("K_y", "B_y")}
 
@@ -183,12 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write_base is not None:
         if len(settings) != 1 or not args.write_base.endswith(".toml"):
             ap.error("--write-base needs a .toml file and --only naming one setting")
-        with tempfile.TemporaryDirectory() as tmp:
-            text = population_with(settings[0][3], Path(tmp)).read_text()
-        Path(args.write_base).write_text(f"# {settings[0][0]}: written by "
-                                         f"scripts/time_mechanisms.py --write-base\n" + text)
-        print(f"wrote {args.write_base} ({settings[0][0]})")
-        return 0
+        return write_base(settings[0], Path(args.write_base))
     root, logs = read_folder(args.dir, True)
     everything = logged_rows(root, logs)
     rows = fit_rows(everything)

@@ -260,13 +260,16 @@ def test_the_spreads_are_variance_components_and_the_check_like_for_like(truth):
 
 def test_the_logged_spread_is_placed_among_as_many_simulated_subjects():
     """Simulated subject means 0, 0, 10, 10 and two logged subjects: of the six pairs, two
-    have an sd of 0 and four of 7.07, so a logged sd of 1 sits at the 1/3 quantile (2000 draws,
-    4 binomial standard errors)."""
+    have an sd of 0 and four of 7.07, so a logged sd of 1 (or 6) sits at the 1/3 quantile (2000
+    draws, 4 binomial standard errors)."""
     sim = np.repeat([0.0, 0.0, 10.0, 10.0], 3)
     who = np.repeat(np.arange(4), 3).astype(str)
     share = _percentile_of_logged(sim, who, 1.0, 2, np.random.default_rng(3))
     assert share == pytest.approx(1 / 3, abs=4 * np.sqrt(2 / 9 / 2000))
     assert _percentile_of_logged(sim, who, 8.0, 2, np.random.default_rng(3)) == 1.0
+    # the sample sd (ddof 1): a mixed pair's is 7.07, above 6 (with ddof 0 it would be 5)
+    share = _percentile_of_logged(sim, who, 6.0, 2, np.random.default_rng(3))
+    assert share == pytest.approx(1 / 3, abs=4 * np.sqrt(2 / 9 / 2000))
 
 
 def test_a_band_narrower_than_the_aims_keeps_aim_gain_at_1(truth):
@@ -288,3 +291,11 @@ def test_a_band_narrower_than_the_aims_keeps_aim_gain_at_1(truth):
     wide = calibrate(cfg, logs, who, n_subjects=4, seed=1, max_iterations=1)
     assert wide.parameters["aim_gain"]["distribution"] == "lognormal"
     assert wide.parameters["aim_gain"]["gsd"] > 1.0
+
+
+def test_fewer_simulated_subjects_than_logged_ones_is_refused(truth):
+    """The logged spread over 4 subjects cannot be placed among 3 simulated ones: refused
+    before anything is simulated."""
+    cfg, _, logs, who = truth
+    with pytest.raises(ValueError, match="at least as many as the 4 logged"):
+        calibrate(cfg, logs, who, n_subjects=3, seed=1)

@@ -37,7 +37,7 @@ def test_known_spreads_are_recovered_where_the_means_overstate_them():
     """400 subjects of 2 to 10 movements, sd between 0.3 and within 0.8 (the logged benchmark's
     T_total scale). The estimate of between^2 has a sampling sd of about
     sqrt(2 / (a - 1)) (sigma_b^2 + sigma_w^2 / n) (balanced approximation at the mean n of 6):
-    0.014; within^2's is sigma_w^2 sqrt(2 / (N - a)): 0.014 too. Four of them each."""
+    0.014; within^2's is sigma_w^2 sqrt(2 / (N - a)): 0.020. Four of them each."""
     rng = np.random.default_rng(11)
     sb, sw, a = 0.3, 0.8, 400
     n = rng.integers(2, 11, a)

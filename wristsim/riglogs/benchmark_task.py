@@ -117,6 +117,9 @@ def planned_durations(m: TaskMeasurement) -> FloatArray:
 
 
 def within_subject(m: TaskMeasurement) -> WithinSubject:
+    """The pooled within-subject sds (eq. (V1)'s MSW, each subject weighted by its degrees of
+    freedom) of the plateaus (flexion and extension pooled) [rad], the reaction [s] and the
+    log planned duration."""
     w_f, w_e = m.by_subject("flexion").within, m.by_subject("extension").within
     w_d = variance_components(np.log(planned_durations(m)), m.subject).within
     return WithinSubject(aim_sd=float(math.sqrt(0.5 * (w_f**2 + w_e**2))),
@@ -124,6 +127,7 @@ def within_subject(m: TaskMeasurement) -> WithinSubject:
 
 
 def logged_movements_per_subject(m: TaskMeasurement) -> int:
-    """The median number of benchmark movements of a logged subject."""
+    """The median number of benchmark movements of a logged subject, rounded up, at least 2
+    (a within-subject spread needs two)."""
     _, counts = np.unique(m.subject, return_counts=True)
-    return round(float(np.median(counts)))
+    return max(2, math.ceil(float(np.median(counts))))

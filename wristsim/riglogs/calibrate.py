@@ -40,7 +40,8 @@ sds over movements and of the subject means lie within a factor of 1.5 of the lo
 subject makes as many movements as a logged one, so both sds of the means carry the same
 share of the movements' scatter. The result reports all of them, and where in the sampling
 distribution of the simulated sd of as many subject means as were logged the logged one lies
-(with three subjects that sd is uncertain by a factor of about 3 either way; the 1.5 is the
+(with three subjects that sd falls between 0.16 and 1.92 times the true one in 95 % of draws,
+a chi-square with 2 degrees of freedom; the 1.5 is the
 check, the percentile says how surprising a miss is). A scale far from 1 marks a part of the
 model the logs do not support as measured.
 
@@ -105,6 +106,18 @@ def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float, float]:
     """sd over movements, sd of the subject means and eq. (V1)'s between-subject sd."""
     v = variance_components(x, who)
     return float(x.std(ddof=1)), v.sd_of_means, v.between
+
+
+def _task_targets(cfg: Config, m: TaskMeasurement, s_a: float) -> dict[str, float]:
+    """The task's targets [rad] at amplitude scale ``s_a``: the mean plateaus, or where the
+    game draws them (``task.target_spread``) its geometry, scaled like the plateaus would be."""
+    t = cfg.task
+    if t.target_spread > 0:
+        return {"target_flexion": s_a * t.target_flexion,
+                "target_extension": s_a * t.target_extension,
+                "target_spread": s_a * t.target_spread}
+    return {"target_flexion": s_a * float(m.flexion.mean()),
+            "target_extension": s_a * float(m.extension.mean())}
 
 
 def logged_cis(m: TaskMeasurement, rng: np.random.Generator, n_boot: int = 4000
@@ -173,7 +186,9 @@ def band_holds_the_aims(tolerance: float, m: TaskMeasurement) -> bool:
     """Whether the logged subjects' hold plateaus can show where they aim: whether the target
     band's half-width ``tolerance`` [rad] holds two between-subject sds (eq. (V1)) of the hold
     amplitude. In a narrower band a subject who aims off the target is brought into the band by
-    its corrections (and pays in time), so the plateaus show the band, not the aim."""
+    its corrections (and pays in time), so the plateaus show the band, not the aim. The
+    amplitude spans both plateaus and so deviates more than either (by the ratio of the
+    amplitude to the flexion target, about 1.5 on the benchmark): the rule is conservative."""
     return tolerance >= 2.0 * m.by_amplitude().between
 
 
@@ -308,8 +323,10 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
         The benchmark movements and their subject labels.
     base : str
         Population whose body parameters are kept.
-    n_subjects, n_movements : int
-        Simulated benchmark: subjects x movements each (default ``n_movements``: the logged
+    n_subjects : int
+        Simulated subjects (at least as many as were logged).
+    n_movements : int or None
+        Simulated movements per subject (default: the logged
         subjects' median count, so that the subject means scatter by the within-subject sd
         over the same ``sqrt(n)`` as the logged ones: the spread check is like for like).
     max_iterations : int
@@ -332,6 +349,9 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     within = within_subject(m)
     if n_movements is None:
         n_movements = logged_movements_per_subject(m)
+    if n_subjects < len(set(m.subject.tolist())):
+        raise ValueError(f"{n_subjects} simulated subjects: need at least as many as the "
+                         f"{len(set(m.subject.tolist()))} logged ones to place their spread")
     rng = rng if rng is not None else np.random.default_rng(seed)
     cis = logged_cis(m, rng, n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
@@ -341,14 +361,7 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
-            if drawn:        # the game's geometry, scaled like the plateaus would be
-                t = cfg.task
-                task = {"target_flexion": sc["s_a"] * t.target_flexion,
-                        "target_extension": sc["s_a"] * t.target_extension,
-                        "target_spread": sc["s_a"] * t.target_spread}
-            else:
-                task = {"target_flexion": sc["s_a"] * float(m.flexion.mean()),
-                        "target_extension": sc["s_a"] * float(m.extension.mean())}
+            task = _task_targets(cfg, m, sc["s_a"])
             tables = _population_tables(base, m, within, sc, drawn, aims_held)
             result = CalibrationResult(parameters=tables,
                                        task=task, within=within, scales=dict(sc),

@@ -14,9 +14,9 @@ sec. 3.5, unbalanced data):
 ``n_0 = (N - sum_s n_s^2 / N) / (a - 1)``,
 ``sd_between = sqrt(max(0, (MSB - MSW) / n_0))``, ``sd_within = sqrt(MSW)`` (eq. (V1))
 
-for ``a`` subjects with ``n_s`` movements each, ``N`` in all. Both are unbiased for the
-variances (not the sds); the truncation at 0 is where the subject means scatter no more than
-their movements would make them.
+for ``a`` subjects with ``n_s`` movements each, ``N`` in all. Before the truncation at 0 both
+are unbiased for the variances (not the sds); the truncation is where the subject means scatter
+no more than their movements would make them.
 """
 
 from __future__ import annotations
