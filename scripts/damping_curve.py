@@ -20,20 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from wristsim.config import load_config
+from wristsim.riglogs.calibrate import calibrated_task
 from wristsim.riglogs.predict import predict_gains
 
 DAMPING = (0.05, 0.1, 0.2, 0.3, 0.43, 0.6, 0.8, 1.0)   # Nms/rad
 STIFFNESS = (0.1, 0.26, 0.6)                           # Nm/rad
-
-
-def calibrated_targets(population: Path) -> dict[str, float]:
-    """The ``task.*`` keys written as comments by ``wristsim calibrate`` (rad)."""
-    out = {}
-    for line in population.read_text().splitlines():
-        if line.startswith("# task.") and " = " in line:
-            key, value = line[2:].split(" = ", 1)
-            out[key] = float(value)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.subjects < 1 or args.seed < 0 or min(args.damping + args.stiffness) < 0:
         ap.error("--subjects must be >= 1, --seed and the gains >= 0")
     cfg = load_config(args.config, overrides={"human.adaptation_rate": args.adaptation_rate,
-                                              **calibrated_targets(pop)})
+                                              **calibrated_task(pop)})
     B = np.array(args.damping, dtype=float)
     print(f"{pop.name}, {args.subjects} subjects per gain pair: mean T_total [s] / tau_rms [Nm]")
     print("K_y \\ B_y " + "".join(f"{b:>14.2f}" for b in B))

@@ -24,6 +24,7 @@ from wristsim.riglogs.benchmark_task import SETTLE, measure_task
 from wristsim.riglogs.calibrate import (
     _percentile_of_logged,
     calibrate,
+    calibrated_task,
     logged_cis,
     write_population,
 )
@@ -74,6 +75,8 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path, capsys):
     write_population(out, result, name="cal", provenance="test")
     assert load_population(out).parameters["reaction_time"].loc == pytest.approx(
         result.parameters["reaction_time"]["mean"], rel=1e-12)
+    # the task targets it was calibrated with are read back as config keys
+    assert calibrated_task(out) == {f"task.{k}": v for k, v in result.task.items()}
 
 
 def _one_session(tmp_path, logs) -> Path:
@@ -280,7 +283,7 @@ def test_a_band_narrower_than_the_aims_keeps_aim_gain_at_1(truth):
 
     cfg, _, logs, who = truth
     m = measure_task(logs, who)
-    spread = m.by_amplitude().between
+    spread = m.by_subject("amplitude").between
     assert spread > 0 and band_holds_the_aims(cfg.task.tolerance, m)
     narrow = cfg.with_overrides({"task.tolerance": 1.9 * spread})
     assert not band_holds_the_aims(narrow.task.tolerance, m)

@@ -67,9 +67,10 @@ class TaskMeasurement:
         :mod:`wristsim.riglogs.spread`."""
         return variance_components(getattr(self, name), self.subject)
 
-    def by_amplitude(self) -> Spread:
-        """The same for the hold amplitude, flexion minus extension plateau [rad]."""
-        return variance_components(self.flexion - self.extension, self.subject)
+    @property
+    def amplitude(self) -> FloatArray:
+        """The hold amplitude, flexion minus extension plateau [rad]."""
+        return self.flexion - self.extension
 
 
 def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:

@@ -80,8 +80,8 @@ from wristsim.sim.populations import load_population, sample_subjects
 from wristsim.sim.subjects import Subjects
 from wristsim.table1 import bootstrap_mean_ci
 
-__all__ = ["SCALES", "CalibrationResult", "band_holds_the_aims", "calibrate", "logged_cis",
-           "write_population"]
+__all__ = ["SCALES", "CalibrationResult", "band_holds_the_aims", "calibrate", "calibrated_task",
+           "logged_cis", "write_population"]
 
 FloatArray = NDArray[np.float64]
 
@@ -189,7 +189,7 @@ def band_holds_the_aims(tolerance: float, m: TaskMeasurement) -> bool:
     its corrections (and pays in time), so the plateaus show the band, not the aim. The
     amplitude spans both plateaus and so deviates more than either (by the ratio of the
     amplitude to the flexion target, about 1.5 on the benchmark): the rule is conservative."""
-    return tolerance >= 2.0 * m.by_amplitude().between
+    return tolerance >= 2.0 * m.by_subject("amplitude").between
 
 
 def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
@@ -223,7 +223,7 @@ def _population_tables(base: str, m: TaskMeasurement, within: WithinSubject,
                                    "bounds": [max(0.05, d_med / gsd**4), min(5.0, d_med * gsd**4)]}
     # between subjects: where each one habitually stops, from its mean hold amplitude, where
     # the band lets the plateaus show it (band_holds_the_aims)
-    amp_between = variance_components(np.log(m.flexion - m.extension), m.subject).between
+    amp_between = variance_components(np.log(m.amplitude), m.subject).between
     g_gsd = max(float(np.exp(sc["s_g"] * amp_between)), 1.01)
     tables["aim_gain"] = ({"distribution": "lognormal", "median": 1.0, "gsd": g_gsd,
                            "bounds": [max(0.2, g_gsd**-3), min(3.0, g_gsd**3)]} if aims_held
@@ -264,8 +264,23 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
               f"log duration {w.duration_log_sd:.4f}",
               "# the task targets this population was calibrated with (config keys, not read "
               "here):"]
-    lines += [f"# task.{k} = {v!r}" for k, v in result.task.items()]
+    lines += [f"{TASK_COMMENT}{k} = {v!r}" for k, v in result.task.items()]
     Path(path).write_text("\n".join(lines) + "\n")
+
+
+#: How :func:`write_population` records the task targets a population was calibrated with.
+TASK_COMMENT = "# task."
+
+
+def calibrated_task(path: str | Path) -> dict[str, float]:
+    """The ``task.*`` config keys [rad] :func:`write_population` recorded in ``path`` (none for
+    a population calibrate did not write)."""
+    out = {}
+    for line in Path(path).read_text().splitlines():
+        if line.startswith(TASK_COMMENT) and " = " in line:
+            key, value = line[2:].split(" = ", 1)
+            out[key] = float(value)
+    return out
 
 
 def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
@@ -349,9 +364,10 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     within = within_subject(m)
     if n_movements is None:
         n_movements = logged_movements_per_subject(m)
-    if n_subjects < len(set(m.subject.tolist())):
+    n_logged = len(set(m.subject.tolist()))
+    if n_subjects < n_logged:
         raise ValueError(f"{n_subjects} simulated subjects: need at least as many as the "
-                         f"{len(set(m.subject.tolist()))} logged ones to place their spread")
+                         f"{n_logged} logged ones to place their spread")
     rng = rng if rng is not None else np.random.default_rng(seed)
     cis = logged_cis(m, rng, n_boot)
     sc = dict.fromkeys(SCALES, 1.0)
