@@ -179,6 +179,10 @@ def test_a_logged_movement_expects_what_its_own_session_taught():
                                                     copy_of="run/gone.csv")])
     with pytest.raises(ValueError, match="no known gains"):
         logged_expected_stiffness(cfg, [{**rows[0], "K_y": None, "K_rig": None}])
+    # the same order counts the movements each session made before (waning attention)
+    from wristsim.riglogs.sessions import movements_before
+
+    assert movements_before(rows) == [2, 1, 0, 0, 1, 3, 0]
 
 
 def _synthetic_sessions(cfg, b_true: float, slope: float, noise_sd: float, seed: int

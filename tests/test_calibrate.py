@@ -131,6 +131,34 @@ def test_predict_gives_an_adapting_subject_its_sessions_history(truth, tmp_path,
         predict_gains(cfg, [B], [K], pop, n_subjects=10, expected_stiffness=[0.0, k1])
 
 
+def test_predict_gives_a_waning_subject_its_sessions_delay(truth, tmp_path, capsys):
+    """With waning attention (``human.slowing_per_movement`` d) a session's second movement is
+    predicted with every simulated subject's reaction time d longer than at its first, the
+    same gains: ``predict`` must match ``predict_gains`` given that delay. The movement has two
+    reactions (flexion, then extension target), each moving the rest of the movement later, so
+    the mean ``T_total`` grows by 2 d; the motor and sensor noise then fall on other ticks, and
+    where a hold finishes moves by the within-subject scatter of the hold's end, which the
+    mean over the simulated subjects bounds by a few control periods."""
+    from wristsim.riglogs.predict import predict_gains
+
+    _, pop, logs, _ = truth
+    root = _one_session(tmp_path, logs[:2])
+    d = 0.05
+    assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
+                 "--config", str(PRESET), "--set", f"human.slowing_per_movement={d}",
+                 "--json"]) == 0
+    rows = sorted(json.loads(capsys.readouterr().out), key=lambda r: r["individual"])
+    cfg = load_config(PRESET, overrides={"human.slowing_per_movement": d})
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    pred = predict_gains(cfg, [B, B], [K, K], pop, n_subjects=10, reaction_delay=[0.0, d])
+    assert [r["T_total_sim"] for r in rows] == pred.T_total.tolist()
+    assert [r["tau_rms_sim"] for r in rows] == pred.tau_rms.tolist()
+    assert pred.T_total[1] - pred.T_total[0] == pytest.approx(
+        2 * d, abs=3 * cfg.control.period)
+    with pytest.raises(ValueError, match="1 values for 2 gain pairs"):
+        predict_gains(cfg, [B, B], [K, K], pop, n_subjects=10, reaction_delay=[d])
+
+
 def test_measure_task_recovers_the_hold(tmp_path):
     """The extension hold measured from synthetic logs is the simulated task's hold.
 

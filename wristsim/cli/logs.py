@@ -208,7 +208,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from wristsim.cli.logs_audit import audited_rows, keep_admittance
     from wristsim.plots.predict import plot_prediction
     from wristsim.riglogs.predict import predict_gains, score
-    from wristsim.riglogs.sessions import logged_expected_stiffness
+    from wristsim.riglogs.sessions import logged_expected_stiffness, movements_before
 
     cfg = config_from_args(args)
     fig = check_out_file(args.out, (".png",))
@@ -229,17 +229,21 @@ def cmd_predict(args: argparse.Namespace) -> int:
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
     rows_si = [{**r.as_dict(), "B_y": gains[str(root / r.path)][0],
                 "K_y": gains[str(root / r.path)][1]} for r in rows]
-    # with adaptation, each movement's expectation from its own session (0 without)
+    # with adaptation, each movement's expectation from its own session (0 without); with
+    # waning attention, the reaction time its session's earlier movements added (0 without)
+    slowing = cfg.human.slowing_per_movement
     try:
         k_exp = logged_expected_stiffness(cfg, rows_si)
+        delay = [slowing * m for m in movements_before(rows_si)]
     except ValueError as e:
         raise UsageError(f"{args.dir}: {e}") from None
-    keys = [(r["B_y"], r["K_y"], k) for r, k in zip(rows_si, k_exp, strict=True)]
+    keys = [(r["B_y"], r["K_y"], k, d) for r, k, d in zip(rows_si, k_exp, delay, strict=True)]
     units = sorted(set(keys))
     pred = predict_gains(cfg, [u[0] for u in units], [u[1] for u in units], args.population,
                          n_subjects=args.subjects, seed=args.seed, progress=to_stderr,
                          expected_stiffness=([u[2] for u in units]
-                                             if cfg.human.adaptation_rate > 0 else None))
+                                             if cfg.human.adaptation_rate > 0 else None),
+                         reaction_delay=[u[3] for u in units] if slowing > 0 else None)
     at = {u: i for i, u in enumerate(units)}
     out = []
     for r, key in zip(rows, keys, strict=True):

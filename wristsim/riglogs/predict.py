@@ -11,6 +11,10 @@ the robot's stiffness depends on the session's earlier movements, not on the gai
 unit of prediction is then ``(B_y, K_y, k_exp)``, ``k_exp`` each logged movement's expectation
 from its own session (:func:`wristsim.riglogs.sessions.logged_expected_stiffness`), given to
 every simulated subject of that movement.
+With waning attention (``human.slowing_per_movement`` > 0) a simulated subject's reaction time
+is likewise longer by that step for every movement the logged movement's session made before
+(:func:`wristsim.riglogs.sessions.movements_before`), as in the optimizer's runs; the unit of
+prediction then carries that delay too.
 
 Scores per (real subject, mode): Spearman's rank correlation between predicted and logged
 values over the movements, and the median relative error ``median(|sim - log| / log)``.
@@ -51,12 +55,15 @@ class Prediction:
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
                   *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
                   expected_stiffness: Sequence[float] | None = None,
+                  reaction_delay: Sequence[float] | None = None,
                   progress: Callable[[str], None] | None = None) -> Prediction:
     """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics.
 
     ``B`` [Nms/rad] and ``K`` [Nm/rad] are the gain pairs; ``expected_stiffness`` [Nm/rad]
     (aligned with them; default: the population's, naive) the robot stiffness every subject
-    expects there (a session's adaptation, eq. (A1) of :mod:`wristsim.sim.adaptation`); the
+    expects there (a session's adaptation, eq. (A1) of :mod:`wristsim.sim.adaptation`);
+    ``reaction_delay`` [s] (aligned with them; default none) what is added to every subject's
+    reaction time there (waning attention over a session, ``human.slowing_per_movement``); the
     movements run in batches of ``chunk`` worlds on ``nthread`` MuJoCo threads; ``progress``
     (default: silent) is called with a line after every batch.
     """
@@ -69,6 +76,9 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
     k_exp = None if expected_stiffness is None else np.asarray(expected_stiffness, dtype=float)
     if k_exp is not None and k_exp.shape != B.shape:
         raise ValueError(f"expected_stiffness has {k_exp.size} values for {B.size} gain pairs")
+    delay = None if reaction_delay is None else np.asarray(reaction_delay, dtype=float)
+    if delay is not None and delay.shape != B.shape:
+        raise ValueError(f"reaction_delay has {delay.size} values for {B.size} gain pairs")
     subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
     n_pairs = B.size
     gi = np.repeat(np.arange(n_pairs), n_subjects)
@@ -81,6 +91,9 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
         worlds = subjects.take(si[sl])
         if k_exp is not None:
             worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": k_exp[gi[sl]]})
+        if delay is not None:
+            worlds = Subjects(**{**worlds.to_dict(),
+                                 "reaction_time": worlds.reaction_time + delay[gi[sl]]})
         res = run_movements(cfg, B[gi[sl]], K[gi[sl]], worlds,
                             [seed + 1 + int(s) for s in si[sl]], record=False, nthread=nthread)
         tau[sl], T[sl], bad[sl] = res.metrics.tau_rms, res.metrics.T_total, res.metrics.unstable

@@ -6,6 +6,9 @@ stiffness it learned from the movements it made before in the same session, so a
 movement is predicted with the expectation its own session's history gives
 (:func:`logged_expected_stiffness`), not with a naive subject's. The expectation depends only
 on the gains met before (eq. (A1)), never on the outcomes, so it is known from the logs.
+A simulated subject whose attention wanes (``human.slowing_per_movement``, the optimizer's
+runs: :mod:`optim.runner`) reacts that much later for every movement its session made before
+(:func:`movements_before`), also known from the logs.
 
 The sessions, as the logs record them (rows with the keys of
 :meth:`wristsim.riglogs.stats.SummaryRow.as_dict`):
@@ -50,7 +53,8 @@ from wristsim.config import Config
 from wristsim.riglogs.timefit import fit_time, gains_si
 from wristsim.sim.adaptation import expected_stiffness, rendered_stiffness
 
-__all__ = ["PROFILE_RATES", "adaptation_profile", "logged_expected_stiffness", "movements_made"]
+__all__ = ["PROFILE_RATES", "adaptation_profile", "logged_expected_stiffness", "movements_before",
+           "movements_made"]
 
 #: The learning rates ``b`` of eq. (S1)'s profile: 0 to 1 in steps of 0.01.
 PROFILE_RATES: tuple[float, ...] = tuple(round(0.01 * i, 2) for i in range(101))
@@ -68,6 +72,35 @@ def movements_made(rows: Sequence[Mapping]) -> list[Mapping]:
     return [r for r in rows if r.get("kind") == "movement" and gains_si(r) is not None]
 
 
+def _sessions(rows: Sequence[Mapping]) -> list[list[int]]:
+    """Each session's movements (indices into ``rows``, copies left out) in the order they
+    were made (the module docstring)."""
+    sessions: dict[tuple, list[int]] = {}
+    for i, r in enumerate(rows):
+        if gains_si(r) is None:
+            raise ValueError(f"{r['path']}: no known gains, so no session history")
+        if r.get("copy_of") is None:
+            sessions.setdefault((r.get("subject"), r.get("session")), []).append(i)
+    return [sorted(members, key=lambda i: _order(rows[i])) for members in sessions.values()]
+
+
+def _per_movement(rows: Sequence[Mapping], session_values) -> list[float]:
+    """``session_values(members)`` (one value per member of a session, in made order) aligned
+    with ``rows``; a copy takes its original's value."""
+    out = [0.0] * len(rows)
+    by_path: dict[str, float] = {}
+    for members in _sessions(rows):
+        for i, v in zip(members, session_values(members), strict=True):
+            out[i] = by_path[str(rows[i]["path"])] = float(v)
+    for i, r in enumerate(rows):
+        if r.get("copy_of") is not None:
+            if str(r["copy_of"]) not in by_path:
+                raise ValueError(f"{r['path']}: copy of {r['copy_of']}, which is not among "
+                                 "the movements given")
+            out[i] = by_path[str(r["copy_of"])]
+    return out
+
+
 def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[float]:
     """The stiffness [Nm/rad] each logged movement's subject expected, eq. (A1) over its
     session's earlier movements (the module docstring's sessions), aligned with ``rows``.
@@ -81,28 +114,20 @@ def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[floa
     ValueError
         A row without known gains, or a ``copy_of`` naming no row given.
     """
-    out = [0.0] * len(rows)
     if cfg.human.adaptation_rate == 0.0:
-        return out
-    by_path: dict[str, float] = {}
-    sessions: dict[tuple, list[int]] = {}
-    for i, r in enumerate(rows):
-        if gains_si(r) is None:
-            raise ValueError(f"{r['path']}: no known gains, so no session history")
-        if r.get("copy_of") is None:
-            sessions.setdefault((r.get("subject"), r.get("session")), []).append(i)
-    for members in sessions.values():
-        members.sort(key=lambda i: _order(rows[i]))
-        k = expected_stiffness(cfg, [gains_si(rows[i])[1] for i in members])
-        for i, k_i in zip(members, k, strict=True):
-            out[i] = by_path[str(rows[i]["path"])] = float(k_i)
-    for i, r in enumerate(rows):
-        if r.get("copy_of") is not None:
-            if str(r["copy_of"]) not in by_path:
-                raise ValueError(f"{r['path']}: copy of {r['copy_of']}, which is not among "
-                                 "the movements given")
-            out[i] = by_path[str(r["copy_of"])]
-    return out
+        return [0.0] * len(rows)
+    return _per_movement(rows, lambda members: expected_stiffness(
+        cfg, [gains_si(rows[i])[1] for i in members]))
+
+
+def movements_before(rows: Sequence[Mapping]) -> list[int]:
+    """How many movements each logged movement's session had made before it (0 for a
+    session's first; a copy takes its original's), aligned with ``rows``: the ``m`` of
+    ``human.slowing_per_movement`` (waning attention, ``m`` steps added to the reaction time).
+
+    ``rows`` as for :func:`logged_expected_stiffness`; the same errors.
+    """
+    return [int(m) for m in _per_movement(rows, lambda members: range(len(members)))]
 
 
 def adaptation_profile(cfg: Config, rows: Sequence[Mapping], rates: Sequence[float] = PROFILE_RATES,
