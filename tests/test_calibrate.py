@@ -20,7 +20,7 @@ from conftest import HEALTHY_FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
-from wristsim.riglogs.benchmark_task import SETTLE, measure_task
+from wristsim.riglogs.benchmark_task import SETTLE, measure_simulated, measure_task
 from wristsim.riglogs.calibrate import (
     _percentile_of_logged,
     calibrate,
@@ -77,6 +77,41 @@ def test_calibrate_recovers_the_known_targets(truth, tmp_path, capsys):
         result.parameters["reaction_time"]["mean"], rel=1e-12)
     # the task targets it was calibrated with are read back as config keys
     assert calibrated_task(out) == {f"task.{k}": v for k, v in result.task.items()}
+
+
+def test_a_simulated_benchmark_is_measured_as_its_log(truth):
+    """The calibration measures its simulated benchmark as the logs are measured: the same
+    simulated movements, once as the rig would have logged them (``simulate_logs``) and once as
+    the calibration sees them (``measure_simulated``), give the same task phases to the
+    float; and it reports the last iteration's simulated measurement, whose metrics are the
+    ones its comparison used."""
+    from wristsim.sim.movements import run_movements
+
+    cfg, _, logs, who = truth
+    # an ideal encoder, so that the log holds the simulated angle itself, not its counts
+    ideal = cfg.with_overrides({"rig.encoder_counts_per_rev": 0})
+    worlds = sample_subjects(np.random.default_rng(5), 4, HEALTHY_FIRST_READING).take(
+        np.repeat(np.arange(4), 3))
+    seeds = list(range(len(worlds)))
+    trial = run_movements(ideal, ideal.optim.fixed_B, ideal.optim.fixed_K, worlds, seeds,
+                          record=True)
+    logged = measure_task(simulate_logs(ideal, ideal.optim.fixed_B, ideal.optim.fixed_K,
+                                        worlds, seeds), who)
+    simulated = measure_simulated(trial, who)
+    for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
+                 "dwell_flexion"):
+        np.testing.assert_array_equal(getattr(simulated, name), getattr(logged, name))
+    # the log's duration is its last row's time; the simulation's metric is the end tick's, the
+    # tick after the last one recorded (wristsim.sim.task: the hold completes there)
+    np.testing.assert_allclose(simulated.T_total, logged.T_total + cfg.control.period,
+                               rtol=0, atol=1e-9)
+    result = calibrate(cfg, logs, who, n_subjects=4, n_movements=3, seed=1)
+    assert result.simulated.T_total.size == 12
+    assert result.compare["T_total"]["sim_mean"] == float(result.simulated.T_total.mean())
+    assert result.compare["tau_rms"]["sim_mean"] == float(result.simulated.tau_rms.mean())
+    with pytest.raises(ValueError, match="without their trace"):
+        measure_simulated(run_movements(cfg, 0.5, 1.0, worlds.take([0]), [0], record=False),
+                          ["S0"])
 
 
 def _one_session(tmp_path, logs) -> Path:
@@ -157,6 +192,34 @@ def test_predict_gives_a_waning_subject_its_sessions_delay(truth, tmp_path, caps
         2 * d, abs=3 * cfg.control.period)
     with pytest.raises(ValueError, match="1 values for 2 gain pairs"):
         predict_gains(cfg, [B, B], [K, K], pop, n_subjects=10, reaction_delay=[d])
+
+
+def test_planned_duration_inverts_a_minimum_jerk_rise():
+    """A flexion reach that is one rest-to-rest minimum-jerk plan of duration ``D`` after a
+    reaction ``r`` (eq. (H1), the human model's own trajectory), then a hold and a return to
+    the extension target, sampled at 1 kHz: the measured 10-90 % rise is
+    ``MIN_JERK_RISE_FRACTION D`` (s = 0.2466 to 0.7534 of the plan, the roots of the
+    polynomial), the measured reaction ``r + 0.2466 D``, and ``planned_durations`` gives back
+    ``D`` at the reach's amplitude (eq. (H2)); each to the sampling's 1 ms."""
+    from types import SimpleNamespace
+
+    from wristsim.riglogs.benchmark_task import MIN_JERK_RISE_FRACTION, planned_durations
+    from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
+    from wristsim.sim.trajectory import minimum_jerk
+
+    dt, r, D, flex, ext = 1e-3, 0.3, 0.9, 0.25, -0.12
+    t = np.arange(0.0, 5.0, dt)
+    zero = np.zeros_like(t)
+    up = minimum_jerk(t, r, D, zero + ext, zero, zero, zero + flex)[0]
+    down = minimum_jerk(t, 2.8, D, zero + flex, zero, zero, zero + ext)[0]
+    q = np.where(t < 2.8, up, down)
+    m = measure_task([SimpleNamespace(t=t, q=q, tau_rms=0.1, T_total=float(t[-1]))], ["S"])
+    assert MIN_JERK_RISE_FRACTION == pytest.approx(0.5067, abs=1e-4)
+    assert m.rise[0] == pytest.approx(MIN_JERK_RISE_FRACTION * D, abs=2 * dt)
+    assert m.reaction[0] == pytest.approx(r + 0.2466 * D, abs=2 * dt)
+    amplitude = m.flexion[0] - m.extension[0]
+    assert planned_durations(m)[0] * (amplitude / REFERENCE_AMPLITUDE) ** DURATION_EXPONENT \
+        == pytest.approx(D, abs=3 * dt)
 
 
 def test_measure_task_recovers_the_hold(tmp_path):

@@ -176,12 +176,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                  "p90": float(np.percentile(ok, 90)), "n": int(ok.size)} if ok.size
                 else {"median": None, "p10": None, "p90": None, "n": 0})
 
-    task = {name: stats(getattr(m, name))
-            for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
-                         "dwell_flexion")}
+    phases = ("flexion", "extension", "reaction", "rise", "hold_extension", "dwell_flexion")
+    task = {name: stats(getattr(m, name)) for name in phases}
+    simulated = {name: stats(getattr(result.simulated, name)) for name in phases}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
               "simulated_movements_per_subject": result.movements_per_subject,
-              "task_measured": task,
+              "task_measured": task, "task_simulated": simulated,
               "scales": result.scales, "task_calibrated": result.task,
               "within_subject": result.within.__dict__,
               **result.compare}
@@ -197,6 +197,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                   f"{c['sim_sd_subjects']:.4f} vs {c['logged_sd_subjects']:.4f} (the logged at "
                   f"the {100 * c['logged_sd_subjects_percentile']:.0f}th percentile of the "
                   f"simulated sds of {len(set(who))} subject means)")
+        print("the task measured alike, simulated vs logged median [rad, s]: " + ", ".join(
+            f"{name} {num(simulated[name]['median'], '.3f')} vs "
+            f"{num(task[name]['median'], '.3f')}" for name in phases))
         print("task targets calibrated with: " + ", ".join(
             f"task.{k} = {v:.4f} rad" for k, v in result.task.items()))
         print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")

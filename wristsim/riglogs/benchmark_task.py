@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,14 +36,28 @@ from wristsim.riglogs.format import MovementLog
 from wristsim.riglogs.spread import Spread, variance_components
 from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
 
+if TYPE_CHECKING:
+    from wristsim.sim.movements import TrialResult
+
 __all__ = ["MIN_JERK_RISE_FRACTION", "SETTLE", "TaskMeasurement", "WithinSubject",
-           "logged_movements_per_subject", "measure_task", "planned_durations",
-           "within_subject"]
+           "logged_movements_per_subject", "measure_simulated", "measure_task",
+           "planned_durations", "within_subject"]
 
 FloatArray = NDArray[np.float64]
 
-#: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration.
-MIN_JERK_RISE_FRACTION: float = 0.6
+
+def _min_jerk_crossing(share: float) -> float:
+    """The normalized time ``s`` in (0, 1) at which a rest-to-rest minimum-jerk movement,
+    ``10 s^3 - 15 s^4 + 6 s^5`` (eq. (H1) of :mod:`wristsim.sim.human`), has covered ``share``
+    of its amplitude (the polynomial rises monotonically, so the root is unique)."""
+    roots = np.roots([6.0, -15.0, 10.0, 0.0, 0.0, -share])
+    real = roots[np.abs(roots.imag) < 1e-9].real
+    return float(real[(real > 0.0) & (real < 1.0)][0])
+
+
+#: 10-90 % rise time of a rest-to-rest minimum-jerk movement, as a fraction of its duration
+#: (0.5067: from s = 0.2466 to 0.7534).
+MIN_JERK_RISE_FRACTION: float = _min_jerk_crossing(0.9) - _min_jerk_crossing(0.1)
 #: Distance from a plateau at which the hand counts as arrived [rad] (twice the plateau's
 #: tremor, about 0.01 rad peak to peak in the logs).
 SETTLE: float = 0.02
@@ -98,6 +113,30 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMe
         out["tau_rms"].append(log.tau_rms)
         out["T_total"].append(log.T_total)
     return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})
+
+
+@dataclass(frozen=True)
+class _Recorded:
+    """A simulated movement as :func:`measure_task` reads a log: the handler's angle [rad]
+    over time [s] from the target's onset, and the movement's metrics."""
+
+    t: FloatArray
+    q: FloatArray
+    tau_rms: float
+    T_total: float
+
+
+def measure_simulated(trial: TrialResult, subjects: Sequence[str]) -> TaskMeasurement:
+    """:func:`measure_task` on simulated movements (``trial`` recorded with its trace): the
+    simulated handler measured exactly as a logged one, one movement per world."""
+    if trial.trace is None:
+        raise ValueError("the simulated movements were run without their trace (record=False)")
+    recorded = []
+    for i in range(len(trial.metrics.T_total)):
+        mv = trial.trace.movement(i)
+        recorded.append(_Recorded(mv["t"], mv["q"], float(trial.metrics.tau_rms[i]),
+                                  float(trial.metrics.T_total[i])))
+    return measure_task(recorded, subjects)
 
 
 @dataclass(frozen=True)

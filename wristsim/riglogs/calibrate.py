@@ -11,7 +11,7 @@ co-contraction, torque, noise) and sets, from those measurements:
 - the task's targets (the game shows everyone the same; ``task.target_flexion``,
   ``task.target_extension``): ``s_a`` x the mean plateaus;
 - the timing: reaction time normal (mean ``s_t`` x the mean reaction), movement duration
-  lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.6 of the
+  lognormal (median ``s_t`` x the duration whose minimum-jerk 10-90 % rise time, 0.507 of the
   duration for the mean plateau's amplitude, matches the logged rise), each with the
   between-subject sd times ``s_h``;
 - where each subject stops: ``aim_gain`` lognormal with median 1 and the between-subject sd
@@ -69,6 +69,7 @@ from wristsim.riglogs.benchmark_task import (
     TaskMeasurement,
     WithinSubject,
     logged_movements_per_subject,
+    measure_simulated,
     measure_task,
     planned_durations,
     within_subject,
@@ -100,6 +101,9 @@ class CalibrationResult:
     iterations: int = 0
     base: str = "healthy"
     movements_per_subject: int = 0      # of the simulated benchmark
+    #: The last iteration's simulated benchmark, measured as the logs are (the task's phases
+    #: like for like: where the simulated time goes against the logged).
+    simulated: TaskMeasurement | None = None
 
 
 def _spreads(x: FloatArray, who: NDArray) -> tuple[float, float, float]:
@@ -284,10 +288,11 @@ def calibrated_task(path: str | Path) -> dict[str, float]:
 
 
 def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
-              n_movements: int, seed: int) -> tuple[FloatArray, FloatArray]:
-    """``tau_rms`` [Nm] and ``T_total`` [s] of the simulated benchmark session: the
-    population at ``path``, each subject repeated for its movements (the scatter is drawn
-    per world), the same random numbers for every population."""
+              n_movements: int, seed: int, who: NDArray) -> TaskMeasurement:
+    """The simulated benchmark session, measured as the logs are (``tau_rms`` [Nm],
+    ``T_total`` [s] and the task's phases): the population at ``path``, each subject repeated
+    for its movements (the scatter is drawn per world), the same random numbers for every
+    population."""
     from wristsim.sim.movements import run_movements
 
     base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
@@ -297,8 +302,8 @@ def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
         worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": np.tile(k, n_subjects)})
     cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
     res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
-                        list(range(seed, seed + len(worlds))), record=False)
-    return res.metrics.tau_rms, res.metrics.T_total
+                        list(range(seed, seed + len(worlds))), record=True)
+    return measure_simulated(res, who)
 
 
 def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMeasurement,
@@ -385,7 +390,9 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
                                        movements_per_subject=n_movements)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
-            tau, T = _simulate(cfg, path, task, n_subjects, n_movements, seed)
+            result.simulated = sim = _simulate(cfg, path, task, n_subjects, n_movements, seed,
+                                                     who)
+            tau, T = sim.tau_rms, sim.T_total
             result.compare = c = _compare(m, tau, T, who, cis, rng)
             if progress is not None:
                 progress(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
