@@ -222,6 +222,39 @@ def test_planned_duration_inverts_a_minimum_jerk_rise():
         == pytest.approx(D, abs=3 * dt)
 
 
+def test_population_task_sets_the_targets_the_population_was_calibrated_with(truth, tmp_path,
+                                                                           capsys):
+    """``--population-task`` gives a command the task targets a calibrated population file
+    records (what ``--set task.target_*=...`` by hand did): the same prediction; ``--set``
+    still wins; a population that records none is a usage error naming the option."""
+    import argparse
+
+    from wristsim.cli.common import UsageError, config_from_args
+
+    cfg, _, logs, who = truth
+    result = calibrate(cfg, logs, who, n_subjects=4, n_movements=3, seed=1)
+    pop = tmp_path / "cal.toml"
+    write_population(pop, result, name="cal", provenance="test")
+    root = _one_session(tmp_path, logs[:2])
+    by_hand = [f"--set=task.{k}={v!r}" for k, v in result.task.items()]
+    common = ["predict", str(root), "--population", str(pop), "--subjects", "10", "--config",
+              str(PRESET), "--json"]
+    assert main([*common, *by_hand]) == 0
+    expected = json.loads(capsys.readouterr().out)
+    assert main([*common, "--population-task"]) == 0
+    assert json.loads(capsys.readouterr().out) == expected
+
+    def args(population, *sets):
+        return argparse.Namespace(config=str(PRESET), set=list(sets), population=population,
+                                  population_task=True)
+
+    got = config_from_args(args(str(pop), "task.target_flexion=0.31"))
+    assert got.task.target_flexion == 0.31
+    assert got.task.target_extension == result.task["target_extension"]
+    with pytest.raises(UsageError, match="--population-task: impaired records no task"):
+        config_from_args(args("impaired"))
+
+
 def test_measure_task_recovers_the_hold(tmp_path):
     """The extension hold measured from synthetic logs is the simulated task's hold.
 

@@ -34,8 +34,35 @@ class UsageError(InputError):
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    """The config of ``--config FILE`` and ``--set KEY=VALUE`` options."""
-    return load_config(args.config, parse_set_options(args.set))
+    """The config of ``--config FILE`` and ``--set KEY=VALUE`` options; with
+    ``--population-task``, the task targets the ``--population`` file was calibrated with
+    (:func:`wristsim.riglogs.calibrate.calibrated_task`) under the ``--set`` ones."""
+    overrides = parse_set_options(args.set)
+    if getattr(args, "population_task", False):
+        overrides = {**population_task(check_population(args.population)), **overrides}
+    return load_config(args.config, overrides)
+
+
+def population_task(population: str) -> dict[str, float]:
+    """The ``task.*`` overrides [rad] a population file written by ``wristsim calibrate``
+    records; a usage error for a population that records none."""
+    from wristsim.riglogs.calibrate import calibrated_task
+    from wristsim.sim.populations import POPULATIONS_DIR, known_populations
+
+    path = POPULATIONS_DIR / f"{population}.toml" if population in known_populations() \
+        else Path(population)
+    task = calibrated_task(path)
+    if not task:
+        raise UsageError(f"--population-task: {population} records no task targets (only a "
+                         "population written by `wristsim calibrate` does)")
+    return task
+
+
+def add_population_task_option(p: argparse.ArgumentParser) -> None:
+    """``--population-task``: the task targets the population was calibrated with."""
+    p.add_argument("--population-task", action="store_true",
+                   help="set the task targets (task.target_*) to those the --population file "
+                        "was calibrated with (its '# task.' lines); --set still wins")
 
 
 def _dir_problem(p: Path) -> str | None:
@@ -224,6 +251,7 @@ def add_subject_options(p: argparse.ArgumentParser, *, seed_default: int | None 
                    help="seed of the subject draw (integer >= 0)")
     p.add_argument("--seed", type=seed_int, default=seed_default,
                    help=f"{seed_help} (integer >= 0)")
+    add_population_task_option(p)
 
 
 def add_command(sub: argparse._SubParsersAction, handlers: dict, name: str,

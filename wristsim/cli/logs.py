@@ -14,6 +14,7 @@ import sys
 from wristsim.cli.common import (
     UsageError,
     add_command,
+    add_population_task_option,
     check_out_dir,
     check_out_file,
     check_population,
@@ -339,6 +340,7 @@ def register(sub: argparse._SubParsersAction, handlers: dict) -> None:
     p.add_argument("--population", default="paper-2021",
                    help=population_help("population of the simulated subjects "
                                         "(default paper-2021)"))
+    add_population_task_option(p)
     p.add_argument("--subjects", type=int, default=10,
                    help="simulated subjects per gain pair (>= 10)")
     p.add_argument("--seed", type=seed_int, default=0,
