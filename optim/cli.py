@@ -137,6 +137,9 @@ def _resume_config(args: argparse.Namespace, out: Path) -> Config | None:
     """The run's own snapshot with what this command line changes on top (None: none)."""
     from optim.runner import resume_config
 
+    if getattr(args, "population_task", False):
+        raise UsageError("--population-task does not apply to --resume: the run keeps the "
+                         "task of its snapshot (--set task.KEY=VALUE changes it)")
     changes = {k: v for k, v in _overrides(args).items() if k != "optim.generations"}
     changes.update(parse_set_options(args.set))
     if not (args.config or changes):

@@ -20,7 +20,12 @@ from conftest import HEALTHY_FIRST_READING
 
 from wristsim.cli.main import main
 from wristsim.config import MODELS_DIR, load_config
-from wristsim.riglogs.benchmark_task import SETTLE, measure_simulated, measure_task
+from wristsim.riglogs.benchmark_task import (
+    SETTLE,
+    TASK_PHASES,
+    measure_simulated,
+    measure_task,
+)
 from wristsim.riglogs.calibrate import (
     _percentile_of_logged,
     calibrate,
@@ -98,20 +103,37 @@ def test_a_simulated_benchmark_is_measured_as_its_log(truth):
     logged = measure_task(simulate_logs(ideal, ideal.optim.fixed_B, ideal.optim.fixed_K,
                                         worlds, seeds), who)
     simulated = measure_simulated(trial, who)
-    for name in ("flexion", "extension", "reaction", "rise", "hold_extension",
-                 "dwell_flexion"):
+    for name in TASK_PHASES:
         np.testing.assert_array_equal(getattr(simulated, name), getattr(logged, name))
     # the log's duration is its last row's time; the simulation's metric is the end tick's, the
     # tick after the last one recorded (wristsim.sim.task: the hold completes there)
     np.testing.assert_allclose(simulated.T_total, logged.T_total + cfg.control.period,
                                rtol=0, atol=1e-9)
     result = calibrate(cfg, logs, who, n_subjects=4, n_movements=3, seed=1)
+    assert result.iterations > 1      # so that "the last iteration's" is a claim that can fail
     assert result.simulated.T_total.size == 12
     assert result.compare["T_total"]["sim_mean"] == float(result.simulated.T_total.mean())
     assert result.compare["tau_rms"]["sim_mean"] == float(result.simulated.tau_rms.mean())
     with pytest.raises(ValueError, match="without their trace"):
         measure_simulated(run_movements(cfg, 0.5, 1.0, worlds.take([0]), [0], record=False),
                           ["S0"])
+
+
+def test_the_simulated_benchmark_does_not_depend_on_its_batches(monkeypatch):
+    """The calibration simulates its benchmark in batches (so that the traces it measures stay
+    small); every world has its own seed, so batches of 5 give what one batch gives."""
+    from wristsim.riglogs import calibrate as calibration
+    from wristsim.sim.populations import POPULATIONS_DIR
+
+    cfg = load_config(PRESET)
+    who = np.repeat(np.arange(3), 4).astype(str)
+    pop = POPULATIONS_DIR / "healthy.toml"
+    whole = calibration._simulate(cfg, pop, {}, 3, 4, 7, who)
+    monkeypatch.setattr(calibration, "SIMULATE_CHUNK", 5)
+    batched = calibration._simulate(cfg, pop, {}, 3, 4, 7, who)
+    for name in ("tau_rms", "T_total", "reaction", "rise", "flexion", "dwell_flexion"):
+        np.testing.assert_array_equal(getattr(batched, name), getattr(whole, name))
+    assert batched.subject.tolist() == who.tolist()
 
 
 def _one_session(tmp_path, logs) -> Path:

@@ -389,6 +389,10 @@ def test_cli_resume_applies_changes_to_the_snapshot_and_refuses_them_unless_forc
     assert "control.kp: 0.3998 -> 0.03" in proc.stderr and "pop_size" not in proc.stderr
     proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--generations", "0")
     assert proc.returncode == 2 and "error:" in proc.stderr
+    # the snapshot's task stays: a population's calibrated one is not slipped in on resume
+    proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--population-task")
+    assert proc.returncode == 2
+    assert "--population-task does not apply to --resume" in proc.stderr
     proc = _wristsim("optimize", "--out", str(out), "--resume", "1", "--set", "control.kp=0.03",
                      "--force", "--generations", "2")
     assert proc.returncode == 0, proc.stderr

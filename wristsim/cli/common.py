@@ -45,13 +45,12 @@ def config_from_args(args: argparse.Namespace) -> Config:
 
 def population_task(population: str) -> dict[str, float]:
     """The ``task.*`` overrides [rad] a population file written by ``wristsim calibrate``
-    records; a usage error for a population that records none."""
+    records (they replace a ``--config`` file's too); a usage error for a population that
+    records none."""
     from wristsim.riglogs.calibrate import calibrated_task
-    from wristsim.sim.populations import POPULATIONS_DIR, known_populations
+    from wristsim.sim.populations import population_path
 
-    path = POPULATIONS_DIR / f"{population}.toml" if population in known_populations() \
-        else Path(population)
-    task = calibrated_task(path)
+    task = calibrated_task(population_path(population))
     if not task:
         raise UsageError(f"--population-task: {population} records no task targets (only a "
                          "population written by `wristsim calibrate` does)")

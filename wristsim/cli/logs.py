@@ -147,6 +147,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a subject population on the benchmark sessions under DIR."""
     import numpy as np
 
+    from wristsim.riglogs.benchmark_task import TASK_PHASES
     from wristsim.riglogs.calibrate import calibrate, write_population
 
     cfg = config_from_args(args)
@@ -177,9 +178,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                  "p90": float(np.percentile(ok, 90)), "n": int(ok.size)} if ok.size
                 else {"median": None, "p10": None, "p90": None, "n": 0})
 
-    phases = ("flexion", "extension", "reaction", "rise", "hold_extension", "dwell_flexion")
-    task = {name: stats(getattr(m, name)) for name in phases}
-    simulated = {name: stats(getattr(result.simulated, name)) for name in phases}
+    task = {name: stats(getattr(m, name)) for name in TASK_PHASES}
+    simulated = {name: stats(getattr(result.simulated, name)) for name in TASK_PHASES}
     report = {"population": str(out), "passed": result.passed, "iterations": result.iterations,
               "simulated_movements_per_subject": result.movements_per_subject,
               "task_measured": task, "task_simulated": simulated,
@@ -200,7 +200,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                   f"simulated sds of {len(set(who))} subject means)")
         print("the task measured alike, simulated vs logged median [rad, s]: " + ", ".join(
             f"{name} {num(simulated[name]['median'], '.3f')} vs "
-            f"{num(task[name]['median'], '.3f')}" for name in phases))
+            f"{num(task[name]['median'], '.3f')}" for name in TASK_PHASES))
         print("task targets calibrated with: " + ", ".join(
             f"task.{k} = {v:.4f} rad" for k, v in result.task.items()))
         print(f"wrote {out} ({'calibrated' if result.passed else 'NOT within the CIs'})")
@@ -225,22 +225,25 @@ def cmd_predict(args: argparse.Namespace) -> int:
     if not rows:
         raise UsageError(f"{args.dir}: no movement log with logged gains (B_y, K_y) to predict")
     keep = keep_admittance([r.controller for r in rows], args.controller)
-    rows = [r for r, k in zip(rows, keep, strict=True) if k]
-    if not rows:
+    if not any(keep):
         raise UsageError(f"{args.dir}: no movement left to predict (--controller "
                          f"{args.controller})")
     prepare_out_file(fig, (".png",))
     gains = {lg.path: (lg.B_y, lg.K_y) for lg in logs if lg.B_y is not None}
-    rows_si = [{**r.as_dict(), "B_y": gains[str(root / r.path)][0],
-                "K_y": gains[str(root / r.path)][1]} for r in rows]
+    made = [{**r.as_dict(), "B_y": gains[str(root / r.path)][0],
+             "K_y": gains[str(root / r.path)][1]} for r in rows]
     # with adaptation, each movement's expectation from its own session (0 without); with
-    # waning attention, the reaction time its session's earlier movements added (0 without)
+    # waning attention, the reaction time its session's earlier movements added (0 without);
+    # both over every movement made, also those the controller filter leaves out
     slowing = cfg.human.slowing_per_movement
     try:
-        k_exp = logged_expected_stiffness(cfg, rows_si)
-        delay = [slowing * m for m in movements_before(rows_si)]
+        k_exp = logged_expected_stiffness(cfg, made)
+        delay = ([slowing * m for m in movements_before(made)] if slowing > 0
+                 else [0.0] * len(made))
     except ValueError as e:
         raise UsageError(f"{args.dir}: {e}") from None
+    rows, rows_si, k_exp, delay = ([x for x, k in zip(seq, keep, strict=True) if k]
+                                   for seq in (rows, made, k_exp, delay))
     keys = [(r["B_y"], r["K_y"], k, d) for r, k, d in zip(rows_si, k_exp, delay, strict=True)]
     units = sorted(set(keys))
     pred = predict_gains(cfg, [u[0] for u in units], [u[1] for u in units], args.population,

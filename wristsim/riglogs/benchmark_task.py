@@ -27,19 +27,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wristsim.riglogs.format import MovementLog
 from wristsim.riglogs.spread import Spread, variance_components
 from wristsim.sim.human import DURATION_EXPONENT, REFERENCE_AMPLITUDE
 
 if TYPE_CHECKING:
     from wristsim.sim.movements import TrialResult
 
-__all__ = ["MIN_JERK_RISE_FRACTION", "SETTLE", "TaskMeasurement", "WithinSubject",
+__all__ = ["MIN_JERK_RISE_FRACTION", "SETTLE", "TASK_PHASES", "Movement", "TaskMeasurement",
+           "WithinSubject",
            "logged_movements_per_subject", "measure_simulated", "measure_task",
            "planned_durations", "within_subject"]
 
@@ -88,10 +88,31 @@ class TaskMeasurement:
         return self.flexion - self.extension
 
 
-def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMeasurement:
-    """Measure the task quantities of each movement (module docstring), in rad and s."""
-    out = {k: [] for k in ("flexion", "extension", "reaction", "rise", "hold_extension",
-                           "dwell_flexion", "tau_rms", "T_total")}
+#: The task's phases :func:`measure_task` measures (fields of :class:`TaskMeasurement`): the
+#: plateaus [rad], then times [s].
+TASK_PHASES: tuple[str, ...] = ("flexion", "extension", "reaction", "rise", "hold_extension",
+                                "dwell_flexion")
+
+
+class Movement(Protocol):
+    """What :func:`measure_task` reads of a movement: a
+    :class:`wristsim.riglogs.format.MovementLog`, or a simulated one (:func:`measure_simulated`)."""
+
+    @property
+    def t(self) -> FloatArray: ...           # time from the target's onset [s]
+    @property
+    def q(self) -> FloatArray: ...           # handler angle [rad]
+    @property
+    def tau_rms(self) -> float: ...         # [Nm]
+    @property
+    def T_total(self) -> float: ...         # [s]
+
+
+def measure_task(logs: Sequence[Movement], subjects: Sequence[str]) -> TaskMeasurement:
+    """Measure the task quantities of each movement (module docstring), in rad and s; a
+    flexion dwell whose plateau no sample lies within :data:`SETTLE` of (a plateau of two
+    samples far apart, on a short peak) is NaN, as is an extension hold never settled."""
+    out = {k: [] for k in (*TASK_PHASES, "tau_rms", "T_total")}
     for log in logs:
         t, q = log.t, log.q
         peak = q.max()
@@ -109,7 +130,7 @@ def measure_task(logs: Sequence[MovementLog], subjects: Sequence[str]) -> TaskMe
         at_ext = np.flatnonzero((t > t_left) & (np.abs(q - out["extension"][-1]) <= SETTLE))
         out["hold_extension"].append(float(t[-1] - t[at_ext[0]]) if at_ext.size else math.nan)
         at_flex = np.flatnonzero(np.abs(q - out["flexion"][-1]) <= SETTLE)
-        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]))
+        out["dwell_flexion"].append(float(t_left - t[at_flex[0]]) if at_flex.size else math.nan)
         out["tau_rms"].append(log.tau_rms)
         out["T_total"].append(log.T_total)
     return TaskMeasurement(subject=np.array(subjects), **{k: np.array(v) for k, v in out.items()})

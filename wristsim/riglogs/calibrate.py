@@ -57,6 +57,7 @@ torque at its start is zero. ``s_a`` and ``s_t`` absorb that difference.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -266,8 +267,8 @@ def write_population(path: str | Path, result: CalibrationResult, *, name: str,
     lines += ["# measured within-subject sds (before the scales): "
               f"plateau {w.aim_sd:.4f} rad, reaction {w.reaction_sd:.4f} s, "
               f"log duration {w.duration_log_sd:.4f}",
-              "# the task targets this population was calibrated with (config keys, not read "
-              "here):"]
+              "# the task targets this population was calibrated with (config keys: "
+              "--population-task sets them; the population loader does not read them):"]
     lines += [f"{TASK_COMMENT}{k} = {v!r}" for k, v in result.task.items()]
     Path(path).write_text("\n".join(lines) + "\n")
 
@@ -301,9 +302,21 @@ def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
         k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
         worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": np.tile(k, n_subjects)})
     cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
-    res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds,
-                        list(range(seed, seed + len(worlds))), record=True)
-    return measure_simulated(res, who)
+    # in batches, so that the traces measured (every series of every tick) stay a few tens of
+    # MB at any size; a world's movement does not depend on its batch (one seed per world)
+    parts = []
+    for start in range(0, len(worlds), SIMULATE_CHUNK):
+        idx = np.arange(start, min(start + SIMULATE_CHUNK, len(worlds)))
+        res = run_movements(cfg_it, cfg.optim.fixed_B, cfg.optim.fixed_K, worlds.take(idx),
+                            [seed + int(i) for i in idx], record=True)
+        parts.append(measure_simulated(res, who[idx]))
+    return TaskMeasurement(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                              for f in dataclasses.fields(TaskMeasurement)})
+
+
+#: Simulated benchmark movements per batch of :func:`_simulate` (each keeps its trace until it
+#: is measured: about 0.1 MB per movement at a 20 s timeout).
+SIMULATE_CHUNK: int = 500
 
 
 def _rescale(sc: dict[str, float], c: dict, centred: dict[str, bool], m: TaskMeasurement,

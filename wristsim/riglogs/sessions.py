@@ -44,7 +44,7 @@ likelihood comparison (AIC adds 2 to (S1)'s side), not a test against 3.84.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy.stats import chi2
@@ -84,7 +84,8 @@ def _sessions(rows: Sequence[Mapping]) -> list[list[int]]:
     return [sorted(members, key=lambda i: _order(rows[i])) for members in sessions.values()]
 
 
-def _per_movement(rows: Sequence[Mapping], session_values) -> list[float]:
+def _per_movement(rows: Sequence[Mapping],
+                  session_values: Callable[[list[int]], Iterable[float]]) -> list[float]:
     """``session_values(members)`` (one value per member of a session, in made order) aligned
     with ``rows``; a copy takes its original's value."""
     out = [0.0] * len(rows)
@@ -125,7 +126,12 @@ def movements_before(rows: Sequence[Mapping]) -> list[int]:
     session's first; a copy takes its original's), aligned with ``rows``: the ``m`` of
     ``human.slowing_per_movement`` (waning attention, ``m`` steps added to the reaction time).
 
-    ``rows`` as for :func:`logged_expected_stiffness`; the same errors.
+    ``rows`` as for :func:`logged_expected_stiffness`.
+
+    Raises
+    ------
+    ValueError
+        A row without known gains, or a ``copy_of`` naming no row given.
     """
     return [int(m) for m in _per_movement(rows, lambda members: range(len(members)))]
 

@@ -32,6 +32,7 @@ __all__ = [
     "known_populations",
     "load_population",
     "nominal_subjects",
+    "population_path",
     "sample_subjects",
 ]
 
@@ -165,6 +166,26 @@ def _parse_distribution(name: str, table: Any, source: str) -> Distribution:
     return Distribution(kind=kind, loc=loc, scale=scale, lo=lo, hi=hi)
 
 
+def population_path(name: str | Path) -> Path:
+    """The file of population ``name``: a path as given (a name ending in ``.toml`` or holding
+    a ``/``), else ``models/populations/<name>.toml``.
+
+    Raises
+    ------
+    PopulationError
+        A name that is neither a path nor a known population (the message lists the known
+        ones).
+    """
+    text = str(name)
+    if text.endswith(".toml") or "/" in text:
+        return Path(text)
+    path = POPULATIONS_DIR / f"{text}.toml"
+    if not path.is_file():
+        raise PopulationError(f"unknown population {text!r}; known populations: "
+                              + ", ".join(known_populations()))
+    return path
+
+
 def load_population(name: str | Path) -> Population:
     """Load and validate a population.
 
@@ -185,14 +206,7 @@ def load_population(name: str | Path) -> Population:
         unreadable, not UTF-8 text or invalid TOML, a missing or unknown parameter, a bad
         distribution or bounds outside the admissible range.
     """
-    text = str(name)
-    if text.endswith(".toml") or "/" in text:
-        path = Path(text)
-    else:
-        path = POPULATIONS_DIR / f"{text}.toml"
-        if not path.is_file():
-            raise PopulationError(f"unknown population {text!r}; known populations: "
-                                  + ", ".join(known_populations()))
+    path = population_path(name)
     if not path.exists():
         raise PopulationError(f"population file {path} does not exist; known populations: "
                               + ", ".join(known_populations()))
