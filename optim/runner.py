@@ -254,7 +254,9 @@ class Run:
         if self.cfg.human.adaptation_rate == 0.0:
             return None
         before = [r["K"] for r in self.ledger.evaluations(self.run_id) if r["generation"] < gen]
-        return expected_stiffness(self.cfg, np.concatenate([before, K]))[len(before):]
+        return expected_stiffness(self.cfg, np.concatenate([before, K]),
+                                  rate_factor=float(self.subject.adaptation_rate_factor[0])
+                                  )[len(before):]
 
     def requests(self) -> list[EvalRequest]:
         """The movements of the next generation that the ledger does not hold yet."""

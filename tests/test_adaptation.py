@@ -117,6 +117,42 @@ def test_a_run_is_one_session_and_its_ledger_gives_the_expectations(tmp_path):
         [float(r.subject.expected_stiffness[0]) for r in part.requests], got)
 
 
+def test_a_subject_learns_at_its_own_rate(tmp_path):
+    """``adaptation_rate_factor`` f: the subject's rate is ``min(a, f b)`` (eq. (A1) written out
+    by hand at that rate), 0 learns nothing, a factor past ``a / b`` is held at the retention,
+    a negative one is refused; a run's requests carry the expectations its subject's own rate
+    gives, not the configured rate's."""
+    from wristsim.sim.adaptation import subject_rate
+
+    cfg = load_config(overrides={"human.adaptation_rate": 0.3,
+                                 "human.adaptation_retention": 0.9})
+    assert subject_rate(cfg, 2.0) == pytest.approx(0.6, rel=1e-15)
+    assert subject_rate(cfg, 5.0) == 0.9 and subject_rate(cfg, 0.0) == 0.0
+    with pytest.raises(ValueError, match="must be >= 0"):
+        subject_rate(cfg, -1.0)
+    K = [0.2, 1.4, 0.7]
+    s = rendered_stiffness(cfg, K)
+    k1 = 0.6 * s[0]
+    k2 = 0.9 * k1 + 0.6 * (s[1] - k1)
+    np.testing.assert_allclose(expected_stiffness(cfg, K, rate_factor=2.0), [0.0, k1, k2],
+                               rtol=1e-14)
+    assert np.all(expected_stiffness(cfg, K, rate_factor=0.0) == 0.0)
+
+    overrides = {"optim.generations": 2, "optim.pop_size": 4, "human.adaptation_rate": 0.3}
+    cfg = load_config(overrides=overrides)
+    base = sample_subjects(np.random.default_rng(2), 1, "healthy")
+    fast = Subjects(**{**base.to_dict(), "adaptation_rate_factor": [2.0]})
+    rec = _Recorder()
+    with Ledger(tmp_path / "a") as ledger:
+        run = Run.create(ledger, cfg, "unconstrained", "sampled", 3,
+                         subject_record(fast, "healthy", 2, 0))
+        drive([run], rec)
+        K = np.array([r["K"] for r in ledger.evaluations(run.run_id)])
+    got = np.array([float(r.subject.expected_stiffness[0]) for r in rec.requests])
+    np.testing.assert_allclose(got, expected_stiffness(cfg, K, rate_factor=2.0), rtol=1e-14)
+    assert np.abs(got - expected_stiffness(cfg, K))[1:].min() > 0   # not the configured rate's
+
+
 def test_waning_attention_lengthens_each_reaction_by_the_configured_step(tmp_path):
     """``human.slowing_per_movement``: the m-th movement of a run (in (generation, individual)
     order, m from 0) asks for a subject whose reaction time is the subject's plus ``m`` steps,

@@ -184,8 +184,57 @@ def test_predict_gives_an_adapting_subject_its_sessions_history(truth, tmp_path,
     assert [r["tau_rms_sim"] for r in rows] == pred.tau_rms.tolist()
     assert [r["T_total_sim"] for r in rows] == pred.T_total.tolist()
     assert rows[0]["tau_rms_sim"] != rows[1]["tau_rms_sim"]
-    with pytest.raises(ValueError, match="2 values for 1 gain pairs"):
+    with pytest.raises(ValueError, match=r"shape \(2,\) for 1 gain pairs and 10 subjects"):
         predict_gains(cfg, [B], [K], pop, n_subjects=10, expected_stiffness=[0.0, k1])
+
+
+def _with_rate_factors(tmp_path) -> Path:
+    """``healthy`` with subjects who learn at rates of their own: ``adaptation_rate_factor``
+    lognormal, median 1, geometric sd 3."""
+    from wristsim.sim.populations import POPULATIONS_DIR
+
+    pop = tmp_path / "learners.toml"
+    pop.write_text((POPULATIONS_DIR / "healthy.toml").read_text()
+                   + '\n[parameters.adaptation_rate_factor]\ndistribution = "lognormal"\n'
+                   'median = 1.0\ngsd = 3.0\nbounds = [0.1, 10.0]\n')
+    return pop
+
+
+def test_predict_gives_each_subject_the_expectation_its_own_rate_gives(truth, tmp_path, capsys):
+    """Subjects who learn at rates of their own (``adaptation_rate_factor``): a session's second
+    movement at the benchmark's gains is predicted with subject j expecting
+    ``min(a, f_j b) s(K)`` after the first (eq. (A1), (A2)), the same as ``predict_gains``
+    given that per-subject matrix; and the calibration's simulated sessions give each subject
+    its own rate's expectations."""
+    from wristsim.riglogs.calibrate import _benchmark_expectations
+    from wristsim.riglogs.predict import predict_gains, prediction_subjects
+    from wristsim.sim.adaptation import rendered_stiffness, subject_rate
+
+    _, _, logs, _ = truth
+    root = _one_session(tmp_path, logs[:2])
+    pop = _with_rate_factors(tmp_path)
+    b = 0.2
+    assert main(["predict", str(root), "--population", str(pop), "--subjects", "10",
+                 "--config", str(PRESET), "--set", f"human.adaptation_rate={b}", "--json"]) == 0
+    rows = sorted(json.loads(capsys.readouterr().out), key=lambda r: r["individual"])
+    cfg = load_config(PRESET, overrides={"human.adaptation_rate": b})
+    B, K = cfg.optim.fixed_B, cfg.optim.fixed_K
+    factors = prediction_subjects(str(pop), 10, 0).adaptation_rate_factor
+    assert np.ptp(factors) > 0
+    s = float(rendered_stiffness(cfg, K))
+    k = np.array([[0.0] * 10, [subject_rate(cfg, f) * s for f in factors]])
+    pred = predict_gains(cfg, [B, B], [K, K], str(pop), n_subjects=10, expected_stiffness=k)
+    assert [r["T_total_sim"] for r in rows] == pred.T_total.tolist()
+    assert [r["tau_rms_sim"] for r in rows] == pred.tau_rms.tolist()
+    alike = predict_gains(cfg, [B], [K], str(pop), n_subjects=10,
+                          expected_stiffness=[b * s])
+    assert alike.tau_rms[0] != pred.tau_rms[1]
+    subjects = prediction_subjects(str(pop), 3, 0)
+    got = _benchmark_expectations(cfg, subjects, 4).reshape(3, 4)
+    rates = np.array([subject_rate(cfg, f) for f in subjects.adaptation_rate_factor])
+    np.testing.assert_allclose(got[:, 0], 0.0)                    # naive at the first movement
+    np.testing.assert_allclose(got[:, 1], rates * s, rtol=1e-14)   # one step of (A1) from 0
+    np.testing.assert_allclose(got[:, 2], rates * s + rates * (s - rates * s), rtol=1e-14)
 
 
 def test_predict_gives_a_waning_subject_its_sessions_delay(truth, tmp_path, capsys):

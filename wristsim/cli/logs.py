@@ -209,9 +209,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_predict(args: argparse.Namespace) -> int:
     """Simulated metrics at every logged movement's gains, with scores and a scatter figure."""
+    import numpy as np
+
     from wristsim.cli.logs_audit import audited_rows, keep_admittance
     from wristsim.plots.predict import plot_prediction
-    from wristsim.riglogs.predict import predict_gains, score
+    from wristsim.riglogs.predict import predict_gains, prediction_subjects, score
     from wristsim.riglogs.sessions import logged_expected_stiffness, movements_before
 
     cfg = config_from_args(args)
@@ -236,8 +238,14 @@ def cmd_predict(args: argparse.Namespace) -> int:
     # waning attention, the reaction time its session's earlier movements added (0 without);
     # both over every movement made, also those the controller filter leaves out
     slowing = cfg.human.slowing_per_movement
+    factors = prediction_subjects(args.population, args.subjects, args.seed
+                                  ).adaptation_rate_factor
     try:
-        k_exp = logged_expected_stiffness(cfg, made)
+        if cfg.human.adaptation_rate > 0 and np.any(factors != 1.0):   # each at its own rate
+            own = {f: logged_expected_stiffness(cfg, made, rate_factor=f) for f in set(factors)}
+            k_exp = [tuple(own[f][i] for f in factors) for i in range(len(made))]
+        else:
+            k_exp = logged_expected_stiffness(cfg, made)
         delay = ([slowing * m for m in movements_before(made)] if slowing > 0
                  else [0.0] * len(made))
     except ValueError as e:

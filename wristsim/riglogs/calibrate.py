@@ -288,6 +288,15 @@ def calibrated_task(path: str | Path) -> dict[str, float]:
     return out
 
 
+def _benchmark_expectations(cfg: Config, subjects: Subjects, n_movements: int) -> FloatArray:
+    """The stiffness [Nm/rad] each subject expects in each of its ``n_movements`` benchmark
+    movements (eq. (A1) at the benchmark's gains, each subject at its own rate), subject after
+    subject."""
+    K = np.full(n_movements, cfg.optim.fixed_K)
+    return np.concatenate([expected_stiffness(cfg, K, rate_factor=f)
+                           for f in subjects.adaptation_rate_factor])
+
+
 def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
               n_movements: int, seed: int, who: NDArray) -> TaskMeasurement:
     """The simulated benchmark session, measured as the logs are (``tau_rms`` [Nm],
@@ -299,8 +308,8 @@ def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
     base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
     worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
     if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
-        k = expected_stiffness(cfg, np.full(n_movements, cfg.optim.fixed_K))
-        worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": np.tile(k, n_subjects)})
+        worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness":
+                             _benchmark_expectations(cfg, base_subjects, n_movements)})
     cfg_it = cfg.with_overrides({f"task.{k}": v for k, v in task.items()})
     # in batches, so that the traces measured (every series of every tick) stay a few tens of
     # MB at any size; a world's movement does not depend on its batch (one seed per world)

@@ -10,7 +10,8 @@ With motor adaptation on (``human.adaptation_rate > 0``) a simulated subject's e
 the robot's stiffness depends on the session's earlier movements, not on the gains alone: the
 unit of prediction is then ``(B_y, K_y, k_exp)``, ``k_exp`` each logged movement's expectation
 from its own session (:func:`wristsim.riglogs.sessions.logged_expected_stiffness`), given to
-every simulated subject of that movement.
+every simulated subject of that movement; where the subjects learn at rates of their own
+(``adaptation_rate_factor``), each gets the expectation its own rate gives.
 With waning attention (``human.slowing_per_movement`` > 0) a simulated subject's reaction time
 is likewise longer by that step for every movement the logged movement's session made before
 (:func:`wristsim.riglogs.sessions.movements_before`), as in the optimizer's runs; the unit of
@@ -26,14 +27,18 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.stats import spearmanr
 
 from wristsim.config import Config
 
-__all__ = ["Prediction", "predict_gains", "score"]
+if TYPE_CHECKING:
+    from wristsim.sim.subjects import Subjects
+
+__all__ = ["Prediction", "predict_gains", "prediction_subjects", "score"]
 
 FloatArray = NDArray[np.float64]
 
@@ -52,34 +57,43 @@ class Prediction:
     T_total_by_subject: FloatArray
 
 
+def prediction_subjects(population: str | Path, n_subjects: int, seed: int) -> Subjects:
+    """The simulated subjects :func:`predict_gains` gives every gain pair (the first draw of
+    the generator seeded with ``seed``): a :class:`wristsim.sim.subjects.Subjects`."""
+    from wristsim.sim.populations import sample_subjects
+
+    return sample_subjects(np.random.default_rng(seed), n_subjects, population)
+
+
 def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], population: str | Path,
                   *, n_subjects: int = 10, seed: int = 0, chunk: int = 400, nthread: int = 2,
-                  expected_stiffness: Sequence[float] | None = None,
+                  expected_stiffness: ArrayLike | None = None,
                   reaction_delay: Sequence[float] | None = None,
                   progress: Callable[[str], None] | None = None) -> Prediction:
     """Simulate ``n_subjects`` subjects at every gain pair (SI) and average their metrics.
 
     ``B`` [Nms/rad] and ``K`` [Nm/rad] are the gain pairs; ``expected_stiffness`` [Nm/rad]
-    (aligned with them; default: the population's, naive) the robot stiffness every subject
-    expects there (a session's adaptation, eq. (A1) of :mod:`wristsim.sim.adaptation`);
+    (aligned with them, shape ``(n_pairs,)`` for every subject alike or ``(n_pairs,
+    n_subjects)`` per subject; default: the population's, naive) the robot stiffness the
+    subjects expect there (a session's adaptation, eq. (A1) of :mod:`wristsim.sim.adaptation`);
     ``reaction_delay`` [s] (aligned with them; default none) what is added to every subject's
     reaction time there (waning attention over a session, ``human.slowing_per_movement``); the
     movements run in batches of ``chunk`` worlds on ``nthread`` MuJoCo threads; ``progress``
     (default: silent) is called with a line after every batch.
     """
     from wristsim.sim.movements import run_movements
-    from wristsim.sim.populations import sample_subjects
     from wristsim.sim.subjects import Subjects
 
     B = np.asarray(B, dtype=float)
     K = np.asarray(K, dtype=float)
     k_exp = None if expected_stiffness is None else np.asarray(expected_stiffness, dtype=float)
-    if k_exp is not None and k_exp.shape != B.shape:
-        raise ValueError(f"expected_stiffness has {k_exp.size} values for {B.size} gain pairs")
+    if k_exp is not None and k_exp.shape not in (B.shape, (B.size, n_subjects)):
+        raise ValueError(f"expected_stiffness has shape {k_exp.shape} for {B.size} gain pairs "
+                         f"and {n_subjects} subjects")
     delay = None if reaction_delay is None else np.asarray(reaction_delay, dtype=float)
     if delay is not None and delay.shape != B.shape:
         raise ValueError(f"reaction_delay has {delay.size} values for {B.size} gain pairs")
-    subjects = sample_subjects(np.random.default_rng(seed), n_subjects, population)
+    subjects = prediction_subjects(population, n_subjects, seed)
     n_pairs = B.size
     gi = np.repeat(np.arange(n_pairs), n_subjects)
     si = np.tile(np.arange(n_subjects), n_pairs)
@@ -90,7 +104,8 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
         sl = slice(start, min(start + chunk, gi.size))
         worlds = subjects.take(si[sl])
         if k_exp is not None:
-            worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": k_exp[gi[sl]]})
+            k = k_exp[gi[sl]] if k_exp.ndim == 1 else k_exp[gi[sl], si[sl]]
+            worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness": k})
         if delay is not None:
             worlds = Subjects(**{**worlds.to_dict(),
                                  "reaction_time": worlds.reaction_time + delay[gi[sl]]})

@@ -102,13 +102,15 @@ def _per_movement(rows: Sequence[Mapping],
     return out
 
 
-def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[float]:
+def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping],
+                              rate_factor: float = 1.0) -> list[float]:
     """The stiffness [Nm/rad] each logged movement's subject expected, eq. (A1) over its
     session's earlier movements (the module docstring's sessions), aligned with ``rows``.
 
     ``rows`` need ``path``, ``subject``, ``session``, ``generation``, ``individual``,
-    ``copy_of`` and the gains (:func:`wristsim.riglogs.timefit.gains_si`). All 0 when
-    ``cfg.human.adaptation_rate`` is 0.
+    ``copy_of`` and the gains (:func:`wristsim.riglogs.timefit.gains_si`); ``rate_factor`` a
+    simulated subject's ``adaptation_rate_factor`` (:func:`wristsim.sim.adaptation.subject_rate`).
+    All 0 when ``cfg.human.adaptation_rate`` is 0.
 
     Raises
     ------
@@ -118,7 +120,7 @@ def logged_expected_stiffness(cfg: Config, rows: Sequence[Mapping]) -> list[floa
     if cfg.human.adaptation_rate == 0.0:
         return [0.0] * len(rows)
     return _per_movement(rows, lambda members: expected_stiffness(
-        cfg, [gains_si(rows[i])[1] for i in members]))
+        cfg, [gains_si(rows[i])[1] for i in members], rate_factor=rate_factor))
 
 
 def movements_before(rows: Sequence[Mapping]) -> list[int]:

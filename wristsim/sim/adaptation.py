@@ -7,10 +7,12 @@ the stiffness the subject expects during movement ``m`` and ``s_m`` the one the 
 
 ``k_{m+1} = a k_m + b (s_m - k_m)``,   ``k_0`` given (0: a naive subject),        (A1)
 
-``b`` the learning rate and ``a`` the retention (``config.human``). The rendered stiffness is the
-static stiffness at the handler, the admittance spring in series with the inner position loop
-(the motor-side torque ``kp e`` for a handler-side error ``e``, seen through the gear ratio
-``k_r``: ``k_r kp``, as in eq. (C3) of :mod:`wristsim.control` and eq. (Z1) of
+``b`` the learning rate and ``a`` the retention (``config.human``). A subject may learn faster
+or slower than the configured rate: its ``adaptation_rate_factor`` ``f`` (a population trait,
+default 1) makes its rate ``min(a, f b)`` (the configuration keeps ``b <= a``). The rendered
+stiffness is the static stiffness at the handler, the admittance spring in series with the inner
+position loop (the motor-side torque ``kp e`` for a handler-side error ``e``, seen through the
+gear ratio ``k_r``: ``k_r kp``, as in eq. (C3) of :mod:`wristsim.control` and eq. (Z1) of
 :mod:`wristsim.continuous`, whose ``lim s Z(s)`` it is):
 
 ``s = 1 / (1 / K_y + 1 / (k_r kp))``.                                            (A2)
@@ -21,8 +23,8 @@ spring and ``s = k_r kp``.)
 The expectation depends only on the gains the subject met before, not on the outcomes, so a
 session's expectations are known before its movements run: the optimizer's runs compute them
 from the ledger (:meth:`optim.runner.Run.requests`) and a generation still runs as one batch.
-This is an option for sensitivity studies (``human.adaptation_rate = 0`` turns it off), not a
-parameter fitted to anything.
+This is an option for sensitivity studies (``human.adaptation_rate = 0`` turns it off, for every
+subject whatever its factor), not a parameter fitted to anything.
 
 References
 ----------
@@ -39,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristsim.config import Config
 
-__all__ = ["expected_stiffness", "rendered_stiffness"]
+__all__ = ["expected_stiffness", "rendered_stiffness", "subject_rate"]
 
 
 def rendered_stiffness(cfg: Config, K: ArrayLike) -> NDArray[np.float64]:
@@ -52,7 +54,17 @@ def rendered_stiffness(cfg: Config, K: ArrayLike) -> NDArray[np.float64]:
     return K * inner / (K + inner)
 
 
-def expected_stiffness(cfg: Config, K: ArrayLike, k0: float = 0.0) -> NDArray[np.float64]:
+def subject_rate(cfg: Config, rate_factor: float = 1.0) -> float:
+    """A subject's learning rate ``min(a, f b)`` [-] of eq. (A1): ``b`` =
+    ``human.adaptation_rate`` times its ``adaptation_rate_factor`` ``f``, at most the retention
+    ``a`` (so that the expectation never overshoots the rendered stiffness)."""
+    if rate_factor < 0.0:
+        raise ValueError(f"adaptation_rate_factor = {rate_factor:g}: must be >= 0")
+    return min(cfg.human.adaptation_retention, cfg.human.adaptation_rate * float(rate_factor))
+
+
+def expected_stiffness(cfg: Config, K: ArrayLike, k0: float = 0.0,
+                       rate_factor: float = 1.0) -> NDArray[np.float64]:
     """The stiffness the subject expects during each movement of a session [Nm/rad], eq. (A1).
 
     Parameters
@@ -63,13 +75,15 @@ def expected_stiffness(cfg: Config, K: ArrayLike, k0: float = 0.0) -> NDArray[np
         Admittance stiffness of the session's movements, in the order they are made [Nm/rad].
     k0 : float
         Expectation before the first movement [Nm/rad].
+    rate_factor : float
+        The subject's ``adaptation_rate_factor`` (:func:`subject_rate`).
 
     Returns
     -------
     ndarray, shape (M,)
         ``k_m`` of every movement (``k_0 = k0``); all ``k0`` when the rate is 0.
     """
-    a, b = cfg.human.adaptation_retention, cfg.human.adaptation_rate
+    a, b = cfg.human.adaptation_retention, subject_rate(cfg, rate_factor)
     s = rendered_stiffness(cfg, K)
     out = np.empty(s.shape)
     k = float(k0)

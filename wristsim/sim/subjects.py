@@ -109,6 +109,9 @@ class Subjects:
     feedforward carries (3c.; default 0: the expectation is ``expected_stiffness`` alone),
     ``damping_compensation`` that of its damping at slow speeds (default 0). ``edge_aim``:
     how far short of the band's centre the subject aims, in band half-widths (1b.; default 0).
+    ``adaptation_rate_factor``: the subject's learning rate of the handler's stiffness as a
+    multiple of ``human.adaptation_rate`` (:mod:`wristsim.sim.adaptation`; default 1: every
+    subject learns at the configured rate).
 
     The movement's targets are not a subject's: the rig's game shows the same targets to
     everyone (``task.target_flexion``, ``task.target_extension``).
@@ -144,6 +147,8 @@ class Subjects:
     damping_compensation: np.ndarray | None = field(default=None,
                                                     metadata=_m("-", 0.0, 1.0, 0.0))
     edge_aim: np.ndarray | None = field(default=None, metadata=_m("-", 0.0, 1.0, 0.0))
+    adaptation_rate_factor: np.ndarray | None = field(default=None,
+                                                      metadata=_m("-", 0.0, 20.0, 1.0))
 
     def __post_init__(self) -> None:
         n = None
@@ -240,6 +245,7 @@ _SHORT = {
     "stiffness_compensation": ("rho_k", 1.0, None),
     "damping_compensation": ("rho_b", 1.0, None),
     "edge_aim": ("e_aim", 1.0, None),
+    "adaptation_rate_factor": ("f_b", 1.0, None),
 }
 
 
