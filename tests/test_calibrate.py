@@ -226,9 +226,24 @@ def test_predict_gives_each_subject_the_expectation_its_own_rate_gives(truth, tm
     pred = predict_gains(cfg, [B, B], [K, K], str(pop), n_subjects=10, expected_stiffness=k)
     assert [r["T_total_sim"] for r in rows] == pred.T_total.tolist()
     assert [r["tau_rms_sim"] for r in rows] == pred.tau_rms.tolist()
-    alike = predict_gains(cfg, [B], [K], str(pop), n_subjects=10,
-                          expected_stiffness=[b * s])
-    assert alike.tau_rms[0] != pred.tau_rms[1]
+    # subject j's own column: what it does when every subject expects what j's rate gives
+    for j in (0, int(np.argmax(factors))):
+        alone = predict_gains(cfg, [B], [K], str(pop), n_subjects=10,
+                              expected_stiffness=np.full((1, 10), k[1, j]))
+        assert alone.T_total_by_subject[0, j] == pred.T_total_by_subject[1, j]
+    with pytest.raises(ValueError, match="rates of their own"):   # one for all would drop them
+        predict_gains(cfg, [B], [K], str(pop), n_subjects=10, expected_stiffness=[b * s])
+    # the calibration's sessions use them: the same subjects at a factor of 1 move otherwise
+    from wristsim.riglogs.calibrate import _simulate
+
+    ones = tmp_path / "ones.toml"
+    ones.write_text(pop.read_text().replace('distribution = "lognormal"\nmedian = 1.0\n'
+                                            'gsd = 3.0\nbounds = [0.1, 10.0]',
+                                            'distribution = "constant"\nvalue = 1.0'))
+    who = np.repeat(np.arange(3), 2).astype(str)
+    own, alike = (_simulate(cfg, p, {}, 3, 2, 0, who).T_total for p in (pop, ones))
+    assert np.array_equal(own[::2], alike[::2])          # naive first movements: the same
+    assert not np.array_equal(own[1::2], alike[1::2])    # the second: each its own rate
     subjects = prediction_subjects(str(pop), 3, 0)
     got = _benchmark_expectations(cfg, subjects, 4).reshape(3, 4)
     rates = np.array([subject_rate(cfg, f) for f in subjects.adaptation_rate_factor])

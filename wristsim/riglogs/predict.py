@@ -94,6 +94,11 @@ def predict_gains(cfg: Config, B: Sequence[float], K: Sequence[float], populatio
     if delay is not None and delay.shape != B.shape:
         raise ValueError(f"reaction_delay has {delay.size} values for {B.size} gain pairs")
     subjects = prediction_subjects(population, n_subjects, seed)
+    if (k_exp is not None and k_exp.ndim == 1 and cfg.human.adaptation_rate > 0
+            and np.any(subjects.adaptation_rate_factor != 1.0)):
+        raise ValueError("the population's subjects learn at rates of their own "
+                         "(adaptation_rate_factor): give expected_stiffness per subject, shape "
+                         f"({B.size}, {n_subjects})")
     n_pairs = B.size
     gi = np.repeat(np.arange(n_pairs), n_subjects)
     si = np.tile(np.arange(n_subjects), n_pairs)
