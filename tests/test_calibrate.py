@@ -128,9 +128,9 @@ def test_the_simulated_benchmark_does_not_depend_on_its_batches(monkeypatch):
     cfg = load_config(PRESET)
     who = np.repeat(np.arange(3), 4).astype(str)
     pop = POPULATIONS_DIR / "healthy.toml"
-    whole = calibration._simulate(cfg, pop, {}, 3, 4, 7, who)
+    whole = calibration._simulate(cfg, pop, {}, 3, 4, 7)
     monkeypatch.setattr(calibration, "SIMULATE_CHUNK", 5)
-    batched = calibration._simulate(cfg, pop, {}, 3, 4, 7, who)
+    batched = calibration._simulate(cfg, pop, {}, 3, 4, 7)
     for name in ("tau_rms", "T_total", "reaction", "rise", "flexion", "dwell_flexion"):
         np.testing.assert_array_equal(getattr(batched, name), getattr(whole, name))
     assert batched.subject.tolist() == who.tolist()
@@ -240,8 +240,7 @@ def test_predict_gives_each_subject_the_expectation_its_own_rate_gives(truth, tm
     ones.write_text(pop.read_text().replace('distribution = "lognormal"\nmedian = 1.0\n'
                                             'gsd = 3.0\nbounds = [0.1, 10.0]',
                                             'distribution = "constant"\nvalue = 1.0'))
-    who = np.repeat(np.arange(3), 2).astype(str)
-    own, alike = (_simulate(cfg, p, {}, 3, 2, 0, who).T_total for p in (pop, ones))
+    own, alike = (_simulate(cfg, p, {}, 3, 2, 0).T_total for p in (pop, ones))
     assert np.array_equal(own[::2], alike[::2])          # naive first movements: the same
     assert not np.array_equal(own[1::2], alike[1::2])    # the second: each its own rate
     subjects = prediction_subjects(str(pop), 3, 0)

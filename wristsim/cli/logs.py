@@ -238,10 +238,11 @@ def cmd_predict(args: argparse.Namespace) -> int:
     # waning attention, the reaction time its session's earlier movements added (0 without);
     # both over every movement made, also those the controller filter leaves out
     slowing = cfg.human.slowing_per_movement
-    factors = prediction_subjects(args.population, args.subjects, args.seed
-                                  ).adaptation_rate_factor
+    factors = (prediction_subjects(args.population, args.subjects, args.seed
+                                   ).adaptation_rate_factor
+               if cfg.human.adaptation_rate > 0 else np.ones(1))
     try:
-        if cfg.human.adaptation_rate > 0 and np.any(factors != 1.0):   # each at its own rate
+        if np.any(factors != 1.0):   # each at its own rate
             own = {f: logged_expected_stiffness(cfg, made, rate_factor=f) for f in set(factors)}
             k_exp = [tuple(own[f][i] for f in factors) for i in range(len(made))]
         else:

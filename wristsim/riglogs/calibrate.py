@@ -298,15 +298,17 @@ def _benchmark_expectations(cfg: Config, subjects: Subjects, n_movements: int) -
 
 
 def _simulate(cfg: Config, path: Path, task: dict[str, float], n_subjects: int,
-              n_movements: int, seed: int, who: NDArray) -> TaskMeasurement:
+              n_movements: int, seed: int) -> TaskMeasurement:
     """The simulated benchmark session, measured as the logs are (``tau_rms`` [Nm],
     ``T_total`` [s] and the task's phases): the population at ``path``, each subject repeated
-    for its movements (the scatter is drawn per world), the same random numbers for every
-    population."""
+    for its movements (the scatter is drawn per world; ``subject`` the subject's index), the
+    same random numbers for every population."""
     from wristsim.sim.movements import run_movements
 
     base_subjects = sample_subjects(np.random.default_rng(seed), n_subjects, path)
-    worlds = base_subjects.take(np.repeat(np.arange(n_subjects), n_movements))
+    index = np.repeat(np.arange(n_subjects), n_movements)
+    who = index.astype(str)
+    worlds = base_subjects.take(index)
     if cfg.human.adaptation_rate > 0.0:   # each subject's session, movement by movement
         worlds = Subjects(**{**worlds.to_dict(), "expected_stiffness":
                              _benchmark_expectations(cfg, base_subjects, n_movements)})
@@ -401,7 +403,6 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
     drawn = cfg.task.target_spread > 0
     aims_held = band_holds_the_aims(cfg.task.tolerance, m)
     result = None
-    who = np.repeat(np.arange(n_subjects), n_movements).astype(str)
     with tempfile.TemporaryDirectory(dir=tmp_dir) as tmp:
         for it in range(1, max_iterations + 1):
             task = _task_targets(cfg, m, sc["s_a"])
@@ -412,10 +413,9 @@ def calibrate(cfg: Config, logs: Sequence[MovementLog], subjects: Sequence[str],
                                        movements_per_subject=n_movements)
             path = Path(tmp) / f"calibrating-{it}.toml"
             write_population(path, result, name="calibrating", provenance="intermediate")
-            result.simulated = sim = _simulate(cfg, path, task, n_subjects, n_movements, seed,
-                                                     who)
+            result.simulated = sim = _simulate(cfg, path, task, n_subjects, n_movements, seed)
             tau, T = sim.tau_rms, sim.T_total
-            result.compare = c = _compare(m, tau, T, who, cis, rng)
+            result.compare = c = _compare(m, tau, T, sim.subject, cis, rng)
             if progress is not None:
                 progress(f"calibrate {it}: " + ", ".join(f"{k} {sc[k]:.3f}" for k in SCALES)
                          + f": tau_rms {tau.mean():.4f} (logged {m.tau_rms.mean():.4f}), "
